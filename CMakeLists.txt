@@ -1,0 +1,54 @@
+cmake_minimum_required(VERSION 3.25)
+project(trackbound VERSION 0.1.0 LANGUAGES C CXX)
+
+# Release by default: the closed loop is stiff and the benchmarks are meaningless in Debug.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(TRACKBOUND_WERROR "Treat compiler warnings as errors" OFF)
+option(TRACKBOUND_BUILD_TESTS "Build the test suite" ON)
+option(TRACKBOUND_BUILD_BENCH "Build the benchmarks" ON)
+
+add_library(trackbound_warnings INTERFACE)
+target_compile_options(trackbound_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+  -Wconversion -Wno-sign-conversion -Wno-missing-field-initializers -Wnon-virtual-dtor -Wold-style-cast
+  # GCC 12 reports a false -Wrestrict inside std::string concatenation (GCC bug 105329).
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>)
+if(TRACKBOUND_WERROR)
+  target_compile_options(trackbound_warnings INTERFACE -Werror)
+endif()
+
+# All dependencies are Debian 12 packages; scripts/install_deps.sh installs them.
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(SUNDIALS 6 REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Python3 COMPONENTS Interpreter)
+
+# Version and revision recorded in every results file.
+execute_process(COMMAND git rev-parse --short=12 HEAD
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE TRACKBOUND_GIT_REVISION
+  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT TRACKBOUND_GIT_REVISION)
+  set(TRACKBOUND_GIT_REVISION "unknown")
+endif()
+
+add_subdirectory(src/core)
+add_subdirectory(src/sim)
+add_subdirectory(src/io)
+add_subdirectory(src/cli)
+
+if(TRACKBOUND_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+if(TRACKBOUND_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,164 @@
+#include "cli/commands.hpp"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+
+#include "core/bounds.hpp"
+#include "core/examples.hpp"
+#include "core/validate.hpp"
+#include "io/h5.hpp"
+#include "io/simulate_io.hpp"
+#include "sim/hysteresis_demo.hpp"
+#include "sim/simulate.hpp"
+
+namespace trackbound::cli {
+
+namespace {
+
+int BadInput(const std::string& command, const std::string& message) {
+  std::fprintf(stderr, "trackbound %s: error: %s\n", command.c_str(), message.c_str());
+  return kExitBadInput;
+}
+
+void EnsureParentDirectory(const std::string& path) {
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent);
+}
+
+void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const SimulationOptions& o,
+                const RunSummary& s, const std::string& output) {
+  std::printf("%s, %s actuator, %s integrator (rtol %.1e, atol %.1e), horizon %g s\n",
+              loop.config().name.c_str(), ToString(loop.config().actuator.kind).c_str(),
+              ToString(o.integrator.method).c_str(), o.integrator.rtol, o.integrator.atol,
+              o.horizon);
+  std::printf("  status            %s%s%s\n", ToString(s.status.code).c_str(),
+              s.status.message.empty() ? "" : ": ", s.status.message.c_str());
+  std::printf("  ||e(T)||          %.4e   (max after %g s: %.4e)\n", s.e_norm_final, o.transient,
+              s.e_norm_max_after_transient);
+  std::printf("  theta_hat(T)      %.8g   (theta* = %.6g)\n", s.theta_hat_final, bound.theta_star);
+  std::printf("  max |v|, max |u|  %.4g, %.4g\n", s.v_abs_max, s.u_abs_max);
+  std::printf("  bound (34)        max ||e||/B = %.4f at t = %.3g s  (certified d0 = %.6g)\n",
+              s.bound_ratio_max, s.bound_ratio_argmax_t, bound.d0);
+  std::printf("  bound (35), (36)  max ratios %.4f, %.4f\n", s.theta_tilde_ratio_max,
+              s.v_bound_ratio_max);
+  if (std::isfinite(s.t_switching)) {
+    std::printf("  switching regime  from t = %.4g s (boundary layer below resolution of s)\n",
+                s.t_switching);
+  }
+  std::printf("  cost              %ld RHS evaluations, %ld steps, %.3f ms\n", s.stats.rhs_evals,
+              s.stats.steps, 1e3 * s.stats.wall_s);
+  if (!output.empty()) std::printf("  written           %s\n", output.c_str());
+}
+
+}  // namespace
+
+int RunSimulate(const SimulateArgs& args) {
+  SimulationOptions options;
+  options.horizon = args.horizon;
+  options.output_dt = args.output_dt;
+  options.integrator = args.integrator;
+  const std::optional<Method> method = ParseMethod(args.method);
+  if (!method) return BadInput("simulate", "--method = " + args.method + ": bdf, sdirk or dopri5");
+  options.integrator.method = *method;
+  try {
+    options.Validate();
+  } catch (const InvalidInput& e) {
+    return BadInput("simulate", e.what());
+  }
+  std::optional<ClosedLoop> loop;
+  try {
+    ClosedLoopConfig config = ExampleByNumber(args.example);
+    if (args.printed_sign) config.controller.sign = ControlSign::kPrinted;
+    loop.emplace(std::move(config));
+  } catch (const InvalidInput& e) {
+    return BadInput("simulate", e.what());
+  }
+  const TheoremBound bound = MakeTheoremBound(*loop, CertifiedD0(*loop));
+  Trace trace;
+  const RunSummary summary = Simulate(*loop, bound, options, &trace);
+
+  std::string output;
+  if (!args.no_output) {
+    output = args.output.empty() ? "results/example" + std::to_string(args.example) + ".h5"
+                                 : args.output;
+    try {
+      EnsureParentDirectory(output);
+      io::WriteSimulationFile(output, *loop, bound, options, summary, trace);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "trackbound simulate: error: %s\n", e.what());
+      return kExitRunFailed;
+    }
+  }
+  if (args.json) {
+    nlohmann::json j = io::SummaryJson(summary, bound);
+    j["example"] = args.example;
+    j["method"] = ToString(options.integrator.method);
+    j["rtol"] = options.integrator.rtol;
+    j["atol"] = options.integrator.atol;
+    j["horizon"] = options.horizon;
+    j["output"] = output.empty() ? nlohmann::json(nullptr) : nlohmann::json(output);
+    std::cout << j.dump(2) << std::endl;
+  } else {
+    PrintHuman(*loop, bound, options, summary, output);
+  }
+  return summary.status.ok() ? kExitOk : kExitRunFailed;
+}
+
+int RunHysteresis(const HysteresisArgs& args) {
+  const BacklashHysteresis params{.alpha = args.alpha, .c = args.c, .B1 = args.B1, .u0 = args.u0};
+  try {
+    Actuator{.kind = ActuatorKind::kBacklashHysteresis, .hysteresis = params}.Validate();
+  } catch (const InvalidInput& e) {
+    return BadInput("hysteresis", e.what());
+  }
+  IntegratorOptions integrator;
+  integrator.rtol = 1e-10;
+  integrator.atol = 1e-12;
+  const HysteresisRun run =
+      SimulateHysteresis(params, args.amplitude, args.omega, args.horizon, args.output_dt, integrator);
+  io::HysteresisTrace trace{params, args.amplitude, args.omega, run.t, run.v, run.u};
+  try {
+    EnsureParentDirectory(args.output);
+    io::WriteHysteresisFile(args.output, trace);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "trackbound hysteresis: error: %s\n", e.what());
+    return kExitRunFailed;
+  }
+  std::printf("hysteresis (2): alpha %g, c %g, B1 %g, v = %g sin(%g t): %s, %zu points -> %s\n",
+              args.alpha, args.c, args.B1, args.amplitude, args.omega,
+              ToString(run.status.code).c_str(), run.t.size(), args.output.c_str());
+  return run.status.ok() ? kExitOk : kExitRunFailed;
+}
+
+int RunPlot(const std::string& file, const std::string& script) {
+  try {
+    h5::File f = h5::File::OpenReadOnly(file);
+    const std::string format = f.HasAttribute("format") ? f.GetStringAttribute("format") : "";
+    if (format.rfind("trackbound/", 0) != 0) {
+      return BadInput("plot", "'" + file + "' is an HDF5 file but not a trackbound result "
+                              "(no attribute format = trackbound/...)");
+    }
+  } catch (const h5::Error& e) {
+    return BadInput("plot", e.what());
+  }
+  if (!std::filesystem::exists(script)) {
+    return BadInput("plot", "plotting script '" + script + "' not found (use --script)");
+  }
+  std::fflush(stdout);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execlp("python3", "python3", script.c_str(), file.c_str(), static_cast<char*>(nullptr));
+    std::perror("trackbound plot: cannot run python3");
+    _exit(127);
+  }
+  int status = 0;
+  if (pid < 0 || waitpid(pid, &status, 0) < 0) return kExitInternal;
+  return (WIFEXITED(status) && WEXITSTATUS(status) == 0) ? kExitOk : kExitRunFailed;
+}
+
+}  // namespace trackbound::cli

@@ -1,0 +1,39 @@
+#pragma once
+// Subcommands of the trackbound executable. Each returns the process exit code.
+
+#include <string>
+
+#include "sim/integrator.hpp"
+
+namespace trackbound::cli {
+
+// Exit codes: 0 success; 1 the computation ran but did not succeed (e.g. a simulation ended early,
+// the file is still written with its status); 2 bad input, nothing written; 3 internal error.
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitRunFailed = 1;
+inline constexpr int kExitBadInput = 2;
+inline constexpr int kExitInternal = 3;
+
+struct SimulateArgs {
+  int example = 1;
+  double horizon = 20.0;
+  double output_dt = 0.01;
+  std::string method = "bdf";
+  IntegratorOptions integrator;
+  std::string output;  // default results/example<N>.h5
+  bool json = false;
+  bool printed_sign = false;
+  bool no_output = false;
+};
+int RunSimulate(const SimulateArgs& args);
+
+struct HysteresisArgs {
+  double alpha = 1.0, c = 3.1635, B1 = 0.345, u0 = 0.0;
+  double amplitude = 6.5, omega = 2.3, horizon = 10.0, output_dt = 0.002;
+  std::string output = "results/fig1_hysteresis.h5";
+};
+int RunHysteresis(const HysteresisArgs& args);
+
+int RunPlot(const std::string& file, const std::string& script);
+
+}  // namespace trackbound::cli

@@ -1,0 +1,78 @@
+// trackbound: does Theorem 1's guarantee hold, and how should the design constants be set?
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+
+#include "cli/commands.hpp"
+#include "io/simulate_io.hpp"
+
+int main(int argc, char** argv) {
+  using namespace trackbound;
+  CLI::App app{"trackbound: simulate and check the adaptive tracking controller (21)-(22)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", io::ToolVersion() + " (" + io::GitRevision() + ")");
+
+  cli::SimulateArgs sim;
+  CLI::App* simulate = app.add_subcommand("simulate", "simulate one closed loop of the paper");
+  simulate->add_option("--example", sim.example, "paper example: 1 (hysteresis) or 2 (dead zone)")
+      ->check(CLI::IsMember({1, 2}))
+      ->capture_default_str();
+  simulate->add_option("--horizon", sim.horizon, "simulated time T in seconds")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  simulate->add_option("--output-dt", sim.output_dt, "spacing of the output grid in seconds")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  simulate->add_option("--method", sim.method, "integrator: bdf (CVODE), sdirk or dopri5 (ARKODE)")
+      ->check(CLI::IsMember({"bdf", "sdirk", "dopri5"}))
+      ->capture_default_str();
+  simulate->add_option("--rtol", sim.integrator.rtol, "relative tolerance")->capture_default_str();
+  simulate->add_option("--atol", sim.integrator.atol, "absolute tolerance")->capture_default_str();
+  simulate->add_option("--max-steps", sim.integrator.max_steps, "step budget for the whole run")
+      ->capture_default_str();
+  simulate->add_option("--max-step", sim.integrator.max_step, "largest step in seconds (0: none)")
+      ->capture_default_str();
+  simulate->add_option("-o,--output", sim.output, "HDF5 file (default results/example<N>.h5)");
+  simulate->add_flag("--no-output", sim.no_output, "write no HDF5 file");
+  simulate->add_flag("--json", sim.json, "print one JSON object instead of the human summary");
+  simulate->add_flag("--printed-sign", sim.printed_sign,
+                     "evaluate (21) with the sign as printed (diverges; NOTES.md 1)");
+
+  cli::HysteresisArgs hys;
+  CLI::App* hysteresis = app.add_subcommand(
+      "hysteresis", "Fig. 1: the backlash-like hysteresis (2) driven by v = A sin(omega t)");
+  hysteresis->add_option("--alpha", hys.alpha, "alpha of (2)")->capture_default_str();
+  hysteresis->add_option("--c", hys.c, "c of (2)")->capture_default_str();
+  hysteresis->add_option("--B1", hys.B1, "B1 of (2)")->capture_default_str();
+  hysteresis->add_option("--u0", hys.u0, "u(0)")->capture_default_str();
+  hysteresis->add_option("--amplitude", hys.amplitude, "A")->capture_default_str();
+  hysteresis->add_option("--omega", hys.omega, "omega, rad/s")->capture_default_str();
+  hysteresis->add_option("--horizon", hys.horizon, "seconds")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  hysteresis->add_option("-o,--output", hys.output, "HDF5 file")->capture_default_str();
+
+  std::string plot_file;
+  std::string plot_script = TRACKBOUND_PLOT_SCRIPT;
+  CLI::App* plot = app.add_subcommand("plot", "draw the paper's figures from a results file as PNG");
+  plot->add_option("file", plot_file, "HDF5 file written by simulate or hysteresis")->required();
+  plot->add_option("--script", plot_script, "plotting script")->capture_default_str();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? cli::kExitOk : cli::kExitBadInput;
+  }
+
+  try {
+    if (*simulate) return cli::RunSimulate(sim);
+    if (*hysteresis) return cli::RunHysteresis(hys);
+    if (*plot) return cli::RunPlot(plot_file, plot_script);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "trackbound: internal error: %s\n", e.what());
+    return cli::kExitInternal;
+  }
+  return cli::kExitInternal;
+}

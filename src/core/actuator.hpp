@@ -1,0 +1,67 @@
+#pragma once
+// Actuator nonlinearities u = N(v): backlash-like hysteresis (2), symmetric dead zone (3), none.
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace trackbound {
+
+// (2): du/dt = α |dv/dt| (c v − u) + B1 dv/dt, with c > B1 (and α > 0 for the bound of NOTES §4).
+struct BacklashHysteresis {
+  double alpha = 1.0;  // α, 1/(unit of v): rate at which u approaches the line c v
+  double c = 3.1635;   // c, slope of the asymptotes; ρ = b c
+  double B1 = 0.345;   // B1, slope while reversing; c > B1
+  double u0 = 0.0;     // u(0), initial actuator output
+
+  double Rate(double v, double v_dot, double u) const {
+    return alpha * std::abs(v_dot) * (c * v - u) + B1 * v_dot;  // (2)
+  }
+  // Lemma 1, (4)–(5), for a monotone input from (v0, u0) to v (sgn(dv/dt) = sgn(v − v0)).
+  double ClosedFormMonotone(double v0, double v) const {
+    const double sgn = (v >= v0) ? 1.0 : -1.0;
+    const double decay = std::exp(-alpha * (v - v0) * sgn);
+    // e^{−αv sgn} ∫_{v0}^{v} (B1 − c) e^{αζ sgn} dζ = (B1 − c)/(α sgn) (1 − e^{−α(v−v0) sgn})
+    const double d1 = (u0 - c * v0) * decay + (B1 - c) / (alpha * sgn) * (1.0 - decay);
+    return c * v + d1;  // (4)
+  }
+};
+
+// (3): u = m (v − b_r) for v ≥ b_r, 0 for b_l < v < b_r, m (v − b_l) for v ≤ b_l.
+struct DeadZone {
+  double m = 1.0;     // slope; ρ = b m
+  double b_r = 0.5;   // right break point, ≥ 0
+  double b_l = -0.6;  // left break point, ≤ 0
+
+  double Apply(double v) const {
+    if (v >= b_r) return m * (v - b_r);
+    if (v <= b_l) return m * (v - b_l);
+    return 0.0;
+  }
+  // Lemma 2, (7): d2 = u − m v; |d2| ≤ m max(b_r, −b_l).
+  double D2(double v) const { return Apply(v) - m * v; }
+};
+
+enum class ActuatorKind { kNone, kBacklashHysteresis, kDeadZone };
+
+struct Actuator {
+  ActuatorKind kind = ActuatorKind::kNone;
+  BacklashHysteresis hysteresis;  // used when kind == kBacklashHysteresis
+  DeadZone dead_zone;             // used when kind == kDeadZone
+
+  bool HasState() const { return kind == ActuatorKind::kBacklashHysteresis; }
+  // ρ of (9)–(10): b c, b m, or b for a direct actuator.
+  double Rho(double b) const {
+    switch (kind) {
+      case ActuatorKind::kBacklashHysteresis: return b * hysteresis.c;
+      case ActuatorKind::kDeadZone: return b * dead_zone.m;
+      case ActuatorKind::kNone: return b;
+    }
+    return b;
+  }
+  void Validate() const;  // throws std::invalid_argument
+};
+
+std::string ToString(ActuatorKind kind);
+
+}  // namespace trackbound

@@ -1,0 +1,74 @@
+#include "core/plant.hpp"
+
+#include <cmath>
+
+#include "core/actuator.hpp"
+#include "core/validate.hpp"
+
+namespace trackbound {
+
+std::string Regressor::Describe() const {
+  const auto x = [](int idx) { return "x" + std::to_string(idx + 1); };
+  switch (kind) {
+    case RegressorKind::kSigmoid: return "sigmoid(" + x(i) + ")";
+    case RegressorKind::kQuadraticSine: return "(" + x(j) + "^2 + 2 " + x(i) + ") sin(" + x(j) + ")";
+    case RegressorKind::kStateSinTime:
+      return std::to_string(gain) + " " + x(i) + " sin(" + std::to_string(omega) + " t)";
+    case RegressorKind::kState: return x(i);
+    case RegressorKind::kPower: return x(i) + "^" + std::to_string(power);
+    case RegressorKind::kAbsTimes: return "|" + x(i) + "| " + x(j);
+    case RegressorKind::kSine: return "sin(" + x(i) + ")";
+  }
+  return "?";
+}
+
+void Plant::Validate() const {
+  if (order < 1) ThrowViolation("plant.order", order, "n >= 1");
+  if (a.size() != regressors.size()) {
+    ThrowViolation("plant.a (length)", a.size(),
+                   "one a_i per regressor, r = " + std::to_string(regressors.size()));
+  }
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    if (!std::isfinite(a[k])) ThrowViolation("plant.a[" + std::to_string(k) + "]", a[k], "finite");
+    const Regressor& y = regressors[k];
+    const std::string key = "plant.regressors[" + std::to_string(k) + "]";
+    if (y.i < 0 || y.i >= order) ThrowViolation(key + ".i", y.i + 1, "1 <= i <= n");
+    if ((y.kind == RegressorKind::kQuadraticSine || y.kind == RegressorKind::kAbsTimes) &&
+        (y.j < 0 || y.j >= order)) {
+      ThrowViolation(key + ".j", y.j + 1, "1 <= j <= n");
+    }
+    if (y.kind == RegressorKind::kPower && y.power < 1) ThrowViolation(key + ".power", y.power, ">= 1");
+  }
+  if (!std::isfinite(b) || b == 0.0) ThrowViolation("plant.b", b, "finite and nonzero");
+  for (const Sinusoid& s : disturbance.terms) {
+    if (!std::isfinite(s.amplitude) || !std::isfinite(s.omega)) {
+      ThrowViolation("disturbance.amplitude", s.amplitude, "finite amplitude and frequency");
+    }
+  }
+}
+
+std::string ToString(ActuatorKind kind) {
+  switch (kind) {
+    case ActuatorKind::kNone: return "none";
+    case ActuatorKind::kBacklashHysteresis: return "hysteresis";
+    case ActuatorKind::kDeadZone: return "deadzone";
+  }
+  return "?";
+}
+
+void Actuator::Validate() const {
+  if (kind == ActuatorKind::kBacklashHysteresis) {
+    const BacklashHysteresis& h = hysteresis;
+    if (!(h.alpha > 0.0) || !std::isfinite(h.alpha)) ThrowViolation("actuator.alpha", h.alpha, "alpha > 0");
+    if (!std::isfinite(h.c)) ThrowViolation("actuator.c", h.c, "finite");
+    if (!(h.c > h.B1)) ThrowViolation("actuator.c", h.c, "c > B1 = " + std::to_string(h.B1) + " (2)");
+    if (!std::isfinite(h.u0)) ThrowViolation("actuator.u0", h.u0, "finite");
+  } else if (kind == ActuatorKind::kDeadZone) {
+    const DeadZone& d = dead_zone;
+    if (!std::isfinite(d.m) || d.m == 0.0) ThrowViolation("actuator.m", d.m, "finite and nonzero");
+    if (!(d.b_r >= 0.0) || !std::isfinite(d.b_r)) ThrowViolation("actuator.b_r", d.b_r, "b_r >= 0");
+    if (!(d.b_l <= 0.0) || !std::isfinite(d.b_l)) ThrowViolation("actuator.b_l", d.b_l, "b_l <= 0");
+  }
+}
+
+}  // namespace trackbound

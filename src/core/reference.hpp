@@ -1,0 +1,65 @@
+#pragma once
+// Reference trajectory x_d(t) with its first n derivatives in closed form (Assumption 1).
+
+#include <cmath>
+#include <numbers>
+#include <string>
+#include <vector>
+
+namespace trackbound {
+
+// One term A sin(ω t + φ).
+struct Sinusoid {
+  double amplitude = 0.0;  // A, in the unit of x
+  double omega = 1.0;      // ω, rad/s
+  double phase = 0.0;      // φ, rad
+};
+
+// x_d(t) = offset + Σ_j A_j sin(ω_j t + φ_j). The paper uses one term: 12.5 sin 2.3t (Example 1),
+// 2.5 sin t (Example 2).
+struct Reference {
+  double offset = 0.0;
+  std::vector<Sinusoid> terms;
+
+  // out[k] = x_d^{(k)}(t) for k = 0..order.
+  void Derivatives(double t, int order, double* out) const {
+    for (int k = 0; k <= order; ++k) out[k] = (k == 0) ? offset : 0.0;
+    for (const Sinusoid& s : terms) {
+      const double arg = s.omega * t + s.phase;
+      const double sn = std::sin(arg), cs = std::cos(arg);
+      double scale = s.amplitude;
+      // d^k/dt^k sin(ωt+φ) = ω^k sin(ωt+φ+kπ/2): cycles sin, cos, −sin, −cos.
+      for (int k = 0; k <= order; ++k) {
+        const double basis = (k % 4 == 0) ? sn : (k % 4 == 1) ? cs : (k % 4 == 2) ? -sn : -cs;
+        out[k] += scale * basis;
+        scale *= s.omega;
+      }
+    }
+  }
+
+  // A certified bound on sup_t |x_d^{(k)}(t)|: Σ_j |A_j| |ω_j|^k (exact for a single term).
+  double SupDerivative(int k) const {
+    double sup = (k == 0) ? std::abs(offset) : 0.0;
+    for (const Sinusoid& s : terms) sup += std::abs(s.amplitude) * std::pow(std::abs(s.omega), k);
+    return sup;
+  }
+};
+
+// Bounded external disturbance d(t) of (1): a sum of sinusoids (none when empty).
+struct Disturbance {
+  std::vector<Sinusoid> terms;
+
+  double operator()(double t) const {
+    double d = 0.0;
+    for (const Sinusoid& s : terms) d += s.amplitude * std::sin(s.omega * t + s.phase);
+    return d;
+  }
+  // Certified sup_t |d(t)|.
+  double Sup() const {
+    double sup = 0.0;
+    for (const Sinusoid& s : terms) sup += std::abs(s.amplitude);
+    return sup;
+  }
+};
+
+}  // namespace trackbound

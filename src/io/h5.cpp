@@ -1,0 +1,217 @@
+#include "io/h5.hpp"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <stdexcept>
+
+namespace trackbound::h5 {
+
+namespace {
+// HDF5 prints an error stack to stderr by default; we report our own messages instead.
+void SilenceHdf5() {
+  static const bool silenced = [] {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)silenced;
+}
+
+hid_t Check(hid_t id, const std::string& what) {
+  if (id < 0) throw Error("HDF5: " + what);
+  return id;
+}
+
+void CheckStatus(herr_t status, const std::string& what) {
+  if (status < 0) throw Error("HDF5: " + what);
+}
+}  // namespace
+
+Object& Object::operator=(Object&& o) noexcept {
+  if (this != &o) {
+    Close();
+    id_ = o.id_;
+    o.id_ = -1;
+  }
+  return *this;
+}
+
+Object::~Object() { Close(); }
+
+void Object::Close() {
+  if (id_ < 0) return;
+  switch (H5Iget_type(id_)) {
+    case H5I_FILE: H5Fclose(id_); break;
+    case H5I_GROUP: H5Gclose(id_); break;
+    case H5I_DATASET: H5Dclose(id_); break;
+    default: break;
+  }
+  id_ = -1;
+}
+
+void Object::SetAttribute(const std::string& name, const std::string& value) const {
+  const hid_t type = Check(H5Tcopy(H5T_C_S1), "copy string type");
+  H5Tset_size(type, std::max<std::size_t>(value.size(), 1));
+  H5Tset_cset(type, H5T_CSET_UTF8);
+  const hid_t space = Check(H5Screate(H5S_SCALAR), "scalar space");
+  if (H5Aexists(id_, name.c_str()) > 0) H5Adelete(id_, name.c_str());
+  const hid_t attr = H5Acreate2(id_, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT);
+  H5Sclose(space);
+  if (attr < 0) H5Tclose(type);
+  Check(attr, "create attribute " + name);
+  const std::string padded = value.empty() ? std::string(1, '\0') : value;
+  const herr_t st = H5Awrite(attr, type, padded.data());
+  H5Aclose(attr);
+  H5Tclose(type);
+  CheckStatus(st, "write attribute " + name);
+}
+
+namespace {
+void WriteNumericAttribute(hid_t loc, const std::string& name, hid_t mem_type, hid_t file_type,
+                           const void* data, hsize_t count, bool scalar) {
+  const hid_t space = scalar ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &count, nullptr);
+  Check(space, "attribute space");
+  if (H5Aexists(loc, name.c_str()) > 0) H5Adelete(loc, name.c_str());
+  const hid_t attr = H5Acreate2(loc, name.c_str(), file_type, space, H5P_DEFAULT, H5P_DEFAULT);
+  H5Sclose(space);
+  Check(attr, "create attribute " + name);
+  const herr_t st = (scalar || count > 0) ? H5Awrite(attr, mem_type, data) : 0;
+  H5Aclose(attr);
+  CheckStatus(st, "write attribute " + name);
+}
+}  // namespace
+
+void Object::SetAttribute(const std::string& name, double value) const {
+  WriteNumericAttribute(id_, name, H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, &value, 1, true);
+}
+void Object::SetAttribute(const std::string& name, long value) const {
+  const auto v = static_cast<std::int64_t>(value);
+  WriteNumericAttribute(id_, name, H5T_NATIVE_INT64, H5T_STD_I64LE, &v, 1, true);
+}
+void Object::SetAttribute(const std::string& name, const std::vector<double>& value) const {
+  WriteNumericAttribute(id_, name, H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, value.data(), value.size(),
+                        false);
+}
+
+bool Object::HasAttribute(const std::string& name) const {
+  return H5Aexists(id_, name.c_str()) > 0;
+}
+
+std::string Object::GetStringAttribute(const std::string& name) const {
+  const hid_t attr = Check(H5Aopen(id_, name.c_str(), H5P_DEFAULT), "open attribute " + name);
+  const hid_t type = H5Aget_type(attr);
+  std::string out;
+  if (H5Tget_class(type) == H5T_STRING && !H5Tis_variable_str(type)) {
+    out.resize(H5Tget_size(type));
+    const hid_t mem = H5Tcopy(type);
+    H5Aread(attr, mem, out.data());
+    H5Tclose(mem);
+    out.erase(std::find(out.begin(), out.end(), '\0'), out.end());
+  } else if (H5Tget_class(type) == H5T_STRING) {
+    char* buf = nullptr;
+    const hid_t mem = H5Tcopy(type);
+    H5Aread(attr, mem, &buf);
+    if (buf != nullptr) out = buf;
+    H5free_memory(buf);
+    H5Tclose(mem);
+  }
+  H5Tclose(type);
+  H5Aclose(attr);
+  return out;
+}
+
+double Object::GetDoubleAttribute(const std::string& name) const {
+  const hid_t attr = Check(H5Aopen(id_, name.c_str(), H5P_DEFAULT), "open attribute " + name);
+  double v = 0.0;
+  const herr_t st = H5Aread(attr, H5T_NATIVE_DOUBLE, &v);
+  H5Aclose(attr);
+  CheckStatus(st, "read attribute " + name);
+  return v;
+}
+
+Group Group::CreateGroup(const std::string& name) const {
+  return Group(Check(H5Gcreate2(id(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+                     "create group " + name));
+}
+
+Group Group::OpenGroup(const std::string& name) const {
+  return Group(Check(H5Gopen2(id(), name.c_str(), H5P_DEFAULT), "open group " + name));
+}
+
+bool Group::Has(const std::string& name) const {
+  return H5Lexists(id(), name.c_str(), H5P_DEFAULT) > 0;
+}
+
+Object Group::WriteDataset(const std::string& name, const std::vector<double>& data,
+                           const std::string& units, const std::string& description,
+                           std::size_t cols) const {
+  const hsize_t rows = cols == 0 ? 0 : data.size() / cols;
+  const int rank = cols == 1 ? 1 : 2;
+  const hsize_t dims[2] = {rows, cols};
+  const hid_t space = Check(H5Screate_simple(rank, dims, nullptr), "dataspace " + name);
+  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  if (rows > 0) {
+    const hsize_t chunk[2] = {std::min<hsize_t>(rows, 4096), cols};
+    H5Pset_chunk(dcpl, rank, chunk);
+    H5Pset_shuffle(dcpl);
+    H5Pset_deflate(dcpl, 4);
+  }
+  const hid_t ds =
+      H5Dcreate2(id(), name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  H5Pclose(dcpl);
+  if (ds < 0) {
+    H5Sclose(space);
+    throw Error("HDF5: create dataset " + name);
+  }
+  Object dataset(ds);
+  herr_t st = 0;
+  if (rows > 0) st = H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data());
+  H5Sclose(space);
+  CheckStatus(st, "write dataset " + name);
+  dataset.SetAttribute("units", units);
+  dataset.SetAttribute("description", description);
+  return dataset;
+}
+
+std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* cols) const {
+  Object ds(Check(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), "open dataset " + name));
+  const hid_t space = H5Dget_space(ds.id());
+  hsize_t dims[2] = {0, 1};
+  const int rank = H5Sget_simple_extent_ndims(space);
+  if (rank < 1 || rank > 2) {
+    H5Sclose(space);
+    throw Error("HDF5: dataset " + name + " is not 1-D or 2-D");
+  }
+  H5Sget_simple_extent_dims(space, dims, nullptr);
+  H5Sclose(space);
+  std::vector<double> out(static_cast<std::size_t>(dims[0] * (rank == 2 ? dims[1] : 1)));
+  if (!out.empty()) {
+    CheckStatus(H5Dread(ds.id(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()),
+                "read dataset " + name);
+  }
+  if (cols != nullptr) *cols = rank == 2 ? static_cast<std::size_t>(dims[1]) : 1;
+  return out;
+}
+
+File File::Create(const std::string& path) {
+  SilenceHdf5();
+  const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  if (id < 0) throw Error("cannot create HDF5 file '" + path + "'");
+  return File(id);
+}
+
+File File::OpenReadOnly(const std::string& path) {
+  SilenceHdf5();
+  if (H5Fis_hdf5(path.c_str()) <= 0) throw Error("'" + path + "' is not a readable HDF5 file");
+  const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (id < 0) throw Error("cannot open HDF5 file '" + path + "'");
+  return File(id);
+}
+
+std::string LibraryVersion() {
+  unsigned maj = 0, min = 0, rel = 0;
+  H5get_libversion(&maj, &min, &rel);
+  return std::to_string(maj) + "." + std::to_string(min) + "." + std::to_string(rel);
+}
+
+}  // namespace trackbound::h5

@@ -1,0 +1,71 @@
+#pragma once
+// A small RAII layer over the HDF5 C API: files, groups, 1-D/2-D double datasets and attributes.
+// Datasets are chunked and deflate-compressed so h5py, pandas and HDFView read them directly.
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace trackbound::h5 {
+
+// Thrown for HDF5 failures (file not writable, not an HDF5 file, missing object).
+class Error : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+class Object {
+ public:
+  Object() = default;
+  explicit Object(std::int64_t id) : id_(id) {}
+  Object(const Object&) = delete;
+  Object& operator=(const Object&) = delete;
+  Object(Object&& o) noexcept : id_(o.id_) { o.id_ = -1; }
+  Object& operator=(Object&& o) noexcept;
+  ~Object();
+  std::int64_t id() const { return id_; }
+
+  // Attributes on this file, group or dataset.
+  void SetAttribute(const std::string& name, const std::string& value) const;
+  void SetAttribute(const std::string& name, const char* value) const {
+    SetAttribute(name, std::string(value));
+  }
+  void SetAttribute(const std::string& name, double value) const;
+  void SetAttribute(const std::string& name, long value) const;
+  void SetAttribute(const std::string& name, const std::vector<double>& value) const;
+  std::string GetStringAttribute(const std::string& name) const;
+  double GetDoubleAttribute(const std::string& name) const;
+  bool HasAttribute(const std::string& name) const;
+
+ private:
+  void Close();
+  std::int64_t id_ = -1;
+};
+
+class Group : public Object {
+ public:
+  using Object::Object;
+  Group CreateGroup(const std::string& name) const;
+  Group OpenGroup(const std::string& name) const;
+  // Writes a 1-D dataset (rows = data.size()) or 2-D (rows × cols, row-major) with its unit and
+  // meaning as attributes "units" and "description".
+  Object WriteDataset(const std::string& name, const std::vector<double>& data,
+                      const std::string& units, const std::string& description,
+                      std::size_t cols = 1) const;
+  std::vector<double> ReadDataset(const std::string& name, std::size_t* cols = nullptr) const;
+  bool Has(const std::string& name) const;
+};
+
+class File : public Group {
+ public:
+  // Creates (truncating) a file.
+  static File Create(const std::string& path);
+  static File OpenReadOnly(const std::string& path);
+  explicit File(std::int64_t id) : Group(id) {}
+};
+
+// Library versions for provenance attributes.
+std::string LibraryVersion();
+
+}  // namespace trackbound::h5

@@ -1,0 +1,214 @@
+#include "io/simulate_io.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+
+#include "io/h5.hpp"
+
+namespace trackbound::io {
+
+std::string ToolVersion() { return TRACKBOUND_VERSION; }
+std::string GitRevision() { return TRACKBOUND_GIT_REVISION; }
+
+namespace {
+
+nlohmann::json NumberOrNull(double x) { return std::isfinite(x) ? nlohmann::json(x) : nullptr; }
+
+std::string UtcNow() {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+void WriteProvenance(const h5::File& file, const std::string& format) {
+  file.SetAttribute("format", format);
+  file.SetAttribute("format_version", 1L);
+  file.SetAttribute("tool", "trackbound");
+  file.SetAttribute("tool_version", ToolVersion());
+  file.SetAttribute("git_revision", GitRevision());
+  file.SetAttribute("hdf5_version", h5::LibraryVersion());
+  file.SetAttribute("created_utc", UtcNow());
+}
+
+std::vector<double> Terms(const std::vector<Sinusoid>& terms, double Sinusoid::*field) {
+  std::vector<double> out;
+  for (const Sinusoid& s : terms) out.push_back(s.*field);
+  return out;
+}
+
+void WriteParameters(const h5::Group& g, const ClosedLoop& loop) {
+  const ClosedLoopConfig& c = loop.config();
+  g.SetAttribute("name", c.name);
+  g.SetAttribute("plant", c.plant.name);
+  g.SetAttribute("order", static_cast<long>(c.plant.order));
+  g.SetAttribute("a", c.plant.a);
+  std::string regs;
+  for (const Regressor& r : c.plant.regressors) regs += (regs.empty() ? "" : "; ") + r.Describe();
+  g.SetAttribute("regressors", regs);
+  g.SetAttribute("b", c.plant.b);
+  g.SetAttribute("disturbance_amplitude", Terms(c.plant.disturbance.terms, &Sinusoid::amplitude));
+  g.SetAttribute("disturbance_omega", Terms(c.plant.disturbance.terms, &Sinusoid::omega));
+  g.SetAttribute("actuator", ToString(c.actuator.kind));
+  if (c.actuator.kind == ActuatorKind::kBacklashHysteresis) {
+    g.SetAttribute("alpha", c.actuator.hysteresis.alpha);
+    g.SetAttribute("c", c.actuator.hysteresis.c);
+    g.SetAttribute("B1", c.actuator.hysteresis.B1);
+    g.SetAttribute("u0", c.actuator.hysteresis.u0);
+  } else if (c.actuator.kind == ActuatorKind::kDeadZone) {
+    g.SetAttribute("m", c.actuator.dead_zone.m);
+    g.SetAttribute("b_r", c.actuator.dead_zone.b_r);
+    g.SetAttribute("b_l", c.actuator.dead_zone.b_l);
+  }
+  const ControllerParams& p = c.controller;
+  g.SetAttribute("sigma1", p.sigma1);
+  g.SetAttribute("sigma2", p.sigma2);
+  g.SetAttribute("gamma", p.gamma);
+  g.SetAttribute("l", p.l);
+  g.SetAttribute("k", std::vector<double>(p.k.data(), p.k.data() + p.k.size()));
+  g.SetAttribute("Q", std::vector<double>(p.Q.data(), p.Q.data() + p.Q.size()));
+  g.SetAttribute("h_i", p.h_i);
+  g.SetAttribute("h", p.h);
+  g.SetAttribute("theta_hat0", p.theta_hat0);
+  g.SetAttribute("control_sign", p.sign == ControlSign::kCorrected ? "corrected" : "printed");
+  g.SetAttribute("reference_offset", c.reference.offset);
+  g.SetAttribute("reference_amplitude", Terms(c.reference.terms, &Sinusoid::amplitude));
+  g.SetAttribute("reference_omega", Terms(c.reference.terms, &Sinusoid::omega));
+  g.SetAttribute("reference_phase", Terms(c.reference.terms, &Sinusoid::phase));
+  g.SetAttribute("x0", std::vector<double>(c.x0.data(), c.x0.data() + c.x0.size()));
+}
+
+void RenameInto(const std::string& tmp, const std::string& path) {
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    throw h5::Error("cannot move results into '" + path + "'");
+  }
+}
+
+}  // namespace
+
+nlohmann::json SummaryJson(const RunSummary& s, const TheoremBound& bound) {
+  nlohmann::json j;
+  j["status"] = ToString(s.status.code);
+  j["status_message"] = s.status.message;
+  j["t_reached"] = s.status.t_reached;
+  j["e_norm_final"] = NumberOrNull(s.e_norm_final);
+  j["e_norm_max_after_1s"] = NumberOrNull(s.e_norm_max_after_transient);
+  j["theta_hat_final"] = NumberOrNull(s.theta_hat_final);
+  j["v_abs_max"] = s.v_abs_max;
+  j["u_abs_max"] = s.u_abs_max;
+  j["bound_ratio_max"] = s.bound_ratio_max;
+  j["bound_ratio_argmax_t"] = s.bound_ratio_argmax_t;
+  j["theta_tilde_ratio_max"] = s.theta_tilde_ratio_max;
+  j["v_bound_ratio_max"] = s.v_bound_ratio_max;
+  j["d0_certified"] = bound.d0;
+  j["d0_empirical"] = s.d0_empirical;
+  j["theta"] = bound.theta;
+  j["rho"] = bound.rho;
+  j["t_switching"] = NumberOrNull(s.t_switching);
+  j["rhs_evals"] = s.stats.rhs_evals;
+  j["steps"] = s.stats.steps;
+  j["jacobian_evals"] = s.stats.jacobian_evals;
+  j["error_test_failures"] = s.stats.error_test_failures;
+  j["wall_s"] = s.stats.wall_s;
+  return j;
+}
+
+void WriteSimulationFile(const std::string& path, const ClosedLoop& loop,
+                         const TheoremBound& bound, const SimulationOptions& options,
+                         const RunSummary& summary, const Trace& trace) {
+  const std::string tmp = path + ".partial";
+  try {
+    h5::File file = h5::File::Create(tmp);
+    WriteProvenance(file, "trackbound/simulate");
+    file.SetAttribute("horizon", options.horizon);
+    file.SetAttribute("output_dt", options.output_dt);
+    file.SetAttribute("method", ToString(options.integrator.method));
+    file.SetAttribute("rtol", options.integrator.rtol);
+    file.SetAttribute("atol", options.integrator.atol);
+    file.SetAttribute("max_steps", options.integrator.max_steps);
+    file.SetAttribute("max_step", options.integrator.max_step);
+
+    WriteParameters(file.CreateGroup("parameters"), loop);
+
+    const h5::Group th = file.CreateGroup("theorem");
+    th.SetAttribute("rho", bound.rho);
+    th.SetAttribute("d0_certified", bound.d0);
+    th.SetAttribute("theta", bound.theta);
+    th.SetAttribute("theta_star", bound.theta_star);
+    th.SetAttribute("theta_tilde0", bound.theta_tilde0);
+    th.SetAttribute("V0", bound.V0);
+    th.SetAttribute("lambda_min_P", bound.lambda_min_P);
+    th.SetAttribute("C", bound.C);
+    th.SetAttribute("theta_tilde_bound", bound.theta_tilde_bound);
+    const Eigen::MatrixXd& P = loop.controller().P();
+    std::vector<double> p_rows;
+    for (int i = 0; i < P.rows(); ++i)
+      for (int k = 0; k < P.cols(); ++k) p_rows.push_back(P(i, k));
+    th.WriteDataset("P", p_rows, "1", "solution of the Lyapunov equation (15)",
+                    static_cast<std::size_t>(P.cols()));
+
+    const h5::Group sg = file.CreateGroup("summary");
+    const nlohmann::json summary_json = SummaryJson(summary, bound);
+    for (const auto& [key, value] : summary_json.items()) {
+      if (value.is_string()) sg.SetAttribute(key, value.get<std::string>());
+      else if (value.is_number_integer()) sg.SetAttribute(key, value.get<long>());
+      else if (value.is_number()) sg.SetAttribute(key, value.get<double>());
+      else sg.SetAttribute(key, std::nan(""));  // null: not defined for this run
+    }
+
+    const h5::Group tg = file.CreateGroup("traces");
+    const auto n = static_cast<std::size_t>(trace.n);
+    tg.WriteDataset("t", trace.t, "s", "time");
+    tg.WriteDataset("X", trace.X, "x, x', ...", "plant state X = [x, x', ..., x^(n-1)], one row per time", n);
+    tg.WriteDataset("X_d", trace.X_d, "x, x', ...", "reference X_d = [x_d, ..., x_d^(n-1)]", n);
+    tg.WriteDataset("e", trace.e, "x, x', ...", "tracking error e = X - X_d (11)", n);
+    tg.WriteDataset("e_norm", trace.e_norm, "x", "Euclidean norm of e");
+    tg.WriteDataset("s", trace.s, "x", "sliding variable s = e^T P B");
+    tg.WriteDataset("f", trace.f, "1", "f(X, t) of (17)");
+    tg.WriteDataset("theta_hat", trace.theta_hat, "1", "adaptive estimate of theta* (22)");
+    tg.WriteDataset("v", trace.v, "v", "designed control v of (21), with the minus sign");
+    tg.WriteDataset("v_rate", trace.v_rate, "v/s", "dv/dt along the flow (forward mode)");
+    tg.WriteDataset("u", trace.u, "u", "actuator output u = N(v), (2) or (3)");
+    tg.WriteDataset("D", trace.D, "x^(n)", "lumped disturbance D(t) of (9)-(10): b u - rho v + d(t)");
+    tg.WriteDataset("B", trace.bound, "x",
+                    "bound (34) on ||e(t)|| with theta from the certified d0 (NOTES.md 4-5)");
+    tg.WriteDataset("epsilon", trace.epsilon, "x", "boundary layer l exp(-2 sigma2 t) of (21)");
+  } catch (...) {
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    throw;
+  }
+  RenameInto(tmp, path);
+}
+
+void WriteHysteresisFile(const std::string& path, const HysteresisTrace& tr) {
+  const std::string tmp = path + ".partial";
+  try {
+    h5::File file = h5::File::Create(tmp);
+    WriteProvenance(file, "trackbound/hysteresis");
+    file.SetAttribute("alpha", tr.params.alpha);
+    file.SetAttribute("c", tr.params.c);
+    file.SetAttribute("B1", tr.params.B1);
+    file.SetAttribute("u0", tr.params.u0);
+    file.SetAttribute("amplitude", tr.amplitude);
+    file.SetAttribute("omega", tr.omega);
+    const h5::Group g = file.CreateGroup("traces");
+    g.WriteDataset("t", tr.t, "s", "time");
+    g.WriteDataset("v", tr.v, "v", "hysteresis input v = amplitude sin(omega t)");
+    g.WriteDataset("u", tr.u, "u", "hysteresis output u of (2)");
+  } catch (...) {
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    throw;
+  }
+  RenameInto(tmp, path);
+}
+
+}  // namespace trackbound::io

@@ -1,0 +1,9 @@
+# Integrator adapters over SUNDIALS (CVODE BDF, ARKODE ERK/DIRK) and Simulate().
+add_library(trackbound_sim
+  hysteresis_demo.cpp
+  integrator.cpp
+  simulate.cpp)
+target_link_libraries(trackbound_sim
+  PUBLIC trackbound_core
+  PRIVATE SUNDIALS::cvode_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared
+          SUNDIALS::sunmatrixdense_shared SUNDIALS::sunlinsoldense_shared trackbound_warnings)

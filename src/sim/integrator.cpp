@@ -1,0 +1,360 @@
+#include "sim/integrator.hpp"
+
+#include <arkode/arkode_arkstep.h>
+#include <arkode/arkode_erkstep.h>
+#include <cvode/cvode.h>
+#include <nvector/nvector_serial.h>
+#include <sundials/sundials_context.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#include <chrono>
+#include <cmath>
+#include <memory>
+
+#include "core/validate.hpp"
+
+namespace trackbound {
+
+std::string ToString(Method m) {
+  switch (m) {
+    case Method::kBdf: return "bdf";
+    case Method::kDopri5: return "dopri5";
+    case Method::kSdirk: return "sdirk";
+  }
+  return "?";
+}
+
+std::optional<Method> ParseMethod(std::string_view name) {
+  if (name == "bdf") return Method::kBdf;
+  if (name == "dopri5") return Method::kDopri5;
+  if (name == "sdirk") return Method::kSdirk;
+  return std::nullopt;
+}
+
+std::string ToString(SimStatusCode c) {
+  switch (c) {
+    case SimStatusCode::kReachedEnd: return "reached_end";
+    case SimStatusCode::kStepSizeUnderflow: return "step_size_underflow";
+    case SimStatusCode::kNonFiniteState: return "non_finite_state";
+    case SimStatusCode::kMaxStepsExceeded: return "max_steps_exceeded";
+    case SimStatusCode::kSolverFailure: return "solver_failure";
+  }
+  return "?";
+}
+
+void IntegratorOptions::Validate() const {
+  if (!(rtol > 0.0) || !std::isfinite(rtol)) ThrowViolation("integrator.rtol", rtol, "rtol > 0");
+  if (rtol < 1e-14) ThrowViolation("integrator.rtol", rtol, "rtol >= 1e-14 (double precision)");
+  if (!(atol > 0.0) || !std::isfinite(atol)) ThrowViolation("integrator.atol", atol, "atol > 0");
+  if (max_steps < 1) ThrowViolation("integrator.max_steps", max_steps, "max_steps >= 1");
+  if (!(max_step >= 0.0) || !std::isfinite(max_step)) {
+    ThrowViolation("integrator.max_step", max_step, "max_step >= 0 (0: no limit)");
+  }
+  if (!(initial_step >= 0.0) || !std::isfinite(initial_step)) {
+    ThrowViolation("integrator.initial_step", initial_step, "initial_step >= 0 (0: automatic)");
+  }
+}
+
+namespace {
+
+// Shared state between the C callbacks and the driver.
+struct CallbackData {
+  const OdeSystem* system = nullptr;
+  std::string last_error;  // last message from the solver's error handler
+};
+
+// Non-finite derivatives are reported as a recoverable failure: the solver retries with a
+// smaller step and reports a repeated RHS failure if they persist.
+int RhsCallback(sunrealtype t, N_Vector y, N_Vector ydot, void* user_data) {
+  auto* data = static_cast<CallbackData*>(user_data);
+  const double* z = N_VGetArrayPointer(y);
+  double* dz = N_VGetArrayPointer(ydot);
+  const int n = data->system->size();
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(z[i])) return 1;
+  }
+  data->system->Rhs(t, z, dz);
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(dz[i])) return 1;
+  }
+  return 0;
+}
+
+void ErrorHandler(int /*error_code*/, const char* module, const char* function, char* msg,
+                  void* user_data) {
+  auto* data = static_cast<CallbackData*>(user_data);
+  data->last_error = std::string(module) + "::" + function + ": " + msg;
+}
+
+struct ContextDeleter {
+  void operator()(SUNContext ctx) const { SUNContext_Free(&ctx); }
+};
+struct VectorDeleter {
+  void operator()(N_Vector v) const { N_VDestroy(v); }
+};
+struct MatrixDeleter {
+  void operator()(SUNMatrix m) const { SUNMatDestroy(m); }
+};
+struct LinSolDeleter {
+  void operator()(SUNLinearSolver ls) const { SUNLinSolFree(ls); }
+};
+
+enum class FlagClass { kOk, kMaxSteps, kUnderflow, kNonFinite, kOther };
+
+// CVODE and ARKODE share their negative flag values for these conditions (CV_* == ARK_*).
+FlagClass Classify(int flag) {
+  if (flag >= 0) return FlagClass::kOk;
+  switch (flag) {
+    case CV_TOO_MUCH_WORK: return FlagClass::kMaxSteps;
+    case CV_TOO_CLOSE:
+    case CV_ERR_FAILURE:
+    case CV_CONV_FAILURE: return FlagClass::kUnderflow;
+    case CV_RHSFUNC_FAIL:
+    case CV_FIRST_RHSFUNC_ERR:
+    case CV_REPTD_RHSFUNC_ERR:
+    case CV_UNREC_RHSFUNC_ERR: return FlagClass::kNonFinite;
+    default: return FlagClass::kOther;
+  }
+}
+
+// One solver behind a uniform interface.
+class Stepper {
+ public:
+  virtual ~Stepper() = default;
+  virtual int Advance(double t_out, double* t_ret) = 0;
+  virtual void SetMaxSteps(long n) = 0;
+  // The solution is interpolated at intermediate output times; the solver never steps past this.
+  virtual void SetStopTime(double t) = 0;
+  virtual void Stats(SimStats* s) const = 0;
+};
+
+class CvodeStepper : public Stepper {
+ public:
+  CvodeStepper(SUNContext ctx, N_Vector y, double t0, CallbackData* data,
+               const IntegratorOptions& o)
+      : y_(y) {
+    const auto n = static_cast<sunindextype>(N_VGetLength(y));
+    mem_ = CVodeCreate(CV_BDF, ctx);
+    CVodeInit(mem_, RhsCallback, t0, y);
+    CVodeSetUserData(mem_, data);
+    CVodeSetErrHandlerFn(mem_, ErrorHandler, data);
+    CVodeSStolerances(mem_, o.rtol, o.atol);
+    A_.reset(SUNDenseMatrix(n, n, ctx));
+    ls_.reset(SUNLinSol_Dense(y, A_.get(), ctx));
+    CVodeSetLinearSolver(mem_, ls_.get(), A_.get());
+    if (o.max_step > 0.0) CVodeSetMaxStep(mem_, o.max_step);
+    if (o.initial_step > 0.0) CVodeSetInitStep(mem_, o.initial_step);
+    CVodeSetMaxHnilWarns(mem_, -1);
+  }
+  ~CvodeStepper() override { CVodeFree(&mem_); }
+  int Advance(double t_out, double* t_ret) override {
+    return CVode(mem_, t_out, y_, t_ret, CV_NORMAL);
+  }
+  void SetMaxSteps(long n) override { CVodeSetMaxNumSteps(mem_, n); }
+  void Stats(SimStats* s) const override {
+    long nfe = 0, nfels = 0, nst = 0, nje = 0, netf = 0, nncf = 0;
+    CVodeGetNumRhsEvals(mem_, &nfe);
+    CVodeGetNumLinRhsEvals(mem_, &nfels);
+    CVodeGetNumSteps(mem_, &nst);
+    CVodeGetNumJacEvals(mem_, &nje);
+    CVodeGetNumErrTestFails(mem_, &netf);
+    CVodeGetNumNonlinSolvConvFails(mem_, &nncf);
+    s->rhs_evals = nfe + nfels;
+    s->steps = nst;
+    s->jacobian_evals = nje;
+    s->error_test_failures = netf;
+    s->nonlinear_failures = nncf;
+  }
+  void SetStopTime(double t) override { CVodeSetStopTime(mem_, t); }
+
+ private:
+  void* mem_ = nullptr;
+  N_Vector y_;
+  std::unique_ptr<std::remove_pointer_t<SUNMatrix>, MatrixDeleter> A_;
+  std::unique_ptr<std::remove_pointer_t<SUNLinearSolver>, LinSolDeleter> ls_;
+};
+
+class ErkStepper : public Stepper {
+ public:
+  ErkStepper(SUNContext ctx, N_Vector y, double t0, CallbackData* data,
+             const IntegratorOptions& o)
+      : y_(y) {
+    mem_ = ERKStepCreate(RhsCallback, t0, y, ctx);
+    ERKStepSetUserData(mem_, data);
+    ERKStepSetErrHandlerFn(mem_, ErrorHandler, data);
+    ERKStepSStolerances(mem_, o.rtol, o.atol);
+    ERKStepSetTableNum(mem_, ARKODE_DORMAND_PRINCE_7_4_5);
+    if (o.max_step > 0.0) ERKStepSetMaxStep(mem_, o.max_step);
+    if (o.initial_step > 0.0) ERKStepSetInitStep(mem_, o.initial_step);
+    ERKStepSetMaxHnilWarns(mem_, -1);
+  }
+  ~ErkStepper() override { ERKStepFree(&mem_); }
+  int Advance(double t_out, double* t_ret) override {
+    return ERKStepEvolve(mem_, t_out, y_, t_ret, ARK_NORMAL);
+  }
+  void SetMaxSteps(long n) override { ERKStepSetMaxNumSteps(mem_, n); }
+  void SetStopTime(double t) override { ERKStepSetStopTime(mem_, t); }
+  void Stats(SimStats* s) const override {
+    long nfe = 0, nst = 0, netf = 0;
+    ERKStepGetNumRhsEvals(mem_, &nfe);
+    ERKStepGetNumSteps(mem_, &nst);
+    ERKStepGetNumErrTestFails(mem_, &netf);
+    s->rhs_evals = nfe;
+    s->steps = nst;
+    s->error_test_failures = netf;
+  }
+
+ private:
+  void* mem_ = nullptr;
+  N_Vector y_;
+};
+
+class SdirkStepper : public Stepper {
+ public:
+  SdirkStepper(SUNContext ctx, N_Vector y, double t0, CallbackData* data,
+               const IntegratorOptions& o)
+      : y_(y) {
+    const auto n = static_cast<sunindextype>(N_VGetLength(y));
+    mem_ = ARKStepCreate(nullptr, RhsCallback, t0, y, ctx);  // fully implicit
+    ARKStepSetUserData(mem_, data);
+    ARKStepSetErrHandlerFn(mem_, ErrorHandler, data);
+    ARKStepSStolerances(mem_, o.rtol, o.atol);
+    A_.reset(SUNDenseMatrix(n, n, ctx));
+    ls_.reset(SUNLinSol_Dense(y, A_.get(), ctx));
+    ARKStepSetLinearSolver(mem_, ls_.get(), A_.get());
+    ARKStepSetTableNum(mem_, ARKODE_SDIRK_5_3_4, ARKODE_ERK_NONE);
+    if (o.max_step > 0.0) ARKStepSetMaxStep(mem_, o.max_step);
+    if (o.initial_step > 0.0) ARKStepSetInitStep(mem_, o.initial_step);
+    ARKStepSetMaxHnilWarns(mem_, -1);
+  }
+  ~SdirkStepper() override { ARKStepFree(&mem_); }
+  int Advance(double t_out, double* t_ret) override {
+    return ARKStepEvolve(mem_, t_out, y_, t_ret, ARK_NORMAL);
+  }
+  void SetMaxSteps(long n) override { ARKStepSetMaxNumSteps(mem_, n); }
+  void SetStopTime(double t) override { ARKStepSetStopTime(mem_, t); }
+  void Stats(SimStats* s) const override {
+    long nfe = 0, nfi = 0, nfels = 0, nst = 0, nje = 0, netf = 0, nncf = 0;
+    ARKStepGetNumRhsEvals(mem_, &nfe, &nfi);
+    ARKStepGetNumLinRhsEvals(mem_, &nfels);
+    ARKStepGetNumSteps(mem_, &nst);
+    ARKStepGetNumJacEvals(mem_, &nje);
+    ARKStepGetNumErrTestFails(mem_, &netf);
+    ARKStepGetNumNonlinSolvConvFails(mem_, &nncf);
+    s->rhs_evals = nfe + nfi + nfels;
+    s->steps = nst;
+    s->jacobian_evals = nje;
+    s->error_test_failures = netf;
+    s->nonlinear_failures = nncf;
+  }
+
+ private:
+  void* mem_ = nullptr;
+  N_Vector y_;
+  std::unique_ptr<std::remove_pointer_t<SUNMatrix>, MatrixDeleter> A_;
+  std::unique_ptr<std::remove_pointer_t<SUNLinearSolver>, LinSolDeleter> ls_;
+};
+
+}  // namespace
+
+IntegrationResult Integrate(const OdeSystem& system, const Eigen::VectorXd& z0,
+                            std::span<const double> t_out, const IntegratorOptions& options,
+                            const std::function<void(double, const double*)>& observer) {
+  const auto start = std::chrono::steady_clock::now();
+  IntegrationResult result;
+  result.status.t_reached = t_out.empty() ? 0.0 : t_out.front();
+  const int n = system.size();
+  if (t_out.empty() || z0.size() != n) {
+    result.status.code = SimStatusCode::kSolverFailure;
+    result.status.message = "Integrate: empty output grid or wrong state size";
+    return result;
+  }
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(z0[i])) {
+      result.status.code = SimStatusCode::kNonFiniteState;
+      result.status.message = "initial state is not finite";
+      return result;
+    }
+  }
+  SUNContext raw_ctx = nullptr;
+  SUNContext_Create(nullptr, &raw_ctx);
+  std::unique_ptr<std::remove_pointer_t<SUNContext>, ContextDeleter> ctx(raw_ctx);
+  std::unique_ptr<std::remove_pointer_t<N_Vector>, VectorDeleter> y(N_VNew_Serial(n, ctx.get()));
+  double* yp = N_VGetArrayPointer(y.get());
+  for (int i = 0; i < n; ++i) yp[i] = z0[i];
+  // Fused vector kernels: fewer passes over the state in the Nordsieck updates.
+  N_VEnableFusedOps_Serial(y.get(), SUNTRUE);
+
+  CallbackData data{&system, {}};
+  std::unique_ptr<Stepper> stepper;
+  switch (options.method) {
+    case Method::kBdf:
+      stepper = std::make_unique<CvodeStepper>(ctx.get(), y.get(), t_out.front(), &data, options);
+      break;
+    case Method::kDopri5:
+      stepper = std::make_unique<ErkStepper>(ctx.get(), y.get(), t_out.front(), &data, options);
+      break;
+    case Method::kSdirk:
+      stepper = std::make_unique<SdirkStepper>(ctx.get(), y.get(), t_out.front(), &data, options);
+      break;
+  }
+
+  stepper->SetStopTime(t_out.back());
+  observer(t_out.front(), yp);
+  long steps_used = 0;
+  for (std::size_t i = 1; i < t_out.size(); ++i) {
+    // The solvers' step limit is per call; keep it a budget over the whole run.
+    const long remaining = options.max_steps - steps_used;
+    if (remaining <= 0) {
+      result.status.code = SimStatusCode::kMaxStepsExceeded;
+      result.status.message = "step budget max_steps = " + std::to_string(options.max_steps) +
+                              " used up before t = " + std::to_string(t_out[i]);
+      break;
+    }
+    stepper->SetMaxSteps(remaining);
+    double t_ret = result.status.t_reached;
+    const int flag = stepper->Advance(t_out[i], &t_ret);
+    SimStats s;
+    stepper->Stats(&s);
+    steps_used = s.steps;
+    const FlagClass fc = Classify(flag);
+    bool finite = true;
+    for (int k = 0; k < n; ++k) finite = finite && std::isfinite(yp[k]);
+    if (fc == FlagClass::kOk && finite) {
+      result.status.t_reached = t_out[i];
+      observer(t_out[i], yp);
+      continue;
+    }
+    result.status.t_reached = t_ret;
+    switch (fc) {
+      case FlagClass::kOk:
+      case FlagClass::kNonFinite:
+        result.status.code = SimStatusCode::kNonFiniteState;
+        result.status.message = "state or right-hand side not finite near t = " +
+                                std::to_string(t_ret);
+        break;
+      case FlagClass::kMaxSteps:
+        result.status.code = SimStatusCode::kMaxStepsExceeded;
+        result.status.message = "step budget max_steps = " + std::to_string(options.max_steps) +
+                                " used up at t = " + std::to_string(t_ret);
+        break;
+      case FlagClass::kUnderflow:
+        result.status.code = SimStatusCode::kStepSizeUnderflow;
+        result.status.message = "step size underflow at t = " + std::to_string(t_ret);
+        break;
+      case FlagClass::kOther:
+        result.status.code = SimStatusCode::kSolverFailure;
+        result.status.message = "solver failure (flag " + std::to_string(flag) + ")";
+        break;
+    }
+    if (!data.last_error.empty()) result.status.message += " [" + data.last_error + "]";
+    break;
+  }
+  stepper->Stats(&result.stats);
+  result.stats.wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace trackbound

@@ -1,0 +1,79 @@
+#pragma once
+// Integrator adapters over SUNDIALS: CVODE's variable-order BDF (stiff), ARKODE's explicit
+// Dormand–Prince 5(4) and ARKODE's SDIRK (stiff). A run returns a status, never throws.
+
+#include <Eigen/Dense>
+#include <functional>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+
+namespace trackbound {
+
+enum class Method {
+  kBdf,     // CVODE, BDF orders 1–5, Newton with a dense difference-quotient Jacobian
+  kDopri5,  // ARKODE ERKStep, Dormand–Prince 5(4), adaptive explicit
+  kSdirk,   // ARKODE ARKStep, SDIRK 5-stage order 4 (3), Newton with a dense Jacobian
+};
+std::string ToString(Method m);
+std::optional<Method> ParseMethod(std::string_view name);  // "bdf", "dopri5", "sdirk"
+
+struct IntegratorOptions {
+  Method method = Method::kBdf;
+  // Defaults chosen by measurement (docs/performance.md): θ̂(20 s) of both paper examples within
+  // 2e-5 relative of a 1000x tighter reference, at the lowest cost among the tolerances tried.
+  double rtol = 1e-7;         // relative tolerance, > 0
+  double atol = 1e-10;        // absolute tolerance, > 0, for every state
+  long max_steps = 2'000'000; // total step budget over the whole run, ≥ 1
+  double max_step = 0.0;      // largest step size (s); 0 means no limit
+  double initial_step = 0.0;  // first step size (s); 0 lets the solver choose
+
+  void Validate() const;  // throws InvalidInput naming the field
+};
+
+enum class SimStatusCode {
+  kReachedEnd,         // integrated to the last output time
+  kStepSizeUnderflow,  // error or convergence test failed with the step at its minimum
+  kNonFiniteState,     // the right-hand side or the state became NaN or inf
+  kMaxStepsExceeded,   // the step budget max_steps ran out
+  kSolverFailure,      // any other solver failure (message says which)
+};
+std::string ToString(SimStatusCode c);  // "reached_end", "step_size_underflow", ...
+
+struct SimStatus {
+  SimStatusCode code = SimStatusCode::kReachedEnd;
+  double t_reached = 0.0;  // last time the solution is valid at
+  std::string message;     // readable reason, empty when the end was reached
+  bool ok() const { return code == SimStatusCode::kReachedEnd; }
+};
+
+struct SimStats {
+  long rhs_evals = 0;  // all right-hand-side evaluations, Jacobian difference quotients included
+  long steps = 0;      // accepted steps
+  long jacobian_evals = 0;
+  long error_test_failures = 0;
+  long nonlinear_failures = 0;
+  double wall_s = 0.0;  // integration wall time
+};
+
+// An ODE dz/dt = F(t, z). Rhs must be thread-safe if the system is shared between threads.
+class OdeSystem {
+ public:
+  virtual ~OdeSystem() = default;
+  virtual int size() const = 0;
+  virtual void Rhs(double t, const double* z, double* dz) const = 0;
+};
+
+struct IntegrationResult {
+  SimStatus status;
+  SimStats stats;
+};
+
+// Integrates from t_out[0] with z(t_out[0]) = z0, calling observer(t, z) at every t_out[i]
+// (t_out[0] included) until the end or a failure. t_out must be strictly increasing.
+IntegrationResult Integrate(const OdeSystem& system, const Eigen::VectorXd& z0,
+                            std::span<const double> t_out, const IntegratorOptions& options,
+                            const std::function<void(double, const double*)>& observer);
+
+}  // namespace trackbound

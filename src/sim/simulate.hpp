@@ -1,0 +1,70 @@
+#pragma once
+// One closed-loop simulation: integrate, evaluate every signal on an output grid, check (34).
+
+#include <limits>
+#include <vector>
+
+#include "core/bounds.hpp"
+#include "core/closed_loop.hpp"
+#include "sim/integrator.hpp"
+
+namespace trackbound {
+
+struct SimulationOptions {
+  double horizon = 20.0;    // T, s (the paper does not state one; NOTES.md §7)
+  double output_dt = 0.01;  // spacing of the output grid where signals are evaluated, s
+  double transient = 1.0;   // metrics "after the transient" start here, s
+  IntegratorOptions integrator;
+
+  void Validate() const;  // throws InvalidInput
+};
+
+// Time series on the output grid; matrices are stored row-major, one row per time.
+struct Trace {
+  int n = 0;
+  std::vector<double> t, X, X_d, e, e_norm, s, f, theta_hat, v, v_rate, u, D, bound, epsilon;
+  std::size_t size() const { return t.size(); }
+};
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Metrics of one run; every max is over the output grid up to status.t_reached.
+struct RunSummary {
+  SimStatus status;
+  SimStats stats;
+  double e_norm_final = kNaN;               // ‖e(t_reached)‖
+  double e_norm_max_after_transient = kNaN; // max ‖e‖ for t ≥ transient
+  double theta_hat_final = kNaN;            // θ̂(t_reached)
+  double v_abs_max = 0.0;                   // max |v|
+  double u_abs_max = 0.0;                   // max |u|
+  double bound_ratio_max = 0.0;             // max ‖e(t)‖ / B(t), B of (34) with the given θ
+  double bound_ratio_argmax_t = 0.0;        // where it occurs
+  double theta_tilde_ratio_max = 0.0;       // max |θ* − θ̂| / bound (35)
+  double v_bound_ratio_max = 0.0;           // max |v| / (θ̂ f + κ θ̂² f²), (36), κ = 0.2785
+  double d0_empirical = 0.0;                // sup |D(t)| + |x_d^{(n)}(t)| over the run (18)
+  // First output time from which the boundary layer ε = l e^{−2σ2 t} is below the resolution of s
+  // (DBL_EPSILON ‖PB‖ max(‖X‖, ‖X_d‖)): from then on (21) is numerically the switching law
+  // −sgn(s) θ̂ f (NOTES.md §6). NaN if that does not happen within the run.
+  double t_switching = kNaN;
+};
+
+// Simulates the loop from its initial state. bound gives θ for the (34)–(36) checks. If trace is
+// not null it receives every signal on the output grid. Never throws on numerical failure.
+RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
+                    const SimulationOptions& options, Trace* trace = nullptr);
+
+// The output grid 0, dt, 2 dt, …, horizon (the last point is the horizon exactly).
+std::vector<double> OutputGrid(double horizon, double dt);
+
+// A loop as an OdeSystem for Integrate().
+class ClosedLoopSystem : public OdeSystem {
+ public:
+  explicit ClosedLoopSystem(const ClosedLoop& loop) : loop_(loop) {}
+  int size() const override { return loop_.state_size(); }
+  void Rhs(double t, const double* z, double* dz) const override { loop_.Rhs(t, z, dz); }
+
+ private:
+  const ClosedLoop& loop_;
+};
+
+}  // namespace trackbound
