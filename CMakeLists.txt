@@ -30,7 +30,9 @@ find_package(SUNDIALS 6 REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
-find_package(Python3 COMPONENTS Interpreter)
+# Plots and the end-to-end tests need Debian's python3 with numpy, h5py and matplotlib. A python3
+# earlier on PATH (pyenv, a venv) usually lacks them, so the Debian interpreter is the default.
+set(TRACKBOUND_PYTHON "/usr/bin/python3" CACHE FILEPATH "python3 with numpy, h5py, matplotlib")
 
 # Version and revision recorded in every results file.
 execute_process(COMMAND git rev-parse --short=12 HEAD

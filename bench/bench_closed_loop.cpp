@@ -49,7 +49,7 @@ int main(int argc, char** argv) {
   for (int example : {2, 1}) {
     const ClosedLoop loop(ExampleByNumber(example));
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
-    for (Method method : {Method::kBdf, Method::kSdirk, Method::kDopri5}) {
+    for (Method method : {Method::kBdf, Method::kDopri5}) {
       for (double scale : {1.0, 0.01}) {
         for (double output_dt : {0.01, 20.0}) {
           SimulationOptions options;
@@ -59,7 +59,7 @@ int main(int argc, char** argv) {
           options.integrator.atol *= scale;
           options.integrator.max_steps = 20'000'000;
           const bool slow = method != Method::kBdf;
-          if (slow && (quick || output_dt < 1.0 || (example == 1 && method == Method::kSdirk))) {
+          if (slow && (quick || output_dt < 1.0)) {
             continue;
           }
           const int reps = slow ? 1 : (quick ? 5 : (example == 2 ? 200 : 50));

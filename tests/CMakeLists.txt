@@ -1,1 +1,25 @@
+# Unit tests per layer (each links only its layer), integration tests and CLI tests.
+find_package(Catch2 2 REQUIRED)
+include(Catch)
 
+add_library(trackbound_catch_main STATIC catch_main.cpp)
+target_link_libraries(trackbound_catch_main PUBLIC Catch2::Catch2)
+
+function(trackbound_test name layer)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE ${layer} trackbound_catch_main trackbound_warnings)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  catch_discover_tests(${name} TEST_PREFIX "${name}: ")
+endfunction()
+
+trackbound_test(test_core trackbound_core
+  core/test_controller.cpp core/test_plant_actuator.cpp core/test_bounds.cpp)
+trackbound_test(test_sim trackbound_sim
+  sim/test_integrators.cpp sim/test_hysteresis.cpp sim/test_examples.cpp)
+trackbound_test(test_io trackbound_io io/test_h5.cpp)
+target_link_libraries(test_io PRIVATE HDF5::HDF5)
+
+# End-to-end tests of the executable (JSON keys, exit codes, HDF5 read by h5py, plots).
+add_test(NAME "cli: end to end"
+  COMMAND ${TRACKBOUND_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.py
+          $<TARGET_FILE:trackbound> ${CMAKE_CURRENT_BINARY_DIR}/cli_work)

@@ -2,6 +2,7 @@
 add_executable(trackbound main.cpp commands.cpp)
 target_link_libraries(trackbound PRIVATE trackbound_io CLI11::CLI11 trackbound_warnings)
 target_compile_definitions(trackbound PRIVATE
-  TRACKBOUND_PLOT_SCRIPT="${PROJECT_SOURCE_DIR}/src/plot/trackbound_plot.py")
+  TRACKBOUND_PLOT_SCRIPT="${PROJECT_SOURCE_DIR}/src/plot/trackbound_plot.py"
+  TRACKBOUND_PYTHON="${TRACKBOUND_PYTHON}")
 # build/trackbound, as the README promises.
 set_target_properties(trackbound PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -63,7 +63,7 @@ int RunSimulate(const SimulateArgs& args) {
   options.output_dt = args.output_dt;
   options.integrator = args.integrator;
   const std::optional<Method> method = ParseMethod(args.method);
-  if (!method) return BadInput("simulate", "--method = " + args.method + ": bdf, sdirk or dopri5");
+  if (!method) return BadInput("simulate", "--method = " + args.method + ": bdf or dopri5");
   options.integrator.method = *method;
   try {
     options.Validate();
@@ -135,7 +135,7 @@ int RunHysteresis(const HysteresisArgs& args) {
   return run.status.ok() ? kExitOk : kExitRunFailed;
 }
 
-int RunPlot(const std::string& file, const std::string& script) {
+int RunPlot(const std::string& file, const std::string& script, const std::string& python) {
   try {
     h5::File f = h5::File::OpenReadOnly(file);
     const std::string format = f.HasAttribute("format") ? f.GetStringAttribute("format") : "";
@@ -152,8 +152,8 @@ int RunPlot(const std::string& file, const std::string& script) {
   std::fflush(stdout);
   const pid_t pid = fork();
   if (pid == 0) {
-    execlp("python3", "python3", script.c_str(), file.c_str(), static_cast<char*>(nullptr));
-    std::perror("trackbound plot: cannot run python3");
+    execlp(python.c_str(), python.c_str(), script.c_str(), file.c_str(), static_cast<char*>(nullptr));
+    std::fprintf(stderr, "trackbound plot: error: cannot run '%s'\n", python.c_str());
     _exit(127);
   }
   int status = 0;

@@ -34,6 +34,6 @@ struct HysteresisArgs {
 };
 int RunHysteresis(const HysteresisArgs& args);
 
-int RunPlot(const std::string& file, const std::string& script);
+int RunPlot(const std::string& file, const std::string& script, const std::string& python);
 
 }  // namespace trackbound::cli

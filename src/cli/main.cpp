@@ -2,6 +2,7 @@
 
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 
 #include "cli/commands.hpp"
@@ -24,8 +25,8 @@ int main(int argc, char** argv) {
   simulate->add_option("--output-dt", sim.output_dt, "spacing of the output grid in seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  simulate->add_option("--method", sim.method, "integrator: bdf (CVODE), sdirk or dopri5 (ARKODE)")
-      ->check(CLI::IsMember({"bdf", "sdirk", "dopri5"}))
+  simulate->add_option("--method", sim.method, "integrator: bdf (CVODE, stiff) or dopri5 (ARKODE, explicit)")
+      ->check(CLI::IsMember({"bdf", "dopri5"}))
       ->capture_default_str();
   simulate->add_option("--rtol", sim.integrator.rtol, "relative tolerance")->capture_default_str();
   simulate->add_option("--atol", sim.integrator.atol, "absolute tolerance")->capture_default_str();
@@ -57,7 +58,12 @@ int main(int argc, char** argv) {
   std::string plot_script = TRACKBOUND_PLOT_SCRIPT;
   CLI::App* plot = app.add_subcommand("plot", "draw the paper's figures from a results file as PNG");
   plot->add_option("file", plot_file, "HDF5 file written by simulate or hysteresis")->required();
+  std::string plot_python = TRACKBOUND_PYTHON;
+  if (const char* env = std::getenv("TRACKBOUND_PYTHON")) plot_python = env;
   plot->add_option("--script", plot_script, "plotting script")->capture_default_str();
+  plot->add_option("--python", plot_python,
+                   "python3 with numpy, h5py and matplotlib (env TRACKBOUND_PYTHON)")
+      ->capture_default_str();
 
   try {
     app.parse(argc, argv);
@@ -69,7 +75,7 @@ int main(int argc, char** argv) {
   try {
     if (*simulate) return cli::RunSimulate(sim);
     if (*hysteresis) return cli::RunHysteresis(hys);
-    if (*plot) return cli::RunPlot(plot_file, plot_script);
+    if (*plot) return cli::RunPlot(plot_file, plot_script, plot_python);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "trackbound: internal error: %s\n", e.what());
     return cli::kExitInternal;

@@ -1,6 +1,7 @@
 #pragma once
 // Ceres-style messages for invalid parameters: "<field> = <value>. Violated constraint: <rule>".
 
+#include <charconv>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -13,13 +14,23 @@ class InvalidInput : public std::invalid_argument {
   using std::invalid_argument::invalid_argument;
 };
 
+// The shortest text that reads back as the same double (1e-06, 0.1, 3.1635).
+inline std::string FormatValue(double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
+template <class V>
+std::string FormatValue(const V& v) {
+  std::ostringstream os;
+  os << v;
+  return os.str();
+}
+
 template <class V>
 [[noreturn]] void ThrowViolation(const std::string& field, const V& value,
                                  const std::string& constraint) {
-  std::ostringstream os;
-  os.precision(17);
-  os << field << " = " << value << ". Violated constraint: " << constraint;
-  throw InvalidInput(os.str());
+  throw InvalidInput(field + " = " + FormatValue(value) + ". Violated constraint: " + constraint);
 }
 
 }  // namespace trackbound

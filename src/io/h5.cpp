@@ -49,18 +49,19 @@ void Object::Close() {
   id_ = -1;
 }
 
+// Variable-length UTF-8, so h5py returns str (not bytes) and pandas shows text.
 void Object::SetAttribute(const std::string& name, const std::string& value) const {
   const hid_t type = Check(H5Tcopy(H5T_C_S1), "copy string type");
-  H5Tset_size(type, std::max<std::size_t>(value.size(), 1));
+  H5Tset_size(type, H5T_VARIABLE);
   H5Tset_cset(type, H5T_CSET_UTF8);
-  const hid_t space = Check(H5Screate(H5S_SCALAR), "scalar space");
+  const hid_t space = H5Screate(H5S_SCALAR);
   if (H5Aexists(id_, name.c_str()) > 0) H5Adelete(id_, name.c_str());
   const hid_t attr = H5Acreate2(id_, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT);
   H5Sclose(space);
   if (attr < 0) H5Tclose(type);
   Check(attr, "create attribute " + name);
-  const std::string padded = value.empty() ? std::string(1, '\0') : value;
-  const herr_t st = H5Awrite(attr, type, padded.data());
+  const char* data = value.c_str();
+  const herr_t st = H5Awrite(attr, type, &data);
   H5Aclose(attr);
   H5Tclose(type);
   CheckStatus(st, "write attribute " + name);

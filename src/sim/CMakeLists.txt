@@ -1,4 +1,4 @@
-# Integrator adapters over SUNDIALS (CVODE BDF, ARKODE ERK/DIRK) and Simulate().
+# Integrator adapters over SUNDIALS (CVODE BDF, ARKODE ERK) and Simulate().
 add_library(trackbound_sim
   hysteresis_demo.cpp
   integrator.cpp

@@ -1,6 +1,5 @@
 #include "sim/integrator.hpp"
 
-#include <arkode/arkode_arkstep.h>
 #include <arkode/arkode_erkstep.h>
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
@@ -9,6 +8,7 @@
 #include <sunmatrix/sunmatrix_dense.h>
 
 #include <chrono>
+#include <algorithm>
 #include <cmath>
 #include <memory>
 
@@ -20,7 +20,6 @@ std::string ToString(Method m) {
   switch (m) {
     case Method::kBdf: return "bdf";
     case Method::kDopri5: return "dopri5";
-    case Method::kSdirk: return "sdirk";
   }
   return "?";
 }
@@ -28,7 +27,6 @@ std::string ToString(Method m) {
 std::optional<Method> ParseMethod(std::string_view name) {
   if (name == "bdf") return Method::kBdf;
   if (name == "dopri5") return Method::kDopri5;
-  if (name == "sdirk") return Method::kSdirk;
   return std::nullopt;
 }
 
@@ -126,6 +124,7 @@ class Stepper {
   virtual void SetMaxSteps(long n) = 0;
   // The solution is interpolated at intermediate output times; the solver never steps past this.
   virtual void SetStopTime(double t) = 0;
+  virtual void SetMinStep(double h) = 0;
   virtual void Stats(SimStats* s) const = 0;
 };
 
@@ -167,6 +166,7 @@ class CvodeStepper : public Stepper {
     s->nonlinear_failures = nncf;
   }
   void SetStopTime(double t) override { CVodeSetStopTime(mem_, t); }
+  void SetMinStep(double h) override { CVodeSetMinStep(mem_, h); }
 
  private:
   void* mem_ = nullptr;
@@ -195,6 +195,7 @@ class ErkStepper : public Stepper {
   }
   void SetMaxSteps(long n) override { ERKStepSetMaxNumSteps(mem_, n); }
   void SetStopTime(double t) override { ERKStepSetStopTime(mem_, t); }
+  void SetMinStep(double h) override { ERKStepSetMinStep(mem_, h); }
   void Stats(SimStats* s) const override {
     long nfe = 0, nst = 0, netf = 0;
     ERKStepGetNumRhsEvals(mem_, &nfe);
@@ -208,52 +209,6 @@ class ErkStepper : public Stepper {
  private:
   void* mem_ = nullptr;
   N_Vector y_;
-};
-
-class SdirkStepper : public Stepper {
- public:
-  SdirkStepper(SUNContext ctx, N_Vector y, double t0, CallbackData* data,
-               const IntegratorOptions& o)
-      : y_(y) {
-    const auto n = static_cast<sunindextype>(N_VGetLength(y));
-    mem_ = ARKStepCreate(nullptr, RhsCallback, t0, y, ctx);  // fully implicit
-    ARKStepSetUserData(mem_, data);
-    ARKStepSetErrHandlerFn(mem_, ErrorHandler, data);
-    ARKStepSStolerances(mem_, o.rtol, o.atol);
-    A_.reset(SUNDenseMatrix(n, n, ctx));
-    ls_.reset(SUNLinSol_Dense(y, A_.get(), ctx));
-    ARKStepSetLinearSolver(mem_, ls_.get(), A_.get());
-    ARKStepSetTableNum(mem_, ARKODE_SDIRK_5_3_4, ARKODE_ERK_NONE);
-    if (o.max_step > 0.0) ARKStepSetMaxStep(mem_, o.max_step);
-    if (o.initial_step > 0.0) ARKStepSetInitStep(mem_, o.initial_step);
-    ARKStepSetMaxHnilWarns(mem_, -1);
-  }
-  ~SdirkStepper() override { ARKStepFree(&mem_); }
-  int Advance(double t_out, double* t_ret) override {
-    return ARKStepEvolve(mem_, t_out, y_, t_ret, ARK_NORMAL);
-  }
-  void SetMaxSteps(long n) override { ARKStepSetMaxNumSteps(mem_, n); }
-  void SetStopTime(double t) override { ARKStepSetStopTime(mem_, t); }
-  void Stats(SimStats* s) const override {
-    long nfe = 0, nfi = 0, nfels = 0, nst = 0, nje = 0, netf = 0, nncf = 0;
-    ARKStepGetNumRhsEvals(mem_, &nfe, &nfi);
-    ARKStepGetNumLinRhsEvals(mem_, &nfels);
-    ARKStepGetNumSteps(mem_, &nst);
-    ARKStepGetNumJacEvals(mem_, &nje);
-    ARKStepGetNumErrTestFails(mem_, &netf);
-    ARKStepGetNumNonlinSolvConvFails(mem_, &nncf);
-    s->rhs_evals = nfe + nfi + nfels;
-    s->steps = nst;
-    s->jacobian_evals = nje;
-    s->error_test_failures = netf;
-    s->nonlinear_failures = nncf;
-  }
-
- private:
-  void* mem_ = nullptr;
-  N_Vector y_;
-  std::unique_ptr<std::remove_pointer_t<SUNMatrix>, MatrixDeleter> A_;
-  std::unique_ptr<std::remove_pointer_t<SUNLinearSolver>, LinSolDeleter> ls_;
 };
 
 }  // namespace
@@ -295,12 +250,10 @@ IntegrationResult Integrate(const OdeSystem& system, const Eigen::VectorXd& z0,
     case Method::kDopri5:
       stepper = std::make_unique<ErkStepper>(ctx.get(), y.get(), t_out.front(), &data, options);
       break;
-    case Method::kSdirk:
-      stepper = std::make_unique<SdirkStepper>(ctx.get(), y.get(), t_out.front(), &data, options);
-      break;
   }
 
   stepper->SetStopTime(t_out.back());
+  stepper->SetMinStep(IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_out.back())));
   observer(t_out.front(), yp);
   long steps_used = 0;
   for (std::size_t i = 1; i < t_out.size(); ++i) {

@@ -1,6 +1,6 @@
 #pragma once
-// Integrator adapters over SUNDIALS: CVODE's variable-order BDF (stiff), ARKODE's explicit
-// Dormand–Prince 5(4) and ARKODE's SDIRK (stiff). A run returns a status, never throws.
+// Integrator adapters over SUNDIALS: CVODE's variable-order BDF (stiff) and ARKODE's explicit
+// Dormand–Prince 5(4). A run returns a status, never throws.
 
 #include <Eigen/Dense>
 #include <functional>
@@ -14,10 +14,9 @@ namespace trackbound {
 enum class Method {
   kBdf,     // CVODE, BDF orders 1–5, Newton with a dense difference-quotient Jacobian
   kDopri5,  // ARKODE ERKStep, Dormand–Prince 5(4), adaptive explicit
-  kSdirk,   // ARKODE ARKStep, SDIRK 5-stage order 4 (3), Newton with a dense Jacobian
 };
 std::string ToString(Method m);
-std::optional<Method> ParseMethod(std::string_view name);  // "bdf", "dopri5", "sdirk"
+std::optional<Method> ParseMethod(std::string_view name);  // "bdf", "dopri5"
 
 struct IntegratorOptions {
   Method method = Method::kBdf;
@@ -28,6 +27,10 @@ struct IntegratorOptions {
   long max_steps = 2'000'000; // total step budget over the whole run, ≥ 1
   double max_step = 0.0;      // largest step size (s); 0 means no limit
   double initial_step = 0.0;  // first step size (s); 0 lets the solver choose
+  // The smallest step is 1e-12 max(1, |t_end|): below it t + h is within a few ulps of t. A step
+  // that fails there ends the run with kStepSizeUnderflow (or kNonFiniteState if the right-hand
+  // side was not finite), instead of creeping toward a singularity forever.
+  static constexpr double kRelativeMinStep = 1e-12;
 
   void Validate() const;  // throws InvalidInput naming the field
 };

@@ -1,0 +1,186 @@
+// Lyapunov equation (15), f (17), control law (21) and adaptive law (22).
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <limits>
+
+#include "core/closed_loop.hpp"
+#include "core/controller.hpp"
+#include "core/examples.hpp"
+#include "core/validate.hpp"
+
+using namespace trackbound;
+using Catch::Matchers::Contains;
+
+TEST_CASE("P solves (15): Example 1 gives P = 5", "[controller]") {
+  const ClosedLoop loop(Example1());
+  // Closed form: 2 (σ1 + k) P = −Q with σ1 + k = −1, Q = 10.
+  REQUIRE(loop.controller().P()(0, 0) == Approx(5.0).epsilon(1e-12));
+}
+
+TEST_CASE("P solves (15): Example 2 reproduces (41) to 4 decimals", "[controller]") {
+  const ClosedLoop loop(Example2());
+  const Eigen::MatrixXd& P = loop.controller().P();
+  // (41) is printed to 4 decimals, so agreement within half a unit of the 4th decimal.
+  CHECK(P(0, 0) == Approx(5.8617).margin(5e-5));
+  CHECK(P(0, 1) == Approx(3.0586).margin(5e-5));
+  CHECK(P(1, 0) == Approx(3.0586).margin(5e-5));
+  CHECK(P(1, 1) == Approx(5.5584).margin(5e-5));
+  // And the residual of (15) itself is at round-off level.
+  const ControllerParams& p = loop.config().controller;
+  const Eigen::MatrixXd M = CompanionA(2) + p.sigma1 * Eigen::MatrixXd::Identity(2, 2) +
+                            CompanionB(2) * p.k;
+  CHECK((M.transpose() * P + P * M + p.Q).norm() < 1e-12);
+}
+
+TEST_CASE("A non-Hurwitz A + sigma1 I + B k is rejected with a clear error", "[controller]") {
+  ClosedLoopConfig c = Example2();
+  c.controller.k << 1.0, -1.1;  // a positive real eigenvalue
+  REQUIRE_THROWS_AS(ClosedLoop(c), InvalidInput);
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("Hurwitz") && Contains("real part"));
+  ClosedLoopConfig c1 = Example1();
+  c1.controller.k[0] = -0.01;  // σ1 + k = 0: marginal, not Hurwitz
+  REQUIRE_THROWS_WITH(ClosedLoop(c1), Contains("Hurwitz"));
+}
+
+TEST_CASE("SolveLyapunov rejects a Q that yields no positive definite P", "[controller]") {
+  Eigen::MatrixXd M(2, 2);
+  M << -1.0, 0.0, 0.0, -2.0;
+  Eigen::MatrixXd Q(2, 2);
+  Q << -1.0, 0.0, 0.0, 1.0;  // indefinite right-hand side
+  REQUIRE_THROWS_WITH(SolveLyapunov(M, Q), Contains("P = P^T > 0"));
+}
+
+TEST_CASE("Controller parameters are validated with field, value and constraint", "[controller]") {
+  ClosedLoopConfig c = Example1();
+  c.controller.sigma2 = 0.005;
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("controller.sigma2 = 0.005") && Contains("sigma2 > sigma1"));
+  c = Example1();
+  c.controller.theta_hat0 = -1.0;
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("theta_hat0"));
+  c = Example1();
+  c.controller.gamma = 0.0;
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("controller.gamma"));
+  c = Example2();
+  c.controller.h_i = {1.0};
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("h_i"));
+}
+
+namespace {
+// (21) with the minus sign, written exactly as NOTES.md §1 prints it, for moderate arguments.
+double ReferenceV(double s, double a, double t, const ControllerParams& p) {
+  const double E = std::exp(2.0 * p.sigma2 * t);
+  return -s * a * a / (s * std::tanh(s * E / p.l) * a + p.l / E);
+}
+}  // namespace
+
+TEST_CASE("Control law (21) matches its printed form with the minus sign", "[controller]") {
+  const ClosedLoop loop(Example1());
+  const Controller& ctl = loop.controller();
+  const ControllerParams& p = loop.config().controller;
+  for (double s : {-3.0, -1e-3, 1e-6, 0.2, 5.0}) {
+    for (double a : {0.1, 1.0, 13.0}) {
+      for (double t : {0.0, 1.0, 20.0}) {
+        // Same formula, reordered: agreement to a few ulps.
+        CHECK(ctl.ControlV(s, a, t) == Approx(ReferenceV(s, a, t, p)).epsilon(1e-12));
+      }
+    }
+  }
+  // v opposes s: the corrected sign drives s toward 0.
+  CHECK(ctl.ControlV(1.0, 2.0, 0.0) < 0.0);
+  CHECK(ctl.ControlV(-1.0, 2.0, 0.0) > 0.0);
+}
+
+TEST_CASE("Control law (21) stays finite at s = 0, theta_hat = 0 and t up to 1e4 s", "[controller]") {
+  const ClosedLoop loop(Example1());  // σ2 = 0.05: e^{2σ2 t} overflows past t ≈ 7 090 s
+  const Controller& ctl = loop.controller();
+  for (double t : {0.0, 20.0, 7000.0, 7100.0, 1e4}) {
+    CHECK(ctl.ControlV(0.0, 5.0, t) == 0.0);
+    CHECK(ctl.ControlV(1e-3, 0.0, t) == 0.0);
+    CHECK(ctl.ControlV(0.0, 0.0, t) == 0.0);
+    for (double s : {-1.0, -1e-12, 1e-300, 1e-12, 1.0}) {
+      const double v = ctl.ControlV(s, 5.0, t);
+      CHECK(std::isfinite(v));
+      CHECK(std::abs(v) <= 5.0 * (1.0 + 0.2785 * 5.0));  // (36)
+    }
+  }
+  // Past the overflow time (21) is the switching law −sgn(s) θ̂ f.
+  CHECK(ctl.ControlV(1e-12, 5.0, 1e4) == Approx(-5.0).epsilon(1e-15));
+  CHECK(ctl.ControlV(-1e-12, 5.0, 1e4) == Approx(5.0).epsilon(1e-15));
+  // Naive evaluation is NaN there, which is why the law is rewritten.
+  const double E = std::exp(2.0 * 0.05 * 1e4);
+  CHECK(std::isinf(E));
+  // Dual evaluation (for dv/dt) is finite too.
+  const Dual vd = ctl.ControlV(Dual(1e-12, 1.0), Dual(5.0, 0.1), Dual(1e4, 1.0));
+  CHECK(std::isfinite(vd.v));
+  CHECK(std::isfinite(vd.d));
+  const Dual v0 = ctl.ControlV(Dual(0.0, 1.0), Dual(5.0, 0.1), Dual(1e4, 1.0));
+  CHECK(std::isfinite(v0.d));
+}
+
+TEST_CASE("Adaptive law (22) is finite where exp(2 sigma1 t) overflows", "[controller]") {
+  ClosedLoopConfig c = Example1();
+  c.controller.sigma1 = 0.1;  // e^{2σ1 t} overflows at t ≈ 3 550 s
+  c.controller.sigma2 = 0.2;
+  c.controller.k[0] = -1.1;
+  const ClosedLoop loop(c);
+  const Controller& ctl = loop.controller();
+  CHECK(ctl.ThetaHatRate(0.0, 3.0, 1e4) == 0.0);
+  CHECK(std::isfinite(ctl.ThetaHatRate(1e-300, 3.0, 1e4)));
+  CHECK(std::isfinite(ctl.ThetaHatRate(1.0, 3.0, 1e4)));
+  // Where nothing overflows it is exactly γ e^{2σ1 t} |s| f (to round-off of exp/log).
+  CHECK(ctl.ThetaHatRate(-0.5, 2.0, 3.0) ==
+        Approx(3.0 * std::exp(2.0 * 0.1 * 3.0) * 0.5 * 2.0).epsilon(1e-13));
+}
+
+TEST_CASE("f of (17) for Example 2", "[controller]") {
+  const ClosedLoop loop(Example2());
+  const double Y[3] = {0.3, -2.0, 0.5};
+  const double e[2] = {0.6, -0.8};  // ‖e‖ = 1
+  const double expected = std::sqrt(0.09 + 1) + std::sqrt(4.0 + 1) + std::sqrt(0.25 + 1) +
+                          std::sqrt(1.0 + 1.0) + 1.0;
+  CHECK(loop.controller().F(Y, 3, e, 2) == Approx(expected).epsilon(1e-15));
+}
+
+namespace {
+// v along the straight line (z + τ ż, t + τ), whose derivative at τ = 0 is dv/dt along the flow.
+double VAlong(const ClosedLoop& loop, const Eigen::VectorXd& z, const Eigen::VectorXd& dz, double t,
+              double tau) {
+  const Eigen::VectorXd zt = z + tau * dz;
+  return loop.Evaluate(t + tau, zt.data()).v;
+}
+
+void CheckVRate(const ClosedLoop& loop, const Eigen::VectorXd& z, double t) {
+  Eigen::VectorXd dz(z.size());
+  loop.Rhs(t, z.data(), dz.data());
+  const double exact = loop.Evaluate(t, z.data()).v_rate;
+  const double h = 1e-6;
+  // Fourth-order central difference: truncation O(h^4 v^(5)) and round-off O(eps |v| / h), about
+  // 1e-11 relative here. At these points the second-order stencil's error was seen to shrink
+  // exactly as h^2 (1e-4 at h = 1e-5 where v is steep), so the dual derivative is the limit;
+  // 1e-7 bounds both terms with room.
+  const double central = (-VAlong(loop, z, dz, t, 2.0 * h) + 8.0 * VAlong(loop, z, dz, t, h) -
+                          8.0 * VAlong(loop, z, dz, t, -h) + VAlong(loop, z, dz, t, -2.0 * h)) /
+                         (12.0 * h);
+  CHECK(exact == Approx(central).epsilon(1e-7).margin(1e-9));
+}
+}  // namespace
+
+TEST_CASE("dv/dt from forward-mode duals matches a central difference", "[controller]") {
+  const ClosedLoop ex1(Example1());
+  Eigen::VectorXd z(3);
+  for (double t : {0.3, 2.0, 15.0}) {
+    z << 1.05, 2.5, 0.3;
+    CheckVRate(ex1, z, t);
+    z << 12.0 * std::sin(2.3 * t) + 0.01, 6.0, -4.0;  // near the reference: s small, high gain
+    CheckVRate(ex1, z, t);
+  }
+  const ClosedLoop ex2(Example2());
+  Eigen::VectorXd z2(3);
+  for (double t : {0.5, 4.0, 18.0}) {
+    z2 << -2.5, 3.5, 1.0;
+    CheckVRate(ex2, z2, t);
+    z2 << 2.5 * std::sin(t) - 0.02, 2.5 * std::cos(t) + 0.01, 12.0;
+    CheckVRate(ex2, z2, t);
+  }
+}

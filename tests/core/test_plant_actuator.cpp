@@ -1,0 +1,93 @@
+// Plant (1) with the paper's sign convention, and the actuators (2), (3).
+
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "core/closed_loop.hpp"
+#include "core/examples.hpp"
+#include "core/validate.hpp"
+
+using namespace trackbound;
+using Catch::Matchers::Contains;
+
+namespace {
+double Sigma(double x) { return (1.0 - std::exp(-x)) / (1.0 + std::exp(-x)); }
+}  // namespace
+
+TEST_CASE("Example 1 plant is (37): xdot = a sigma(x) + b u", "[plant]") {
+  ClosedLoopConfig c = Example1();
+  c.actuator.kind = ActuatorKind::kNone;  // u = v, so xdot is explicit
+  const ClosedLoop loop(c);
+  for (double x : {-3.0, 0.0, 1.05, 7.0}) {
+    const double z[2] = {x, 2.0};
+    double dz[2];
+    loop.Rhs(0.7, z, dz);
+    const double v = loop.Evaluate(0.7, z).v;
+    // a = b = 1 in (37); the a_1 = −a convention of NOTES.md §7 must reproduce this sign.
+    CHECK(dz[0] == Approx(1.0 * Sigma(x) + 1.0 * v).epsilon(1e-13));
+  }
+}
+
+TEST_CASE("Example 2 plant is (39) with the dead zone (3)", "[plant]") {
+  const ClosedLoop loop(Example2());
+  const double t = 1.3;
+  const double x = -0.7, xd = 1.9;
+  const double z[3] = {x, xd, 4.0};
+  double dz[3];
+  loop.Rhs(t, z, dz);
+  const LoopSignals sig = loop.Evaluate(t, z);
+  const DeadZone dz3{.m = 1.0, .b_r = 0.5, .b_l = -0.6};
+  const double u = dz3.Apply(sig.v);
+  const double xddot = 1.0 * Sigma(x) - 1.0 * (xd * xd + 2.0 * x) * std::sin(xd) -
+                       0.5 * 1.0 * x * std::sin(3.0 * t) + 1.0 * u;
+  CHECK(dz[0] == xd);
+  CHECK(dz[1] == Approx(xddot).epsilon(1e-13));
+  CHECK(sig.u == u);
+}
+
+TEST_CASE("Regressors are finite for large negative x (overflow-free sigmoid)", "[plant]") {
+  const Regressor y{.kind = RegressorKind::kSigmoid, .i = 0};
+  const double x[1] = {-800.0};
+  CHECK(y.Evaluate(x, 0.0) == Approx(-1.0));
+  const double x2[1] = {0.4};
+  CHECK(y.Evaluate(x2, 0.0) == Approx(Sigma(0.4)).epsilon(1e-14));
+}
+
+TEST_CASE("Dead zone (3) and Lemma 2 (7)", "[actuator]") {
+  const DeadZone d{.m = 2.0, .b_r = 0.5, .b_l = -0.6};
+  CHECK(d.Apply(1.5) == Approx(2.0));
+  CHECK(d.Apply(0.5) == 0.0);
+  CHECK(d.Apply(0.0) == 0.0);
+  CHECK(d.Apply(-0.6) == 0.0);
+  CHECK(d.Apply(-1.6) == Approx(-2.0));
+  // (7): d2 = −m b_r, −m v, −m b_l on the three pieces.
+  CHECK(d.D2(3.0) == Approx(-1.0));
+  CHECK(d.D2(0.2) == Approx(-0.4));
+  CHECK(d.D2(-3.0) == Approx(1.2));
+}
+
+TEST_CASE("Hysteresis (2) right-hand side", "[actuator]") {
+  const BacklashHysteresis h{.alpha = 1.0, .c = 3.1635, .B1 = 0.345, .u0 = 0.0};
+  CHECK(h.Rate(1.0, 2.0, 0.5) == Approx(1.0 * 2.0 * (3.1635 - 0.5) + 0.345 * 2.0));
+  CHECK(h.Rate(1.0, -2.0, 0.5) == Approx(1.0 * 2.0 * (3.1635 - 0.5) - 0.345 * 2.0));
+  CHECK(h.Rate(1.0, 0.0, 0.5) == 0.0);
+}
+
+TEST_CASE("Plant and actuator inputs are validated", "[plant][actuator]") {
+  ClosedLoopConfig c = Example1();
+  c.actuator.hysteresis.B1 = 4.0;  // c > B1 violated
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("actuator.c") && Contains("c > B1"));
+  c = Example2();
+  c.actuator.dead_zone.b_r = -0.1;
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("actuator.b_r"));
+  c = Example2();
+  c.plant.a.pop_back();
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("plant.a"));
+  c = Example2();
+  c.x0.resize(1);
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("initial.x0"));
+  c = Example1();
+  c.plant.b = 0.0;
+  REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("plant.b"));
+  REQUIRE_THROWS_WITH(ExampleByNumber(3), Contains("example = 3"));
+}

@@ -1,0 +1,55 @@
+// HDF5 round trip of the simulate file, read back with our reader.
+
+#include <catch2/catch.hpp>
+#include <cstdio>
+#include <filesystem>
+
+#include "core/bounds.hpp"
+#include "core/examples.hpp"
+#include "io/h5.hpp"
+#include "io/simulate_io.hpp"
+
+using namespace trackbound;
+
+TEST_CASE("Simulation file round trip", "[io]") {
+  const ClosedLoop loop(Example2());
+  const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+  SimulationOptions options;
+  options.horizon = 2.0;
+  options.output_dt = 0.1;
+  Trace trace;
+  const RunSummary summary = Simulate(loop, bound, options, &trace);
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "trackbound_test_roundtrip.h5").string();
+  io::WriteSimulationFile(path, loop, bound, options, summary, trace);
+  REQUIRE(std::filesystem::exists(path));
+  CHECK_FALSE(std::filesystem::exists(path + ".partial"));
+
+  const h5::File f = h5::File::OpenReadOnly(path);
+  CHECK(f.GetStringAttribute("format") == "trackbound/simulate");
+  CHECK(f.GetDoubleAttribute("horizon") == 2.0);
+  const h5::Group tr = f.OpenGroup("traces");
+  std::size_t cols = 0;
+  const std::vector<double> X = tr.ReadDataset("X", &cols);
+  CHECK(cols == 2);
+  CHECK(X == trace.X);  // bit for bit
+  CHECK(tr.ReadDataset("theta_hat") == trace.theta_hat);
+  CHECK(tr.ReadDataset("B") == trace.bound);
+  CHECK(tr.ReadDataset("t").size() == 21);
+  CHECK(f.OpenGroup("theorem").GetDoubleAttribute("d0_certified") == 3.1);
+  CHECK(f.OpenGroup("summary").GetStringAttribute("status") == "reached_end");
+  CHECK(f.OpenGroup("parameters").GetStringAttribute("actuator") == "deadzone");
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("Opening a file that is not HDF5 fails with a clear error", "[io]") {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "trackbound_test_not_h5.txt").string();
+  std::FILE* fp = std::fopen(path.c_str(), "w");
+  std::fputs("not hdf5\n", fp);
+  std::fclose(fp);
+  REQUIRE_THROWS_WITH(h5::File::OpenReadOnly(path),
+                      Catch::Matchers::Contains("is not a readable HDF5 file"));
+  REQUIRE_THROWS_AS(h5::File::OpenReadOnly("/nonexistent/x.h5"), h5::Error);
+  std::filesystem::remove(path);
+}
