@@ -1,5 +1,6 @@
 // Cost of one closed loop of each paper example with each integrator: RHS evaluations, steps and
-// wall time (median over repetitions, one thread), at the default tolerances and at 100x tighter.
+// wall time (median over repetitions, one thread), at 10x looser, the default and 100x tighter
+// tolerances, with the relative error of theta_hat(20 s) against a BDF run at 1000x tighter.
 //
 //   build/bench_closed_loop [--quick]
 //
@@ -7,6 +8,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <vector>
@@ -44,13 +46,19 @@ Row Measure(const ClosedLoop& loop, const TheoremBound& bound, const SimulationO
 
 int main(int argc, char** argv) {
   const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
-  std::printf("%-8s %-7s %-8s %-8s %-9s %10s %9s %12s %14s %10s\n", "example", "method", "rtol",
-              "atol", "output_dt", "rhs_evals", "steps", "median_ms", "theta_hat(T)", "status");
+  std::printf("%-8s %-7s %-8s %-8s %-9s %10s %9s %10s %14s %9s %s\n", "example", "method", "rtol",
+              "atol", "output_dt", "rhs_evals", "steps", "median_ms", "theta_hat(T)", "rel_err",
+              "status");
   for (int example : {2, 1}) {
     const ClosedLoop loop(ExampleByNumber(example));
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+    SimulationOptions reference_options;
+    reference_options.output_dt = 20.0;
+    reference_options.integrator.rtol *= 1e-3;
+    reference_options.integrator.atol *= 1e-3;
+    const double reference = Simulate(loop, bound, reference_options).theta_hat_final;
     for (Method method : {Method::kBdf, Method::kDopri5}) {
-      for (double scale : {1.0, 0.01}) {
+      for (double scale : {10.0, 1.0, 0.01}) {
         for (double output_dt : {0.01, 20.0}) {
           SimulationOptions options;
           options.output_dt = output_dt;
@@ -59,15 +67,16 @@ int main(int argc, char** argv) {
           options.integrator.atol *= scale;
           options.integrator.max_steps = 20'000'000;
           const bool slow = method != Method::kBdf;
-          if (slow && (quick || output_dt < 1.0)) {
+          if (slow && (quick || output_dt < 1.0 || scale > 1.0)) {
             continue;
           }
           const int reps = slow ? 1 : (quick ? 5 : (example == 2 ? 200 : 50));
           const Row row = Measure(loop, bound, options, reps);
-          std::printf("%-8d %-7s %-8.0e %-8.0e %-9g %10ld %9ld %12.3f %14.9f %10s\n", example,
-                      ToString(method).c_str(), options.integrator.rtol, options.integrator.atol,
-                      output_dt, row.summary.stats.rhs_evals, row.summary.stats.steps,
-                      1e3 * row.median_s, row.summary.theta_hat_final,
+          std::printf("%-8d %-7s %-8.0e %-8.0e %-9g %10ld %9ld %10.3f %14.9f %9.1e %s\n",
+                      example, ToString(method).c_str(), options.integrator.rtol,
+                      options.integrator.atol, output_dt, row.summary.stats.rhs_evals,
+                      row.summary.stats.steps, 1e3 * row.median_s, row.summary.theta_hat_final,
+                      std::abs(row.summary.theta_hat_final / reference - 1.0),
                       ToString(row.summary.status.code).c_str());
           std::fflush(stdout);
         }

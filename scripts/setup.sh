@@ -9,6 +9,6 @@ cmake --build build
 ./build/trackbound simulate --example 1
 ./build/trackbound simulate --example 2
 ./build/trackbound hysteresis
-for f in results/example1.h5 results/example2.h5 results/fig1_hysteresis.h5; do
+for f in results/example1.h5 results/example2.h5 results/hysteresis.h5; do
   ./build/trackbound plot "$f"
 done

@@ -30,7 +30,7 @@ int RunSimulate(const SimulateArgs& args);
 struct HysteresisArgs {
   double alpha = 1.0, c = 3.1635, B1 = 0.345, u0 = 0.0;
   double amplitude = 6.5, omega = 2.3, horizon = 10.0, output_dt = 0.002;
-  std::string output = "results/fig1_hysteresis.h5";
+  std::string output = "results/hysteresis.h5";
 };
 int RunHysteresis(const HysteresisArgs& args);
 

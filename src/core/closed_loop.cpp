@@ -110,8 +110,8 @@ LoopSignals ClosedLoop::Evaluate(double t, const double* z) const {
   const double theta_hat = z[n];
   const Dual vd = ControlFromState(Xd, Dual(theta_hat, dz[n]), Dual(t, 1.0), Xref, ed, Yd, &sd, &fd);
 
-  sig.X = Eigen::Map<const Eigen::VectorXd>(z, n);
-  sig.X_d = Eigen::Map<const Eigen::VectorXd>(xd, n);
+  sig.X = Eigen::Map<const StateVector>(z, n);
+  sig.X_d = Eigen::Map<const StateVector>(xd, n);
   sig.e = sig.X - sig.X_d;
   sig.e_norm = sig.e.norm();
   sig.s = sd.v;

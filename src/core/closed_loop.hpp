@@ -16,6 +16,9 @@ namespace trackbound {
 inline constexpr int kMaxOrder = 8;        // largest plant order n
 inline constexpr int kMaxRegressors = 16;  // largest r
 
+// A vector of at most kMaxOrder entries, stored inline: no heap allocation per evaluation.
+using StateVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxOrder, 1>;
+
 struct ClosedLoopConfig {
   std::string name;              // e.g. "example1"
   Plant plant;
@@ -30,7 +33,7 @@ struct ClosedLoopConfig {
 // Every signal of the loop at one instant, for traces and checks.
 struct LoopSignals {
   double t = 0.0;
-  Eigen::VectorXd X, X_d, e;  // n entries each; e = X − X_d (11)
+  StateVector X, X_d, e;      // n entries each; e = X − X_d (11)
   double e_norm = 0.0;        // ‖e‖
   double s = 0.0;             // eᵀPB
   double f = 0.0;             // (17)

@@ -83,7 +83,8 @@ Eigen::MatrixXd SolveLyapunov(const Eigen::MatrixXd& M, const Eigen::MatrixXd& Q
   return P;
 }
 
-Controller::Controller(const ControllerParams& params, int order) : params_(params) {
+Controller::Controller(const ControllerParams& params, int order)
+    : params_(params), log_l_(std::log(params.l)) {
   const Eigen::MatrixXd M = CompanionA(order) +
                             params.sigma1 * Eigen::MatrixXd::Identity(order, order) +
                             CompanionB(order) * params.k;

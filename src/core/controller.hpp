@@ -74,11 +74,11 @@ class Controller {
     const double sign = (params_.sign == ControlSign::kCorrected) ? -1.0 : 1.0;
     if (Value(s) == 0.0 || Value(a) == 0.0) {
       // v vanishes; its derivative (needed by (2)) is that of the linear part −s a²/ε.
-      const T log_eps = std::log(params_.l) - 2.0 * params_.sigma2 * t;
+      const T log_eps = log_l_ - 2.0 * params_.sigma2 * t;
       if (Value(log_eps) <= kLogEpsilonDirect) return T(0.0) * s;
       return sign * s * a * a / exp(log_eps);
     }
-    const T log_eps = std::log(params_.l) - 2.0 * params_.sigma2 * t;
+    const T log_eps = log_l_ - 2.0 * params_.sigma2 * t;
     if (Value(log_eps) > kLogEpsilonDirect) {
       const T eps = exp(log_eps);
       return sign * s * a * a / (s * tanh(s / eps) * a + eps);
@@ -97,14 +97,14 @@ class Controller {
   double ThetaHatRate(double s, double f, double t) const {
     if (s == 0.0) return 0.0;
     double exponent =
-        2.0 * params_.sigma1 * t + std::log(std::abs(s)) + std::log(params_.gamma * f);
+        2.0 * params_.sigma1 * t + std::log(std::abs(s) * params_.gamma * f);
     if (exponent > kMaxExponent) exponent = kMaxExponent;
     return std::exp(exponent);
   }
 
   // The boundary layer ε(t) = l e^{−2σ2 t} of (21), 0 where it underflows.
   double BoundaryLayer(double t) const {
-    return std::exp(std::log(params_.l) - 2.0 * params_.sigma2 * t);
+    return std::exp(log_l_ - 2.0 * params_.sigma2 * t);
   }
 
  private:
@@ -112,6 +112,7 @@ class Controller {
   Eigen::MatrixXd P_;
   Eigen::VectorXd PB_;  // P B: s = eᵀ P B = PB · e
   double lambda_min_P_ = 0.0;
+  double log_l_ = 0.0;  // log l, used by (21) in the overflow-free form
 };
 
 }  // namespace trackbound
