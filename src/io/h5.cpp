@@ -146,13 +146,14 @@ bool Group::Has(const std::string& name) const {
 Object Group::WriteDataset(const std::string& name, const std::vector<double>& data,
                            const std::string& units, const std::string& description,
                            std::size_t cols) const {
-  const hsize_t rows = cols == 0 ? 0 : data.size() / cols;
-  const int rank = cols == 1 ? 1 : 2;
-  const hsize_t dims[2] = {rows, cols};
+  const int rank = cols == 0 ? 1 : 2;
+  const hsize_t width = cols == 0 ? 1 : cols;
+  const hsize_t rows = data.size() / width;
+  const hsize_t dims[2] = {rows, width};
   const hid_t space = Check(H5Screate_simple(rank, dims, nullptr), "dataspace " + name);
   const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
   if (rows > 0) {
-    const hsize_t chunk[2] = {std::min<hsize_t>(rows, 4096), cols};
+    const hsize_t chunk[2] = {std::min<hsize_t>(rows, 4096), width};
     H5Pset_chunk(dcpl, rank, chunk);
     H5Pset_shuffle(dcpl);
     H5Pset_deflate(dcpl, 4);
@@ -190,7 +191,7 @@ std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* col
     CheckStatus(H5Dread(ds.id(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()),
                 "read dataset " + name);
   }
-  if (cols != nullptr) *cols = rank == 2 ? static_cast<std::size_t>(dims[1]) : 1;
+  if (cols != nullptr) *cols = rank == 2 ? static_cast<std::size_t>(dims[1]) : 0;
   return out;
 }
 

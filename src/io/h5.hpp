@@ -48,11 +48,12 @@ class Group : public Object {
   using Object::Object;
   Group CreateGroup(const std::string& name) const;
   Group OpenGroup(const std::string& name) const;
-  // Writes a 1-D dataset (rows = data.size()) or 2-D (rows × cols, row-major) with its unit and
-  // meaning as attributes "units" and "description".
+  // Writes a 1-D dataset (cols = 0) or a 2-D one (rows × cols, row-major, also for cols = 1) with
+  // its unit and meaning as attributes "units" and "description".
   Object WriteDataset(const std::string& name, const std::vector<double>& data,
                       const std::string& units, const std::string& description,
-                      std::size_t cols = 1) const;
+                      std::size_t cols = 0) const;
+  // Reads a 1-D or 2-D dataset; *cols is 0 for 1-D.
   std::vector<double> ReadDataset(const std::string& name, std::size_t* cols = nullptr) const;
   bool Has(const std::string& name) const;
 };
