@@ -29,6 +29,10 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(SUNDIALS 6 REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(CLI11 REQUIRED)
+find_package(TBB REQUIRED)
+find_package(Boost 1.74 REQUIRED)  # header-only parts: Random (Sobol), Math (quantiles, beta)
+find_package(tomlplusplus 3 REQUIRED)
+find_path(RANDOM123_INCLUDE_DIR Random123/philox.h REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 # Plots and the end-to-end tests need Debian's python3 with numpy, h5py and matplotlib. A python3
 # earlier on PATH (pyenv, a venv) usually lacks them, so the Debian interpreter is the default.
@@ -44,6 +48,7 @@ endif()
 
 add_subdirectory(src/core)
 add_subdirectory(src/sim)
+add_subdirectory(src/study)
 add_subdirectory(src/io)
 add_subdirectory(src/cli)
 

@@ -13,6 +13,7 @@
 #include "core/validate.hpp"
 #include "io/h5.hpp"
 #include "io/simulate_io.hpp"
+#include "io/study_file.hpp"
 #include "sim/hysteresis_demo.hpp"
 #include "sim/simulate.hpp"
 
@@ -59,12 +60,33 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
 
 int RunSimulate(const SimulateArgs& args) {
   SimulationOptions options;
-  options.horizon = args.horizon;
-  options.output_dt = args.output_dt;
-  options.integrator = args.integrator;
-  const std::optional<Method> method = ParseMethod(args.method);
-  if (!method) return BadInput("simulate", "--method = " + args.method + ": bdf or dopri5");
-  options.integrator.method = *method;
+  ClosedLoopConfig config;
+  std::string default_output;
+  try {
+    if (!args.study.empty()) {
+      const StudySpec spec = io::LoadStudyFile(args.study);
+      options = spec.simulation;
+      config = NominalConfig(spec, nullptr);
+      default_output = "results/" + spec.name + "_nominal.h5";
+    } else {
+      config = ExampleByNumber(args.example);
+      default_output = "results/example" + std::to_string(args.example) + ".h5";
+    }
+  } catch (const InvalidInput& e) {
+    return BadInput("simulate", e.what());
+  }
+  const bool from_study = !args.study.empty();
+  if (!from_study || args.horizon_set) options.horizon = args.horizon;
+  if (!from_study || args.output_dt_set) options.output_dt = args.output_dt;
+  if (!from_study || args.rtol_set) options.integrator.rtol = args.integrator.rtol;
+  if (!from_study || args.atol_set) options.integrator.atol = args.integrator.atol;
+  if (!from_study || args.max_steps_set) options.integrator.max_steps = args.integrator.max_steps;
+  if (!from_study || args.max_step_set) options.integrator.max_step = args.integrator.max_step;
+  if (!from_study || args.method_set) {
+    const std::optional<Method> method = ParseMethod(args.method);
+    if (!method) return BadInput("simulate", "--method = " + args.method + ": bdf or dopri5");
+    options.integrator.method = *method;
+  }
   try {
     options.Validate();
   } catch (const InvalidInput& e) {
@@ -72,9 +94,8 @@ int RunSimulate(const SimulateArgs& args) {
   }
   std::optional<ClosedLoop> loop;
   try {
-    ClosedLoopConfig config = ExampleByNumber(args.example);
     if (args.printed_sign) config.controller.sign = ControlSign::kPrinted;
-    loop.emplace(std::move(config));
+    loop.emplace(std::move(config), /*enforce_assumptions=*/!from_study);
   } catch (const InvalidInput& e) {
     return BadInput("simulate", e.what());
   }
@@ -84,8 +105,7 @@ int RunSimulate(const SimulateArgs& args) {
 
   std::string output;
   if (!args.no_output) {
-    output = args.output.empty() ? "results/example" + std::to_string(args.example) + ".h5"
-                                 : args.output;
+    output = args.output.empty() ? default_output : args.output;
     try {
       EnsureParentDirectory(output);
       io::WriteSimulationFile(output, *loop, bound, options, summary, trace);
@@ -96,7 +116,8 @@ int RunSimulate(const SimulateArgs& args) {
   }
   if (args.json) {
     nlohmann::json j = io::SummaryJson(summary, bound);
-    j["example"] = args.example;
+    if (from_study) j["study"] = args.study;
+    else j["example"] = args.example;
     j["method"] = ToString(options.integrator.method);
     j["rtol"] = options.integrator.rtol;
     j["atol"] = options.integrator.atol;

@@ -15,6 +15,7 @@ inline constexpr int kExitBadInput = 2;
 inline constexpr int kExitInternal = 3;
 
 struct SimulateArgs {
+  std::string study;  // if set, the study's nominal point instead of --example
   int example = 1;
   double horizon = 20.0;
   double output_dt = 0.01;
@@ -24,6 +25,10 @@ struct SimulateArgs {
   bool json = false;
   bool printed_sign = false;
   bool no_output = false;
+  // Which of horizon, output_dt, method, rtol, atol, max_steps, max_step were given on the command
+  // line (they override a study's [simulation] settings).
+  bool horizon_set = false, output_dt_set = false, method_set = false, rtol_set = false,
+       atol_set = false, max_steps_set = false, max_step_set = false;
 };
 int RunSimulate(const SimulateArgs& args);
 
@@ -33,6 +38,17 @@ struct HysteresisArgs {
   std::string output = "results/hysteresis.h5";
 };
 int RunHysteresis(const HysteresisArgs& args);
+
+struct RunArgs {
+  std::string study;
+  std::string output;  // default results/<study name>.h5
+  int threads = 0;     // 0: all cores
+  bool json = false;
+  bool quiet = false;
+};
+int RunStudyCommand(const RunArgs& args);
+int RunSummaryCommand(const std::string& file, bool json);
+int RunReplayCommand(const std::string& file, long long sample, const std::string& output, bool json);
 
 int RunPlot(const std::string& file, const std::string& script, const std::string& python);
 

@@ -15,24 +15,27 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", io::ToolVersion() + " (" + io::GitRevision() + ")");
 
   cli::SimulateArgs sim;
-  CLI::App* simulate = app.add_subcommand("simulate", "simulate one closed loop of the paper");
+  CLI::App* simulate = app.add_subcommand(
+      "simulate", "simulate one closed loop: a paper example, or a study's nominal point");
+  simulate->add_option("study", sim.study, "study file (TOML): simulate its nominal point")
+      ->check(CLI::ExistingFile);
   simulate->add_option("--example", sim.example, "paper example: 1 (hysteresis) or 2 (dead zone)")
       ->check(CLI::IsMember({1, 2}))
       ->capture_default_str();
-  simulate->add_option("--horizon", sim.horizon, "simulated time T in seconds")
+  CLI::Option* o_horizon = simulate->add_option("--horizon", sim.horizon, "simulated time T in seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  simulate->add_option("--output-dt", sim.output_dt, "spacing of the output grid in seconds")
+  CLI::Option* o_dt = simulate->add_option("--output-dt", sim.output_dt, "spacing of the output grid in seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  simulate->add_option("--method", sim.method, "integrator: bdf (CVODE, stiff) or dopri5 (ARKODE, explicit)")
+  CLI::Option* o_method = simulate->add_option("--method", sim.method, "integrator: bdf (CVODE, stiff) or dopri5 (ARKODE, explicit)")
       ->check(CLI::IsMember({"bdf", "dopri5"}))
       ->capture_default_str();
-  simulate->add_option("--rtol", sim.integrator.rtol, "relative tolerance")->capture_default_str();
-  simulate->add_option("--atol", sim.integrator.atol, "absolute tolerance")->capture_default_str();
-  simulate->add_option("--max-steps", sim.integrator.max_steps, "step budget for the whole run")
+  CLI::Option* o_rtol = simulate->add_option("--rtol", sim.integrator.rtol, "relative tolerance")->capture_default_str();
+  CLI::Option* o_atol = simulate->add_option("--atol", sim.integrator.atol, "absolute tolerance")->capture_default_str();
+  CLI::Option* o_max_steps = simulate->add_option("--max-steps", sim.integrator.max_steps, "step budget for the whole run")
       ->capture_default_str();
-  simulate->add_option("--max-step", sim.integrator.max_step, "largest step in seconds (0: none)")
+  CLI::Option* o_max_step = simulate->add_option("--max-step", sim.integrator.max_step, "largest step in seconds (0: none)")
       ->capture_default_str();
   simulate->add_option("-o,--output", sim.output, "HDF5 file (default results/example<N>.h5)");
   simulate->add_flag("--no-output", sim.no_output, "write no HDF5 file");
@@ -54,6 +57,29 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   hysteresis->add_option("-o,--output", hys.output, "HDF5 file")->capture_default_str();
 
+  cli::RunArgs run;
+  CLI::App* run_cmd = app.add_subcommand("run", "run a Monte Carlo study in parallel, results to HDF5");
+  run_cmd->add_option("study", run.study, "study file (TOML)")->required();
+  run_cmd->add_option("-o,--output", run.output, "HDF5 file (default results/<study name>.h5)");
+  run_cmd->add_option("--threads", run.threads, "worker threads (0: all cores)")->capture_default_str();
+  run_cmd->add_flag("--json", run.json, "print the summary as one JSON object");
+  run_cmd->add_flag("-q,--quiet", run.quiet, "no progress output");
+
+  std::string summary_file;
+  bool summary_json = false;
+  CLI::App* summary_cmd = app.add_subcommand("summary", "print the summary of a study results file");
+  summary_cmd->add_option("file", summary_file, "HDF5 file written by run")->required();
+  summary_cmd->add_flag("--json", summary_json, "one JSON object");
+
+  std::string replay_file, replay_output;
+  long long replay_sample = -1;
+  bool replay_json = false;
+  CLI::App* replay_cmd = app.add_subcommand("replay", "re-run one sample of a study exactly, with full traces");
+  replay_cmd->add_option("file", replay_file, "HDF5 file written by run")->required();
+  replay_cmd->add_option("--sample", replay_sample, "sample index")->required();
+  replay_cmd->add_option("-o,--output", replay_output, "HDF5 file for the traces");
+  replay_cmd->add_flag("--json", replay_json, "one JSON object");
+
   std::string plot_file;
   std::string plot_script = TRACKBOUND_PLOT_SCRIPT;
   CLI::App* plot = app.add_subcommand("plot", "draw the paper's figures from a results file as PNG");
@@ -73,7 +99,19 @@ int main(int argc, char** argv) {
   }
 
   try {
-    if (*simulate) return cli::RunSimulate(sim);
+    if (*simulate) {
+      sim.horizon_set = o_horizon->count() > 0;
+      sim.output_dt_set = o_dt->count() > 0;
+      sim.method_set = o_method->count() > 0;
+      sim.rtol_set = o_rtol->count() > 0;
+      sim.atol_set = o_atol->count() > 0;
+      sim.max_steps_set = o_max_steps->count() > 0;
+      sim.max_step_set = o_max_step->count() > 0;
+      return cli::RunSimulate(sim);
+    }
+    if (*run_cmd) return cli::RunStudyCommand(run);
+    if (*summary_cmd) return cli::RunSummaryCommand(summary_file, summary_json);
+    if (*replay_cmd) return cli::RunReplayCommand(replay_file, replay_sample, replay_output, replay_json);
     if (*hysteresis) return cli::RunHysteresis(hys);
     if (*plot) return cli::RunPlot(plot_file, plot_script, plot_python);
   } catch (const std::exception& e) {

@@ -59,7 +59,8 @@ struct Actuator {
     }
     return b;
   }
-  void Validate() const;  // throws std::invalid_argument
+  // Throws InvalidInput; c > B1 is checked only when enforce_assumptions.
+  void Validate(bool enforce_assumptions = true) const;
 };
 
 std::string ToString(ActuatorKind kind);

@@ -27,6 +27,35 @@ double CertifiedD0(const ClosedLoop& loop) {
          c.reference.SupDerivative(n);
 }
 
+double MaxBoundaryLayerFactor(double a) {
+  if (!(a > 0.0)) return 0.0;
+  const auto R = [a](double log_y) {
+    const double y = std::exp(log_y);
+    return y * a / (y * std::tanh(y) * a + 1.0);
+  };
+  // R is unimodal in log y with its peak near y ≈ 1/√a: golden-section search on a wide bracket.
+  double lo = -40.0, hi = 10.0;
+  const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+  double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo);
+  double f1 = R(x1), f2 = R(x2);
+  for (int it = 0; it < 200 && hi - lo > 1e-12; ++it) {
+    if (f1 < f2) {
+      lo = x1;
+      x1 = x2;
+      f1 = f2;
+      x2 = lo + g * (hi - lo);
+      f2 = R(x2);
+    } else {
+      hi = x2;
+      x2 = x1;
+      f2 = f1;
+      x1 = hi - g * (hi - lo);
+      f1 = R(x1);
+    }
+  }
+  return std::max(f1, f2);
+}
+
 TheoremBound MakeTheoremBound(const ClosedLoop& loop, double d0, double r_bar) {
   const ClosedLoopConfig& c = loop.config();
   const ControllerParams& p = c.controller;

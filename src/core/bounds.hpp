@@ -1,6 +1,7 @@
 #pragma once
 // Theorem 1's guarantees (31)–(36) for one closed loop, and the certified d0 of NOTES.md §4.
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/closed_loop.hpp"
@@ -29,6 +30,12 @@ struct TheoremBound {
   // (35): |θ̃(t)| ≤ sqrt(γ C / ρ).
   double theta_tilde_bound = 0.0;
 };
+
+// max over y > 0 of R(y, a) = y a / (y tanh(y) a + 1), the factor the third inequality of (30)
+// takes as 1 (NOTES.md §3): 1.05 at a = 4, 1.61 at 10, 1.83 at 13, 2.75 at 30, 5.0 at 100.
+double MaxBoundaryLayerFactor(double a);
+// R̄ = max(1, max_y R(y, a_max)) for a_max = sup_t θ̂(t) f(t); R is increasing in a.
+inline double CorrectionFactor(double a_max) { return std::max(1.0, MaxBoundaryLayerFactor(a_max)); }
 
 // r_bar multiplies ρ l/(σ2 − σ1) (the corrected bound of NOTES.md §3 uses R̄ ≥ 1; the paper 1).
 TheoremBound MakeTheoremBound(const ClosedLoop& loop, double d0, double r_bar = 1.0);

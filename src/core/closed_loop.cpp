@@ -6,14 +6,14 @@
 
 namespace trackbound {
 
-void ClosedLoopConfig::Validate() const {
+void ClosedLoopConfig::Validate(bool enforce_assumptions) const {
   plant.Validate();
-  actuator.Validate();
+  actuator.Validate(enforce_assumptions);
   if (plant.order > kMaxOrder) ThrowViolation("plant.order", plant.order, "n <= 8");
   if (static_cast<int>(plant.regressors.size()) > kMaxRegressors) {
     ThrowViolation("plant.regressors (count)", plant.regressors.size(), "r <= 16");
   }
-  controller.Validate(plant.order, static_cast<int>(plant.regressors.size()));
+  controller.Validate(plant.order, static_cast<int>(plant.regressors.size()), enforce_assumptions);
   if (x0.size() != plant.order) {
     ThrowViolation("initial.x0 (length)", x0.size(), "X(0) has n = " + std::to_string(plant.order) + " entries");
   }
@@ -27,15 +27,43 @@ void ClosedLoopConfig::Validate() const {
   }
 }
 
+std::string CheckAssumptions(const ClosedLoopConfig& c) {
+  std::string out;
+  const auto add = [&](const std::string& s) { out += (out.empty() ? "" : "; ") + s; };
+  const double rho = c.actuator.Rho(c.plant.b);
+  if (!(rho > 0.0)) {
+    add(c.actuator.kind == ActuatorKind::kDeadZone ? "b m > 0"
+        : c.actuator.kind == ActuatorKind::kBacklashHysteresis ? "b c > 0" : "b > 0");
+  }
+  if (c.actuator.kind == ActuatorKind::kBacklashHysteresis) {
+    if (!(c.actuator.hysteresis.c > c.actuator.hysteresis.B1)) add("c > B1");
+    if (!(c.actuator.hysteresis.alpha > 0.0)) add("alpha > 0");
+  }
+  const ControllerParams& p = c.controller;
+  if (!(p.sigma1 > 0.0)) add("sigma1 > 0");
+  if (!(p.sigma2 > p.sigma1)) add("sigma2 > sigma1");
+  if (!(p.theta_hat0 >= 0.0)) add("theta_hat0 >= 0");
+  const int n = c.plant.order;
+  if (p.k.size() == n) {
+    const Eigen::MatrixXd M =
+        CompanionA(n) + p.sigma1 * Eigen::MatrixXd::Identity(n, n) + CompanionB(n) * p.k;
+    if (!(Eigen::EigenSolver<Eigen::MatrixXd>(M, false).eigenvalues().real().maxCoeff() < 0.0)) {
+      add("A + sigma1 I + B k Hurwitz");
+    }
+  }
+  return out;
+}
+
 namespace {
-ClosedLoopConfig Validated(ClosedLoopConfig c) {
-  c.Validate();
+ClosedLoopConfig Validated(ClosedLoopConfig c, bool enforce_assumptions) {
+  c.Validate(enforce_assumptions);
   return c;
 }
 }  // namespace
 
-ClosedLoop::ClosedLoop(ClosedLoopConfig config)
-    : config_(Validated(std::move(config))), controller_(config_.controller, config_.plant.order) {}
+ClosedLoop::ClosedLoop(ClosedLoopConfig config, bool enforce_assumptions)
+    : config_(Validated(std::move(config), enforce_assumptions)),
+      controller_(config_.controller, config_.plant.order) {}
 
 Eigen::VectorXd ClosedLoop::InitialState() const {
   Eigen::VectorXd z(state_size());

@@ -27,8 +27,16 @@ struct ClosedLoopConfig {
   Reference reference;
   Eigen::VectorXd x0;            // X(0), n entries
 
-  void Validate() const;  // throws InvalidInput naming the field
+  // Throws InvalidInput naming the field. With enforce_assumptions = false the loop only has to be
+  // well posed: sampled parameters that break Assumption 2 or c > B1 are then simulated and
+  // reported by CheckAssumptions instead of rejected.
+  void Validate(bool enforce_assumptions = true) const;
 };
+
+// Theorem 1's assumptions for one loop: ρ = bc or bm > 0, c > B1 and α > 0 (hysteresis),
+// σ2 > σ1 > 0, A + σ1 I + B k Hurwitz, θ̂(0) ≥ 0. Returns the violated ones, "; "-separated
+// (empty when all hold).
+std::string CheckAssumptions(const ClosedLoopConfig& config);
 
 // Every signal of the loop at one instant, for traces and checks.
 struct LoopSignals {
@@ -51,7 +59,8 @@ struct LoopSignals {
 // may be shared by TBB workers.
 class ClosedLoop {
  public:
-  explicit ClosedLoop(ClosedLoopConfig config);  // validates; solves (15)
+  // Validates (see ClosedLoopConfig::Validate) and solves (15).
+  explicit ClosedLoop(ClosedLoopConfig config, bool enforce_assumptions = true);
 
   const ClosedLoopConfig& config() const { return config_; }
   const Controller& controller() const { return controller_; }

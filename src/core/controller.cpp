@@ -6,17 +6,17 @@
 
 namespace trackbound {
 
-void ControllerParams::Validate(int order, int num_regressors) const {
+void ControllerParams::Validate(int order, int num_regressors, bool enforce_assumptions) const {
   if (!(sigma1 > 0.0)) ThrowViolation("controller.sigma1", sigma1, "sigma1 > 0");
   if (!(sigma2 > sigma1)) {
     ThrowViolation("controller.sigma2", sigma2,
-                   "sigma2 > sigma1 = " + std::to_string(sigma1) + " (Theorem 1)");
+                   "sigma2 > sigma1 = " + FormatValue(sigma1) + " (Theorem 1)");
   }
   if (!std::isfinite(sigma2)) ThrowViolation("controller.sigma2", sigma2, "finite");
   if (!(gamma > 0.0) || !std::isfinite(gamma)) ThrowViolation("controller.gamma", gamma, "gamma > 0");
   if (!(l > 0.0) || !std::isfinite(l)) ThrowViolation("controller.l", l, "l > 0");
   if (!(h > 0.0) || !std::isfinite(h)) ThrowViolation("controller.h", h, "h > 0");
-  if (!(theta_hat0 >= 0.0) || !std::isfinite(theta_hat0)) {
+  if (!std::isfinite(theta_hat0) || (enforce_assumptions && !(theta_hat0 >= 0.0))) {
     ThrowViolation("controller.theta_hat0", theta_hat0, "theta_hat0 >= 0 (Theorem 1)");
   }
   if (k.size() != order) {

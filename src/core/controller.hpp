@@ -27,7 +27,8 @@ struct ControllerParams {
   ControlSign sign = ControlSign::kCorrected;
 
   // Throws std::invalid_argument naming the field, value and violated constraint.
-  void Validate(int order, int num_regressors) const;
+  // theta_hat0 >= 0 is checked only when enforce_assumptions (a study may sample it).
+  void Validate(int order, int num_regressors, bool enforce_assumptions = true) const;
 };
 
 // Solves Mᵀ P + P M = −Q for P by the Kronecker form (n is small). Throws std::invalid_argument

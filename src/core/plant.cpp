@@ -56,12 +56,14 @@ std::string ToString(ActuatorKind kind) {
   return "?";
 }
 
-void Actuator::Validate() const {
+void Actuator::Validate(bool enforce_assumptions) const {
   if (kind == ActuatorKind::kBacklashHysteresis) {
     const BacklashHysteresis& h = hysteresis;
     if (!(h.alpha > 0.0) || !std::isfinite(h.alpha)) ThrowViolation("actuator.alpha", h.alpha, "alpha > 0");
-    if (!std::isfinite(h.c)) ThrowViolation("actuator.c", h.c, "finite");
-    if (!(h.c > h.B1)) ThrowViolation("actuator.c", h.c, "c > B1 = " + std::to_string(h.B1) + " (2)");
+    if (!std::isfinite(h.c) || !std::isfinite(h.B1)) ThrowViolation("actuator.c", h.c, "finite c and B1");
+    if (enforce_assumptions && !(h.c > h.B1)) {
+      ThrowViolation("actuator.c", h.c, "c > B1 = " + FormatValue(h.B1) + " (2)");
+    }
     if (!std::isfinite(h.u0)) ThrowViolation("actuator.u0", h.u0, "finite");
   } else if (kind == ActuatorKind::kDeadZone) {
     const DeadZone& d = dead_zone;

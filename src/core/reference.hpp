@@ -45,18 +45,21 @@ struct Reference {
   }
 };
 
-// Bounded external disturbance d(t) of (1): a sum of sinusoids (none when empty).
+// Bounded external disturbance d(t) of (1): a sum of sinusoids plus a step (none by default).
+// Band-limited noise is a sum of many sinusoids whose phases come from the sample's stream.
 struct Disturbance {
   std::vector<Sinusoid> terms;
+  double step_amplitude = 0.0;  // d gains this value for t ≥ step_time
+  double step_time = 0.0;       // s
 
   double operator()(double t) const {
-    double d = 0.0;
+    double d = (step_amplitude != 0.0 && t >= step_time) ? step_amplitude : 0.0;
     for (const Sinusoid& s : terms) d += s.amplitude * std::sin(s.omega * t + s.phase);
     return d;
   }
-  // Certified sup_t |d(t)|.
+  // Certified sup_t |d(t)|: Σ |A_j| + |step|.
   double Sup() const {
-    double sup = 0.0;
+    double sup = std::abs(step_amplitude);
     for (const Sinusoid& s : terms) sup += std::abs(s.amplitude);
     return sup;
   }

@@ -1,9 +1,11 @@
 # File formats: HDF5 results, JSON summaries. The only layer that knows them.
 add_library(trackbound_io
   h5.cpp
-  simulate_io.cpp)
+  simulate_io.cpp
+  study_file.cpp
+  study_io.cpp)
 target_link_libraries(trackbound_io
-  PUBLIC trackbound_sim nlohmann_json::nlohmann_json
-  PRIVATE HDF5::HDF5 trackbound_warnings)
+  PUBLIC trackbound_study nlohmann_json::nlohmann_json
+  PRIVATE HDF5::HDF5 tomlplusplus::tomlplusplus trackbound_warnings)
 target_compile_definitions(trackbound_io PRIVATE
   TRACKBOUND_VERSION="${PROJECT_VERSION}" TRACKBOUND_GIT_REVISION="${TRACKBOUND_GIT_REVISION}")

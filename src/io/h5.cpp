@@ -3,6 +3,7 @@
 #include <hdf5.h>
 
 #include <algorithm>
+#include <limits>
 #include <stdexcept>
 
 namespace trackbound::h5 {
@@ -173,6 +174,90 @@ Object Group::WriteDataset(const std::string& name, const std::vector<double>& d
   dataset.SetAttribute("units", units);
   dataset.SetAttribute("description", description);
   return dataset;
+}
+
+Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size_t cols,
+                            const std::string& units, const std::string& description,
+                            std::size_t chunk_rows, std::size_t chunk_cols) const {
+  const int rank = cols == 0 ? 1 : 2;
+  const hsize_t width = cols == 0 ? 1 : cols;
+  const hsize_t dims[2] = {rows, width};
+  const hid_t space = Check(H5Screate_simple(rank, dims, nullptr), "dataspace " + name);
+  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  H5Pset_fill_value(dcpl, H5T_NATIVE_DOUBLE, &nan);
+  H5Pset_fill_time(dcpl, H5D_FILL_TIME_ALLOC);
+  if (rows > 0) {
+    const hsize_t chunk[2] = {std::min<hsize_t>(rows, std::max<std::size_t>(chunk_rows, 1)),
+                              chunk_cols == 0 ? width : std::min<hsize_t>(width, chunk_cols)};
+    H5Pset_chunk(dcpl, rank, chunk);
+    H5Pset_shuffle(dcpl);
+    H5Pset_deflate(dcpl, 4);
+  }
+  // A chunk cache that holds a whole batch of rows, so each chunk is compressed once.
+  const hid_t dapl = H5Pcreate(H5P_DATASET_ACCESS);
+  H5Pset_chunk_cache(dapl, 12421, 32 * 1024 * 1024, 1.0);
+  const hid_t ds = H5Dcreate2(id(), name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, dapl);
+  H5Pclose(dcpl);
+  H5Pclose(dapl);
+  H5Sclose(space);
+  Object dataset(Check(ds, "create dataset " + name));
+  dataset.SetAttribute("units", units);
+  dataset.SetAttribute("description", description);
+  return dataset;
+}
+
+void Group::WriteRows(const Object& dataset, std::size_t first, const std::vector<double>& data) {
+  const hid_t file_space = H5Dget_space(dataset.id());
+  hsize_t dims[2] = {0, 1};
+  const int rank = H5Sget_simple_extent_ndims(file_space);
+  H5Sget_simple_extent_dims(file_space, dims, nullptr);
+  const hsize_t width = rank == 2 ? dims[1] : 1;
+  const hsize_t count[2] = {data.size() / width, width};
+  const hsize_t start[2] = {first, 0};
+  if (count[0] == 0) {
+    H5Sclose(file_space);
+    return;
+  }
+  H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, count, nullptr);
+  const hid_t mem_space = H5Screate_simple(rank, count, nullptr);
+  const herr_t st =
+      H5Dwrite(dataset.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, data.data());
+  H5Sclose(mem_space);
+  H5Sclose(file_space);
+  CheckStatus(st, "write rows");
+}
+
+Object Group::OpenDataset(const std::string& name) const {
+  const hid_t dapl = H5Pcreate(H5P_DATASET_ACCESS);
+  H5Pset_chunk_cache(dapl, 12421, 32 * 1024 * 1024, 1.0);
+  const hid_t ds = H5Dopen2(id(), name.c_str(), dapl);
+  H5Pclose(dapl);
+  return Object(Check(ds, "open dataset " + name));
+}
+
+std::vector<double> Group::ReadColumns(const std::string& name, std::size_t first_col,
+                                       std::size_t ncols, std::size_t* rows) const {
+  const Object ds = OpenDataset(name);
+  const hid_t file_space = H5Dget_space(ds.id());
+  hsize_t dims[2] = {0, 0};
+  if (H5Sget_simple_extent_ndims(file_space) != 2) {
+    H5Sclose(file_space);
+    throw Error("HDF5: dataset " + name + " is not 2-D");
+  }
+  H5Sget_simple_extent_dims(file_space, dims, nullptr);
+  const hsize_t start[2] = {0, first_col};
+  const hsize_t count[2] = {dims[0], ncols};
+  std::vector<double> out(static_cast<std::size_t>(dims[0] * ncols));
+  H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, count, nullptr);
+  const hid_t mem_space = H5Screate_simple(2, count, nullptr);
+  const herr_t st =
+      H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, out.data());
+  H5Sclose(mem_space);
+  H5Sclose(file_space);
+  CheckStatus(st, "read columns of " + name);
+  if (rows != nullptr) *rows = static_cast<std::size_t>(dims[0]);
+  return out;
 }
 
 std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* cols) const {

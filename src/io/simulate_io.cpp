@@ -25,7 +25,9 @@ std::string UtcNow() {
   return buf;
 }
 
-void WriteProvenance(const h5::File& file, const std::string& format) {
+}  // namespace
+
+void WriteProvenance(const h5::Group& file, const std::string& format) {
   file.SetAttribute("format", format);
   file.SetAttribute("format_version", 1L);
   file.SetAttribute("tool", "trackbound");
@@ -35,13 +37,16 @@ void WriteProvenance(const h5::File& file, const std::string& format) {
   file.SetAttribute("created_utc", UtcNow());
 }
 
+namespace {
 std::vector<double> Terms(const std::vector<Sinusoid>& terms, double Sinusoid::*field) {
   std::vector<double> out;
   for (const Sinusoid& s : terms) out.push_back(s.*field);
   return out;
 }
 
-void WriteParameters(const h5::Group& g, const ClosedLoop& loop) {
+}  // namespace
+
+void WriteParametersGroup(const h5::Group& g, const ClosedLoop& loop) {
   const ClosedLoopConfig& c = loop.config();
   g.SetAttribute("name", c.name);
   g.SetAttribute("plant", c.plant.name);
@@ -81,6 +86,8 @@ void WriteParameters(const h5::Group& g, const ClosedLoop& loop) {
   g.SetAttribute("reference_phase", Terms(c.reference.terms, &Sinusoid::phase));
   g.SetAttribute("x0", std::vector<double>(c.x0.data(), c.x0.data() + c.x0.size()));
 }
+
+namespace {
 
 void RenameInto(const std::string& tmp, const std::string& path) {
   std::error_code ec;
@@ -135,57 +142,63 @@ void WriteSimulationFile(const std::string& path, const ClosedLoop& loop,
     file.SetAttribute("max_steps", options.integrator.max_steps);
     file.SetAttribute("max_step", options.integrator.max_step);
 
-    WriteParameters(file.CreateGroup("parameters"), loop);
-
-    const h5::Group th = file.CreateGroup("theorem");
-    th.SetAttribute("rho", bound.rho);
-    th.SetAttribute("d0_certified", bound.d0);
-    th.SetAttribute("theta", bound.theta);
-    th.SetAttribute("theta_star", bound.theta_star);
-    th.SetAttribute("theta_tilde0", bound.theta_tilde0);
-    th.SetAttribute("V0", bound.V0);
-    th.SetAttribute("lambda_min_P", bound.lambda_min_P);
-    th.SetAttribute("C", bound.C);
-    th.SetAttribute("theta_tilde_bound", bound.theta_tilde_bound);
-    const Eigen::MatrixXd& P = loop.controller().P();
-    std::vector<double> p_rows;
-    for (int i = 0; i < P.rows(); ++i)
-      for (int k = 0; k < P.cols(); ++k) p_rows.push_back(P(i, k));
-    th.WriteDataset("P", p_rows, "1", "solution of the Lyapunov equation (15)",
-                    static_cast<std::size_t>(P.cols()));
-
-    const h5::Group sg = file.CreateGroup("summary");
-    const nlohmann::json summary_json = SummaryJson(summary, bound);
-    for (const auto& [key, value] : summary_json.items()) {
-      if (value.is_string()) sg.SetAttribute(key, value.get<std::string>());
-      else if (value.is_number_integer()) sg.SetAttribute(key, value.get<long>());
-      else if (value.is_number()) sg.SetAttribute(key, value.get<double>());
-      else sg.SetAttribute(key, std::nan(""));  // null: not defined for this run
-    }
-
-    const h5::Group tg = file.CreateGroup("traces");
-    const auto n = static_cast<std::size_t>(trace.n);
-    tg.WriteDataset("t", trace.t, "s", "time");
-    tg.WriteDataset("X", trace.X, "x, x', ...", "plant state X = [x, x', ..., x^(n-1)], one row per time", n);
-    tg.WriteDataset("X_d", trace.X_d, "x, x', ...", "reference X_d = [x_d, ..., x_d^(n-1)]", n);
-    tg.WriteDataset("e", trace.e, "x, x', ...", "tracking error e = X - X_d (11)", n);
-    tg.WriteDataset("e_norm", trace.e_norm, "x", "Euclidean norm of e");
-    tg.WriteDataset("s", trace.s, "x", "sliding variable s = e^T P B");
-    tg.WriteDataset("f", trace.f, "1", "f(X, t) of (17)");
-    tg.WriteDataset("theta_hat", trace.theta_hat, "1", "adaptive estimate of theta* (22)");
-    tg.WriteDataset("v", trace.v, "v", "designed control v of (21), with the minus sign");
-    tg.WriteDataset("v_rate", trace.v_rate, "v/s", "dv/dt along the flow (forward mode)");
-    tg.WriteDataset("u", trace.u, "u", "actuator output u = N(v), (2) or (3)");
-    tg.WriteDataset("D", trace.D, "x^(n)", "lumped disturbance D(t) of (9)-(10): b u - rho v + d(t)");
-    tg.WriteDataset("B", trace.bound, "x",
-                    "bound (34) on ||e(t)|| with theta from the certified d0 (NOTES.md 4-5)");
-    tg.WriteDataset("epsilon", trace.epsilon, "x", "boundary layer l exp(-2 sigma2 t) of (21)");
+    WriteParametersGroup(file.CreateGroup("parameters"), loop);
+    WriteTheoremGroup(file.CreateGroup("theorem"), loop, bound);
+    WriteSummaryAttributes(file.CreateGroup("summary"), SummaryJson(summary, bound));
+    WriteTracesGroup(file.CreateGroup("traces"), trace);
   } catch (...) {
     std::error_code ec;
     std::filesystem::remove(tmp, ec);
     throw;
   }
   RenameInto(tmp, path);
+}
+
+void WriteTheoremGroup(const h5::Group& th, const ClosedLoop& loop, const TheoremBound& bound) {
+  th.SetAttribute("rho", bound.rho);
+  th.SetAttribute("d0_certified", bound.d0);
+  th.SetAttribute("theta", bound.theta);
+  th.SetAttribute("theta_star", bound.theta_star);
+  th.SetAttribute("theta_tilde0", bound.theta_tilde0);
+  th.SetAttribute("V0", bound.V0);
+  th.SetAttribute("lambda_min_P", bound.lambda_min_P);
+  th.SetAttribute("C", bound.C);
+  th.SetAttribute("theta_tilde_bound", bound.theta_tilde_bound);
+  const Eigen::MatrixXd& P = loop.controller().P();
+  std::vector<double> p_rows;
+  for (int i = 0; i < P.rows(); ++i)
+    for (int k = 0; k < P.cols(); ++k) p_rows.push_back(P(i, k));
+  th.WriteDataset("P", p_rows, "1", "solution of the Lyapunov equation (15)",
+                  static_cast<std::size_t>(P.cols()));
+}
+
+void WriteSummaryAttributes(const h5::Group& sg, const nlohmann::json& summary) {
+  for (const auto& [key, value] : summary.items()) {
+    if (value.is_string()) sg.SetAttribute(key, value.get<std::string>());
+    else if (value.is_boolean()) sg.SetAttribute(key, static_cast<long>(value.get<bool>()));
+    else if (value.is_number_integer()) sg.SetAttribute(key, value.get<long>());
+    else if (value.is_number()) sg.SetAttribute(key, value.get<double>());
+    else if (value.is_null()) sg.SetAttribute(key, std::nan(""));  // not defined for this run
+  }
+}
+
+void WriteTracesGroup(const h5::Group& tg, const Trace& trace) {
+  const auto n = static_cast<std::size_t>(trace.n);
+  tg.WriteDataset("t", trace.t, "s", "time");
+  tg.WriteDataset("X", trace.X, "x, x', ...", "plant state X = [x, x', ..., x^(n-1)], one row per time", n);
+  tg.WriteDataset("X_d", trace.X_d, "x, x', ...", "reference X_d = [x_d, ..., x_d^(n-1)]", n);
+  tg.WriteDataset("e", trace.e, "x, x', ...", "tracking error e = X - X_d (11)", n);
+  tg.WriteDataset("e_norm", trace.e_norm, "x", "Euclidean norm of e");
+  tg.WriteDataset("s", trace.s, "x", "sliding variable s = e^T P B");
+  tg.WriteDataset("f", trace.f, "1", "f(X, t) of (17)");
+  tg.WriteDataset("theta_hat", trace.theta_hat, "1", "adaptive estimate of theta* (22)");
+  tg.WriteDataset("v", trace.v, "v", "designed control v of (21), with the minus sign");
+  tg.WriteDataset("v_rate", trace.v_rate, "v/s", "dv/dt along the flow (forward mode)");
+  tg.WriteDataset("u", trace.u, "u", "actuator output u = N(v), (2) or (3)");
+  tg.WriteDataset("D", trace.D, "x^(n)", "lumped disturbance D(t) of (9)-(10): b u - rho v + d(t)");
+  tg.WriteDataset("B", trace.bound, "x",
+                  "bound (34) on ||e(t)|| with theta from the certified d0 (NOTES.md 4-5)");
+  tg.WriteDataset("epsilon", trace.epsilon, "x", "boundary layer l exp(-2 sigma2 t) of (21)");
 }
 
 void WriteHysteresisFile(const std::string& path, const HysteresisTrace& tr) {

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "core/bounds.hpp"
+#include "io/h5.hpp"
 #include "sim/simulate.hpp"
 
 namespace trackbound::io {
@@ -15,6 +16,13 @@ std::string GitRevision();
 
 // The JSON object printed by `simulate --json` (keys documented in docs/hdf5-schema.md).
 nlohmann::json SummaryJson(const RunSummary& summary, const TheoremBound& bound);
+
+// The groups a simulate file consists of, reused for the traces kept in a study file.
+void WriteParametersGroup(const h5::Group& g, const ClosedLoop& loop);
+void WriteTheoremGroup(const h5::Group& g, const ClosedLoop& loop, const TheoremBound& bound);
+void WriteSummaryAttributes(const h5::Group& g, const nlohmann::json& summary);
+void WriteTracesGroup(const h5::Group& g, const Trace& trace);
+void WriteProvenance(const h5::Group& file, const std::string& format);
 
 // Writes the full traces, the theorem's constants and the summary. Written to path + ".partial"
 // and renamed on success, so no half-written file carries the final name.

@@ -28,6 +28,42 @@ std::vector<double> OutputGrid(double horizon, double dt) {
   return grid;
 }
 
+std::vector<std::size_t> EnvelopeIndices(std::size_t grid_size, int points) {
+  std::vector<std::size_t> idx;
+  if (points < 2 || grid_size < 2) return idx;
+  for (int j = 0; j < points; ++j) {
+    idx.push_back(static_cast<std::size_t>(std::llround(static_cast<double>(j) *
+                                                        static_cast<double>(grid_size - 1) /
+                                                        static_cast<double>(points - 1))));
+  }
+  return idx;
+}
+
+namespace {
+// Minus the least-squares slope of log(suffix max of e) against t, over t ≥ t0.
+double DecayRate(const std::vector<double>& t, const std::vector<double>& e, double t0) {
+  std::vector<double> env(e.size());
+  double running = 0.0;
+  for (std::size_t i = e.size(); i-- > 0;) {
+    running = std::max(running, e[i]);
+    env[i] = running;
+  }
+  double n = 0, st = 0, sy = 0, stt = 0, sty = 0;
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    if (t[i] < t0 || !(env[i] > 0.0)) continue;
+    const double y = std::log(env[i]);
+    n += 1;
+    st += t[i];
+    sy += y;
+    stt += t[i] * t[i];
+    sty += t[i] * y;
+  }
+  const double den = n * stt - st * st;
+  if (n < 3 || !(den > 0.0)) return kNaN;
+  return -(n * sty - st * sy) / den;
+}
+}  // namespace
+
 RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
                     const SimulationOptions& options, Trace* trace) {
   constexpr double kKappa = 0.2785;  // (36)
@@ -39,8 +75,28 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
     trace->n = n;
   }
 
+  const double sigma1 = loop.config().controller.sigma1;
+  std::vector<double> ts, es;  // ‖e‖ on the grid, for the decay fit and the envelope
+  double prev_t = 0.0, prev_e = 0.0, int_te = 0.0, int_e2 = 0.0;
   const auto observe = [&](double t, const double* z) {
     const LoopSignals sig = loop.Evaluate(t, z);
+    if (!ts.empty()) {
+      const double dt = t - prev_t;
+      int_te += 0.5 * dt * (prev_t * prev_e + t * sig.e_norm);
+      int_e2 += 0.5 * dt * (prev_e * prev_e + sig.e_norm * sig.e_norm);
+    }
+    prev_t = t;
+    prev_e = sig.e_norm;
+    ts.push_back(t);
+    es.push_back(sig.e_norm);
+    const double scaled = sig.e_norm * std::exp(sigma1 * t);
+    if (scaled > sum.e_scaled_max) {
+      sum.e_scaled_max = scaled;
+      sum.e_scaled_argmax_t = t;
+    }
+    sum.a_max = std::max(sum.a_max, sig.theta_hat * sig.f);
+    sum.theta_hat_min = std::isnan(sum.theta_hat_min) ? sig.theta_hat : std::min(sum.theta_hat_min, sig.theta_hat);
+    sum.theta_hat_max = std::isnan(sum.theta_hat_max) ? sig.theta_hat : std::max(sum.theta_hat_max, sig.theta_hat);
     sum.e_norm_final = sig.e_norm;
     sum.theta_hat_final = sig.theta_hat;
     if (t >= options.transient) {
@@ -95,6 +151,12 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
       Integrate(system, loop.InitialState(), grid, options.integrator, observe);
   sum.status = r.status;
   sum.stats = r.stats;
+  sum.itae = int_te;
+  sum.rms = prev_t > 0.0 ? std::sqrt(int_e2 / prev_t) : 0.0;
+  sum.decay_rate = DecayRate(ts, es, options.transient);
+  for (std::size_t i : EnvelopeIndices(grid.size(), options.envelope_points)) {
+    sum.envelope.push_back(i < es.size() ? es[i] : kNaN);
+  }
   return sum;
 }
 

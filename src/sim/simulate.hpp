@@ -14,6 +14,9 @@ struct SimulationOptions {
   double horizon = 20.0;    // T, s (the paper does not state one; NOTES.md §7)
   double output_dt = 0.01;  // spacing of the output grid where signals are evaluated, s
   double transient = 1.0;   // metrics "after the transient" start here, s
+  // If > 1, RunSummary::envelope receives ‖e‖ at this many output times spread evenly over the
+  // grid (the common time grid of a study's envelope); 0 keeps none.
+  int envelope_points = 0;
   IntegratorOptions integrator;
 
   void Validate() const;  // throws InvalidInput
@@ -42,6 +45,16 @@ struct RunSummary {
   double theta_tilde_ratio_max = 0.0;       // max |θ* − θ̂| / bound (35)
   double v_bound_ratio_max = 0.0;           // max |v| / (θ̂ f + κ θ̂² f²), (36), κ = 0.2785
   double d0_empirical = 0.0;                // sup |D(t)| + |x_d^{(n)}(t)| over the run (18)
+  double e_scaled_max = 0.0;    // max ‖e(t)‖ e^{σ1 t}: the ratio to (34) is this / sqrt(C/λmin(P))
+  double e_scaled_argmax_t = 0.0;
+  double a_max = 0.0;           // max θ̂ f, for the corrected bound (NOTES.md §3)
+  double theta_hat_min = kNaN, theta_hat_max = kNaN;
+  double itae = 0.0;            // ∫ t ‖e‖ dt (trapezoid on the output grid)
+  double rms = 0.0;             // sqrt(∫ ‖e‖² dt / t_reached)
+  // Empirical decay rate of ‖e‖: minus the least-squares slope of log max_{τ≥t} ‖e(τ)‖ over
+  // output times t ≥ transient (compare with σ1). NaN with fewer than 3 such points.
+  double decay_rate = kNaN;
+  std::vector<double> envelope;  // see SimulationOptions::envelope_points (NaN past t_reached)
   // First output time from which the boundary layer ε = l e^{−2σ2 t} is below the resolution of s
   // (DBL_EPSILON ‖PB‖ max(‖X‖, ‖X_d‖)): from then on (21) is numerically the switching law
   // −sgn(s) θ̂ f (NOTES.md §6). NaN if that does not happen within the run.
@@ -55,6 +68,8 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
 
 // The output grid 0, dt, 2 dt, …, horizon (the last point is the horizon exactly).
 std::vector<double> OutputGrid(double horizon, double dt);
+// The indices of `points` output times spread evenly over a grid of `grid_size` times.
+std::vector<std::size_t> EnvelopeIndices(std::size_t grid_size, int points);
 
 // A loop as an OdeSystem for Integrate().
 class ClosedLoopSystem : public OdeSystem {

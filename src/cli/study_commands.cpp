@@ -1,0 +1,172 @@
+// `trackbound run`, `summary`, `replay` and `simulate STUDY.toml`.
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <thread>
+
+#include "cli/commands.hpp"
+#include "core/validate.hpp"
+#include "io/simulate_io.hpp"
+#include "io/study_file.hpp"
+#include "io/study_io.hpp"
+#include "study/runner.hpp"
+
+namespace trackbound::cli {
+
+namespace {
+
+int Bad(const std::string& command, const std::string& message) {
+  std::fprintf(stderr, "trackbound %s: error: %s\n", command.c_str(), message.c_str());
+  return kExitBadInput;
+}
+
+// done/total, runs/s and ETA: a redrawn bar on a terminal, a line every 10% otherwise.
+class Progress {
+ public:
+  explicit Progress(std::uint64_t total) : total_(total), tty_(isatty(fileno(stderr)) != 0) {}
+  void Update(std::uint64_t done) {
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    const double rate = elapsed > 0 ? static_cast<double>(done) / elapsed : 0.0;
+    const double eta = rate > 0 ? static_cast<double>(total_ - done) / rate : 0.0;
+    const int width = 30;
+    const int filled = static_cast<int>(width * static_cast<double>(done) / static_cast<double>(total_));
+    if (tty_) {
+      std::fprintf(stderr, "\r[%.*s%*s] %llu/%llu  %.0f runs/s  ETA %.0f s ", filled,
+                   "##############################", width - filled, "",
+                   static_cast<unsigned long long>(done), static_cast<unsigned long long>(total_), rate, eta);
+      if (done == total_) std::fprintf(stderr, "\n");
+    } else {
+      const std::uint64_t decile = done * 10 / total_;
+      if (decile > last_decile_ || done == total_) {
+        last_decile_ = decile;
+        std::fprintf(stderr, "progress: %llu/%llu samples, %.0f runs/s, ETA %.0f s\n",
+                     static_cast<unsigned long long>(done), static_cast<unsigned long long>(total_), rate, eta);
+      }
+    }
+    std::fflush(stderr);
+  }
+
+ private:
+  std::uint64_t total_;
+  bool tty_;
+  std::uint64_t last_decile_ = 0;
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+}  // namespace
+
+int RunStudyCommand(const RunArgs& args) {
+  StudySpec spec;
+  try {
+    spec = io::LoadStudyFile(args.study);
+  } catch (const InvalidInput& e) {
+    return Bad("run", e.what());
+  }
+  if (args.threads < 0) return Bad("run", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0 (0: all cores)");
+  const std::string output = args.output.empty() ? "results/" + spec.name + ".h5" : args.output;
+  std::error_code ec;
+  const auto parent = std::filesystem::path(output).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  nlohmann::json summary;
+  try {
+    io::StudyWriter writer(output, spec, threads);
+    Progress progress(spec.samples);
+    RunnerOptions options;
+    options.threads = threads;
+    options.progress = [&](std::uint64_t done, std::uint64_t) {
+      if (!args.quiet) progress.Update(done);
+    };
+    const StudyOutcome outcome = RunStudy(spec, options, writer);
+    summary = writer.Finish(outcome);
+  } catch (const h5::Error& e) {
+    std::fprintf(stderr, "trackbound run: error: %s\n", e.what());
+    return kExitRunFailed;
+  }
+  summary["output"] = output;
+  if (args.json) {
+    std::cout << summary.dump(2) << std::endl;
+  } else {
+    std::cout << io::FormatStudySummary(summary) << "  written " << output << std::endl;
+  }
+  return kExitOk;
+}
+
+int RunSummaryCommand(const std::string& file, bool json) {
+  try {
+    const nlohmann::json s = io::ReadStudySummary(file);
+    if (json) std::cout << s.dump(2) << std::endl;
+    else std::cout << io::FormatStudySummary(s);
+  } catch (const InvalidInput& e) {
+    return Bad("summary", e.what());
+  } catch (const h5::Error& e) {
+    return Bad("summary", e.what());
+  }
+  return kExitOk;
+}
+
+int RunReplayCommand(const std::string& file, long long sample, const std::string& output_arg, bool json) {
+  if (sample < 0) return Bad("replay", "--sample = " + std::to_string(sample) + ". Violated constraint: sample >= 0");
+  io::StoredSample stored;
+  StudySpec spec;
+  try {
+    stored = io::ReadStoredSample(file, static_cast<std::uint64_t>(sample));
+    spec = io::ParseStudy(stored.study_text, stored.study_name);
+  } catch (const InvalidInput& e) {
+    return Bad("replay", e.what());
+  } catch (const h5::Error& e) {
+    return Bad("replay", e.what());
+  }
+  const Design design = MakeDesign(spec);
+  std::vector<double> values;
+  const ClosedLoopConfig config = SampleConfig(spec, design, static_cast<std::uint64_t>(sample), &values);
+  Trace trace;
+  const SampleResult r = RunLoop(spec, config, static_cast<std::uint64_t>(sample), values, &trace);
+  const auto row = io::SampleRow(spec, r);
+  std::vector<std::string> differ;
+  for (std::size_t i = 0; i < row.size() && i < stored.values.size(); ++i) {
+    const double a = row[i].second, b = stored.values[i].second;
+    const bool same = (std::isnan(a) && std::isnan(b)) || a == b;
+    if (!same) differ.push_back(row[i].first);
+  }
+  const std::string output = output_arg.empty()
+                                 ? "results/" + spec.name + "_sample" + std::to_string(sample) + ".h5"
+                                 : output_arg;
+  try {
+    const ClosedLoop loop(config, false);
+    const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+    const auto parent = std::filesystem::path(output).parent_path();
+    if (!parent.empty()) std::filesystem::create_directories(parent);
+    io::WriteSimulationFile(output, loop, bound, spec.simulation, r.summary, trace);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "trackbound replay: error: cannot write the trace of this sample: %s\n", e.what());
+    return kExitRunFailed;
+  }
+  nlohmann::json j;
+  j["sample"] = sample;
+  j["identical"] = differ.empty();
+  j["differing"] = differ;
+  j["class"] = ToString(r.checks.cls);
+  j["ratio_certified"] = std::isfinite(r.checks.ratio_certified) ? nlohmann::json(r.checks.ratio_certified) : nlohmann::json(nullptr);
+  j["output"] = output;
+  for (const auto& [name, v] : row) {
+    if (std::isfinite(v)) j["row"][name] = v;
+  }
+  if (json) {
+    std::cout << j.dump(2) << std::endl;
+  } else {
+    std::printf("replay of sample %lld of %s: %s\n", sample, file.c_str(),
+                differ.empty() ? "identical to the stored row, bit for bit" : "DIFFERS from the stored row");
+    for (const std::string& d : differ) std::printf("  differs: %s\n", d.c_str());
+    std::printf("  class %s, ratio_certified %.6g; traces written to %s\n", ToString(r.checks.cls).c_str(),
+                r.checks.ratio_certified, output.c_str());
+  }
+  return differ.empty() ? kExitOk : kExitRunFailed;
+}
+
+}  // namespace trackbound::cli

@@ -1,0 +1,543 @@
+#include "io/study_file.hpp"
+
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <toml++/toml.h>
+
+#include "core/examples.hpp"
+#include "core/validate.hpp"
+
+namespace trackbound::io {
+
+std::string StudyHash(const std::string& text) {
+  std::uint64_t h = 1469598103934665603ULL;
+  for (unsigned char ch : text) {
+    h ^= ch;
+    h *= 1099511628211ULL;
+  }
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+namespace {
+
+class Reader {
+ public:
+  explicit Reader(std::string file) : file_(std::move(file)) {}
+
+  [[noreturn]] void Fail(const toml::node* node, const std::string& key, const std::string& msg) const {
+    std::ostringstream os;
+    os << file_;
+    if (node != nullptr && node->source().begin.line > 0) os << ":" << node->source().begin.line;
+    os << ": " << key << ": " << msg;
+    throw InvalidInput(os.str());
+  }
+
+  void CheckKeys(const toml::table& t, const std::string& prefix,
+                 const std::set<std::string>& allowed) const {
+    for (const auto& [k, v] : t) {
+      const std::string key(k.str());
+      if (!allowed.count(key)) {
+        std::string list;
+        for (const std::string& a : allowed) list += (list.empty() ? "" : ", ") + a;
+        Fail(&v, prefix + key, "unknown key (allowed here: " + list + ")");
+      }
+    }
+  }
+
+  const toml::table* Table(const toml::table& root, const std::string& name) const {
+    const toml::node* n = root.get(name);
+    if (n == nullptr) return nullptr;
+    if (!n->is_table()) Fail(n, name, "must be a table [" + name + "]");
+    return n->as_table();
+  }
+
+  double Number(const toml::node& n, const std::string& key) const {
+    if (const auto* i = n.as_integer()) return static_cast<double>(i->get());
+    if (const auto* f = n.as_floating_point()) {
+      if (!std::isfinite(f->get())) Fail(&n, key, "value must be finite");
+      return f->get();
+    }
+    Fail(&n, key, std::string("wrong type: expected a number, got ") + TypeName(n));
+  }
+
+  std::int64_t Integer(const toml::node& n, const std::string& key) const {
+    if (const auto* i = n.as_integer()) return i->get();
+    Fail(&n, key, std::string("wrong type: expected an integer, got ") + TypeName(n));
+  }
+
+  std::string String(const toml::node& n, const std::string& key) const {
+    if (const auto* s = n.as_string()) return s->get();
+    Fail(&n, key, std::string("wrong type: expected a string, got ") + TypeName(n));
+  }
+
+  bool Bool(const toml::node& n, const std::string& key) const {
+    if (const auto* b = n.as_boolean()) return b->get();
+    Fail(&n, key, std::string("wrong type: expected true or false, got ") + TypeName(n));
+  }
+
+  const toml::array& Array(const toml::node& n, const std::string& key) const {
+    if (const auto* a = n.as_array()) return *a;
+    Fail(&n, key, std::string("wrong type: expected an array, got ") + TypeName(n));
+  }
+
+  std::vector<double> Numbers(const toml::node& n, const std::string& key) const {
+    std::vector<double> out;
+    const toml::array& a = Array(n, key);
+    for (std::size_t i = 0; i < a.size(); ++i) out.push_back(Number(*a.get(i), key + "[" + std::to_string(i) + "]"));
+    return out;
+  }
+
+  // A number (fixed) or { uniform | normal | truncated_normal | log_uniform | choice = [...] }.
+  Uncertain GetUncertain(const toml::node& n, const std::string& key) const {
+    if (n.is_number()) return Number(n, key);
+    const toml::table* t = n.as_table();
+    if (t == nullptr) {
+      Fail(&n, key, std::string("wrong type: expected a number or a distribution such as "
+                                "{ uniform = [lo, hi] }, got ") + TypeName(n));
+    }
+    if (t->size() != 1) {
+      Fail(&n, key, "a distribution table has exactly one of uniform, normal, truncated_normal, "
+                    "log_uniform, choice");
+    }
+    std::string kind;
+    const toml::node* vp = nullptr;
+    for (auto&& [k, node] : *t) {
+      kind = std::string(k.str());
+      vp = &node;
+    }
+    const toml::node& v = *vp;
+    const std::vector<double> p = Numbers(v, key + "." + kind);
+    const auto need = [&](std::size_t count, const char* form) {
+      if (p.size() != count) Fail(&v, key + "." + kind, std::string("expected ") + form);
+    };
+    Uncertain q;
+    if (kind == "uniform") {
+      need(2, "[lo, hi]");
+      q = Uniform{p[0], p[1]};
+    } else if (kind == "normal") {
+      need(2, "[mean, sd]");
+      q = Normal{p[0], p[1]};
+    } else if (kind == "truncated_normal") {
+      need(4, "[mean, sd, lo, hi]");
+      q = TruncatedNormal{p[0], p[1], p[2], p[3]};
+    } else if (kind == "log_uniform") {
+      need(2, "[lo, hi]");
+      q = LogUniform{p[0], p[1]};
+    } else if (kind == "choice") {
+      q = Choice{p};
+    } else {
+      Fail(&v, key + "." + kind, "unknown distribution (uniform, normal, truncated_normal, "
+                                 "log_uniform, choice)");
+    }
+    try {
+      Validate(q, key);
+    } catch (const InvalidInput& e) {
+      Fail(&v, key, e.what());
+    }
+    return q;
+  }
+
+  static const char* TypeName(const toml::node& n) {
+    switch (n.type()) {
+      case toml::node_type::string: return "a string";
+      case toml::node_type::integer: return "an integer";
+      case toml::node_type::floating_point: return "a number";
+      case toml::node_type::boolean: return "a boolean";
+      case toml::node_type::array: return "an array";
+      case toml::node_type::table: return "a table";
+      default: return "a date or time";
+    }
+  }
+
+  const std::string& file() const { return file_; }
+
+ private:
+  std::string file_;
+};
+
+// Adds q as a parameter (uncertain) or applies it to the base config (fixed).
+void Add(StudySpec& spec, const std::string& name, const Uncertain& q,
+         std::function<void(ClosedLoopConfig&, double)> apply) {
+  if (IsFixed(q)) {
+    apply(spec.base, std::get<double>(q));
+  } else {
+    spec.parameters.push_back(UncertainParameter{name, q, std::move(apply)});
+  }
+}
+
+Regressor ParseRegressor(const Reader& r, const toml::node& n, const std::string& key, int order) {
+  const toml::table* t = n.as_table();
+  if (t == nullptr) r.Fail(&n, key, "each regressor is a table such as { kind = \"sigmoid\", i = 1 }");
+  r.CheckKeys(*t, key + ".", {"kind", "i", "j", "power", "gain", "omega"});
+  Regressor y;
+  const toml::node* kind = t->get("kind");
+  if (kind == nullptr) r.Fail(&n, key + ".kind", "missing");
+  const std::string k = r.String(*kind, key + ".kind");
+  static const std::map<std::string, RegressorKind> kinds = {
+      {"sigmoid", RegressorKind::kSigmoid},       {"quadratic_sine", RegressorKind::kQuadraticSine},
+      {"state_sin_time", RegressorKind::kStateSinTime}, {"state", RegressorKind::kState},
+      {"power", RegressorKind::kPower},           {"abs_times", RegressorKind::kAbsTimes},
+      {"sine", RegressorKind::kSine}};
+  const auto it = kinds.find(k);
+  if (it == kinds.end()) {
+    r.Fail(kind, key + ".kind", "'" + k + "' is not one of sigmoid, quadratic_sine, state_sin_time, "
+                                "state, power, abs_times, sine");
+  }
+  y.kind = it->second;
+  const auto index = [&](const char* name, int* out) {
+    if (const toml::node* v = t->get(name)) {
+      const std::int64_t i = r.Integer(*v, key + "." + name);
+      if (i < 1 || i > order) r.Fail(v, key + "." + name, "= " + std::to_string(i) + ": a state index 1..n = " + std::to_string(order));
+      *out = static_cast<int>(i - 1);
+    }
+  };
+  index("i", &y.i);
+  index("j", &y.j);
+  if (const toml::node* v = t->get("power")) y.power = static_cast<int>(r.Integer(*v, key + ".power"));
+  if (const toml::node* v = t->get("gain")) y.gain = r.Number(*v, key + ".gain");
+  if (const toml::node* v = t->get("omega")) y.omega = r.Number(*v, key + ".omega");
+  return y;
+}
+
+void ParseSinusoids(const Reader& r, StudySpec& spec, const toml::node& n, const std::string& key,
+                    const std::string& prefix, bool reference) {
+  const toml::array& a = r.Array(n, key);
+  std::vector<Sinusoid>& terms = reference ? spec.base.reference.terms : spec.base.plant.disturbance.terms;
+  terms.assign(a.size(), Sinusoid{});
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    const std::string k = key + "[" + std::to_string(i) + "]";
+    const toml::table* t = a.get(i)->as_table();
+    if (t == nullptr) r.Fail(a.get(i), k, "each term is a table { amplitude = ..., omega = ..., phase = ... }");
+    r.CheckKeys(*t, k + ".", {"amplitude", "omega", "phase"});
+    const std::string idx = std::to_string(i + 1);
+    const auto term = [reference, i](ClosedLoopConfig& c) -> Sinusoid& {
+      return reference ? c.reference.terms[i] : c.plant.disturbance.terms[i];
+    };
+    if (const toml::node* v = t->get("amplitude")) {
+      Add(spec, prefix + "_amplitude_" + idx, r.GetUncertain(*v, k + ".amplitude"),
+          [term](ClosedLoopConfig& c, double x) { term(c).amplitude = x; });
+    } else {
+      r.Fail(a.get(i), k + ".amplitude", "missing");
+    }
+    if (const toml::node* v = t->get("omega")) {
+      Add(spec, prefix + "_omega_" + idx, r.GetUncertain(*v, k + ".omega"),
+          [term](ClosedLoopConfig& c, double x) { term(c).omega = x; });
+    } else {
+      r.Fail(a.get(i), k + ".omega", "missing");
+    }
+    if (const toml::node* v = t->get("phase")) {
+      Add(spec, prefix + "_phase_" + idx, r.GetUncertain(*v, k + ".phase"),
+          [term](ClosedLoopConfig& c, double x) { term(c).phase = x; });
+    }
+  }
+}
+
+}  // namespace
+
+StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
+  const Reader r(source_name);
+  toml::table root;
+  try {
+    root = toml::parse(text, source_name);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream os;
+    os << source_name << ":" << e.source().begin.line << ": syntax error: " << e.description();
+    throw InvalidInput(os.str());
+  }
+  r.CheckKeys(root, "", {"study", "plant", "actuator", "controller", "initial", "reference",
+                         "disturbance", "simulation"});
+  StudySpec spec;
+  spec.source_text = text;
+  spec.name = std::filesystem::path(source_name).stem().string();
+
+  // [study]
+  const toml::table* st = r.Table(root, "study");
+  if (st == nullptr) r.Fail(nullptr, "[study]", "missing (it holds samples and seed)");
+  r.CheckKeys(*st, "study.", {"name", "samples", "seed", "design", "scramble", "keep_worst",
+                              "envelope_points"});
+  if (const toml::node* v = st->get("name")) spec.name = r.String(*v, "study.name");
+  if (const toml::node* v = st->get("samples")) {
+    const std::int64_t n = r.Integer(*v, "study.samples");
+    if (n < 1) r.Fail(v, "study.samples", "= " + std::to_string(n) + ". Violated constraint: samples >= 1");
+    spec.samples = static_cast<std::uint64_t>(n);
+  } else {
+    r.Fail(st, "study.samples", "missing");
+  }
+  if (const toml::node* v = st->get("seed")) {
+    const std::int64_t s = r.Integer(*v, "study.seed");
+    if (s < 0) r.Fail(v, "study.seed", "= " + std::to_string(s) + ". Violated constraint: seed >= 0");
+    spec.seed = static_cast<std::uint64_t>(s);
+  } else {
+    r.Fail(st, "study.seed", "missing");
+  }
+  if (const toml::node* v = st->get("design")) {
+    const std::string d = r.String(*v, "study.design");
+    if (d == "mc") spec.design = DesignKind::kMonteCarlo;
+    else if (d == "lhs") spec.design = DesignKind::kLatinHypercube;
+    else if (d == "sobol") spec.design = DesignKind::kSobol;
+    else r.Fail(v, "study.design", "'" + d + "' is not one of mc, lhs, sobol");
+  }
+  if (const toml::node* v = st->get("scramble")) spec.scramble = r.Bool(*v, "study.scramble");
+  if (const toml::node* v = st->get("keep_worst")) {
+    const std::int64_t k = r.Integer(*v, "study.keep_worst");
+    if (k < 0 || k > 1000) r.Fail(v, "study.keep_worst", "= " + std::to_string(k) + ". Violated constraint: 0 <= keep_worst <= 1000");
+    spec.keep_worst = static_cast<int>(k);
+  }
+  if (const toml::node* v = st->get("envelope_points")) {
+    const std::int64_t k = r.Integer(*v, "study.envelope_points");
+    if (k < 2 || k > 100000) r.Fail(v, "study.envelope_points", "= " + std::to_string(k) + ". Violated constraint: 2 <= envelope_points <= 100000");
+    spec.envelope_points = static_cast<int>(k);
+  }
+
+  // [plant]
+  const toml::table* pl = r.Table(root, "plant");
+  if (pl == nullptr) r.Fail(nullptr, "[plant]", "missing");
+  r.CheckKeys(*pl, "plant.", {"example", "order", "regressors", "a", "b"});
+  if (const toml::node* v = pl->get("example")) {
+    const std::int64_t e = r.Integer(*v, "plant.example");
+    if (e != 1 && e != 2) r.Fail(v, "plant.example", "= " + std::to_string(e) + ": the paper's examples are 1 and 2");
+    spec.base = ExampleByNumber(static_cast<int>(e));
+    if (pl->get("order") || pl->get("regressors")) {
+      r.Fail(pl->get("order") ? pl->get("order") : pl->get("regressors"), "plant.order",
+             "give either example or order and regressors, not both");
+    }
+  } else {
+    const toml::node* o = pl->get("order");
+    const toml::node* rg = pl->get("regressors");
+    if (o == nullptr || rg == nullptr) r.Fail(pl, "plant", "needs example = 1|2, or order and regressors");
+    const std::int64_t n = r.Integer(*o, "plant.order");
+    if (n < 1 || n > kMaxOrder) r.Fail(o, "plant.order", "= " + std::to_string(n) + ". Violated constraint: 1 <= order <= 8");
+    spec.base = ClosedLoopConfig{};
+    spec.base.name = spec.name;
+    spec.base.plant.name = "general plant of order " + std::to_string(n);
+    spec.base.plant.order = static_cast<int>(n);
+    const toml::array& ra = r.Array(*rg, "plant.regressors");
+    for (std::size_t i = 0; i < ra.size(); ++i) {
+      spec.base.plant.regressors.push_back(ParseRegressor(r, *ra.get(i), "plant.regressors[" + std::to_string(i) + "]", static_cast<int>(n)));
+    }
+    spec.base.plant.a.assign(ra.size(), 0.0);
+    spec.base.controller.h_i.assign(ra.size(), 1.0);
+    spec.base.x0 = Eigen::VectorXd::Zero(n);
+    if (pl->get("a") == nullptr && !ra.empty()) r.Fail(pl, "plant.a", "missing (one a_i per regressor)");
+    for (const char* req : {"actuator", "controller", "reference"}) {
+      if (root.get(req) == nullptr) r.Fail(nullptr, std::string("[") + req + "]", "missing (required without plant.example)");
+    }
+  }
+  spec.base.name = spec.name;
+  const int n = spec.base.plant.order;
+  const std::size_t nr = spec.base.plant.regressors.size();
+  if (const toml::node* v = pl->get("a")) {
+    const toml::array& a = r.Array(*v, "plant.a");
+    if (a.size() != nr) r.Fail(v, "plant.a", "has " + std::to_string(a.size()) + " entries; one per regressor, r = " + std::to_string(nr));
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      Add(spec, "a" + std::to_string(i + 1), r.GetUncertain(*a.get(i), "plant.a[" + std::to_string(i) + "]"),
+          [i](ClosedLoopConfig& c, double x) { c.plant.a[i] = x; });
+    }
+  }
+  if (const toml::node* v = pl->get("b")) {
+    Add(spec, "b", r.GetUncertain(*v, "plant.b"), [](ClosedLoopConfig& c, double x) { c.plant.b = x; });
+  }
+
+  // [actuator]
+  if (const toml::table* ac = r.Table(root, "actuator")) {
+    r.CheckKeys(*ac, "actuator.", {"kind", "alpha", "c", "B1", "u0", "m", "b_r", "b_l"});
+    if (const toml::node* v = ac->get("kind")) {
+      const std::string k = r.String(*v, "actuator.kind");
+      if (k == "hysteresis") spec.base.actuator.kind = ActuatorKind::kBacklashHysteresis;
+      else if (k == "deadzone") spec.base.actuator.kind = ActuatorKind::kDeadZone;
+      else if (k == "none") spec.base.actuator.kind = ActuatorKind::kNone;
+      else r.Fail(v, "actuator.kind", "'" + k + "' is not one of hysteresis, deadzone, none");
+    }
+    const ActuatorKind kind = spec.base.actuator.kind;
+    const std::set<std::string> hys = {"alpha", "c", "B1", "u0"}, dz = {"m", "b_r", "b_l"};
+    for (const auto& [k, v] : *ac) {
+      const std::string key(k.str());
+      if (key == "kind") continue;
+      const bool ok = (kind == ActuatorKind::kBacklashHysteresis && hys.count(key)) ||
+                      (kind == ActuatorKind::kDeadZone && dz.count(key));
+      if (!ok) r.Fail(&v, "actuator." + key, "does not apply to actuator kind '" + ToString(kind) + "'");
+      const Uncertain q = r.GetUncertain(v, "actuator." + key);
+      std::function<void(ClosedLoopConfig&, double)> apply;
+      if (key == "alpha") apply = [](ClosedLoopConfig& c, double x) { c.actuator.hysteresis.alpha = x; };
+      if (key == "c") apply = [](ClosedLoopConfig& c, double x) { c.actuator.hysteresis.c = x; };
+      if (key == "B1") apply = [](ClosedLoopConfig& c, double x) { c.actuator.hysteresis.B1 = x; };
+      if (key == "u0") apply = [](ClosedLoopConfig& c, double x) { c.actuator.hysteresis.u0 = x; };
+      if (key == "m") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.m = x; };
+      if (key == "b_r") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.b_r = x; };
+      if (key == "b_l") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.b_l = x; };
+      Add(spec, key, q, apply);
+    }
+  }
+
+  // [controller]: design constants are fixed numbers; only theta_hat0 may be uncertain.
+  if (const toml::table* ct = r.Table(root, "controller")) {
+    r.CheckKeys(*ct, "controller.", {"sigma1", "sigma2", "gamma", "l", "k", "Q", "h_i", "h", "theta_hat0"});
+    ControllerParams& p = spec.base.controller;
+    if (const toml::node* v = ct->get("sigma1")) p.sigma1 = r.Number(*v, "controller.sigma1");
+    if (const toml::node* v = ct->get("sigma2")) p.sigma2 = r.Number(*v, "controller.sigma2");
+    if (const toml::node* v = ct->get("gamma")) p.gamma = r.Number(*v, "controller.gamma");
+    if (const toml::node* v = ct->get("l")) p.l = r.Number(*v, "controller.l");
+    if (const toml::node* v = ct->get("h")) p.h = r.Number(*v, "controller.h");
+    if (const toml::node* v = ct->get("k")) {
+      const std::vector<double> k = r.Numbers(*v, "controller.k");
+      if (static_cast<int>(k.size()) != n) r.Fail(v, "controller.k", "has " + std::to_string(k.size()) + " entries; n = " + std::to_string(n));
+      p.k = Eigen::Map<const Eigen::RowVectorXd>(k.data(), n);
+    }
+    if (const toml::node* v = ct->get("Q")) {
+      p.Q.resize(n, n);
+      if (v->is_number() && n == 1) {
+        p.Q(0, 0) = r.Number(*v, "controller.Q");
+      } else {
+        const toml::array& rows = r.Array(*v, "controller.Q");
+        if (static_cast<int>(rows.size()) != n) r.Fail(v, "controller.Q", "needs n = " + std::to_string(n) + " rows");
+        for (int i = 0; i < n; ++i) {
+          const std::vector<double> row = r.Numbers(*rows.get(static_cast<std::size_t>(i)), "controller.Q[" + std::to_string(i) + "]");
+          if (static_cast<int>(row.size()) != n) r.Fail(rows.get(static_cast<std::size_t>(i)), "controller.Q[" + std::to_string(i) + "]", "needs n = " + std::to_string(n) + " entries");
+          for (int j = 0; j < n; ++j) p.Q(i, j) = row[static_cast<std::size_t>(j)];
+        }
+      }
+    }
+    if (const toml::node* v = ct->get("h_i")) p.h_i = r.Numbers(*v, "controller.h_i");
+    if (const toml::node* v = ct->get("theta_hat0")) {
+      Add(spec, "theta_hat0", r.GetUncertain(*v, "controller.theta_hat0"),
+          [](ClosedLoopConfig& c, double x) { c.controller.theta_hat0 = x; });
+    }
+  }
+
+  // [initial]
+  if (const toml::table* in = r.Table(root, "initial")) {
+    r.CheckKeys(*in, "initial.", {"x0"});
+    if (const toml::node* v = in->get("x0")) {
+      const toml::array& a = r.Array(*v, "initial.x0");
+      if (static_cast<int>(a.size()) != n) r.Fail(v, "initial.x0", "has " + std::to_string(a.size()) + " entries; n = " + std::to_string(n));
+      for (std::size_t i = 0; i < a.size(); ++i) {
+        Add(spec, "x0_" + std::to_string(i + 1), r.GetUncertain(*a.get(i), "initial.x0[" + std::to_string(i) + "]"),
+            [i](ClosedLoopConfig& c, double x) { c.x0[static_cast<Eigen::Index>(i)] = x; });
+      }
+    }
+  }
+
+  // [reference]
+  if (const toml::table* rf = r.Table(root, "reference")) {
+    r.CheckKeys(*rf, "reference.", {"offset", "terms", "amplitude", "omega", "phase"});
+    if (const toml::node* v = rf->get("offset")) {
+      Add(spec, "reference_offset", r.GetUncertain(*v, "reference.offset"),
+          [](ClosedLoopConfig& c, double x) { c.reference.offset = x; });
+    }
+    if (const toml::node* v = rf->get("terms")) {
+      if (rf->get("amplitude") || rf->get("omega")) r.Fail(v, "reference.terms", "give terms or amplitude/omega, not both");
+      ParseSinusoids(r, spec, *v, "reference.terms", "reference", true);
+    } else if (rf->get("amplitude") || rf->get("omega") || rf->get("phase")) {
+      toml::array one;
+      toml::table term;
+      for (const char* k : {"amplitude", "omega", "phase"}) {
+        if (const toml::node* x = rf->get(k)) term.insert(k, *x);
+      }
+      one.push_back(std::move(term));
+      // Keep line numbers of the originals for errors.
+      if (!rf->get("amplitude") || !rf->get("omega")) r.Fail(rf, "reference", "a single sinusoid needs amplitude and omega");
+      ParseSinusoids(r, spec, one, "reference", "reference", true);
+    }
+  }
+
+  // [disturbance]
+  if (const toml::table* ds = r.Table(root, "disturbance")) {
+    const toml::node* kv = ds->get("kind");
+    if (kv == nullptr) r.Fail(ds, "disturbance.kind", "missing (none, sinusoids, step, noise)");
+    const std::string kind = r.String(*kv, "disturbance.kind");
+    spec.base.plant.disturbance = Disturbance{};
+    if (kind == "none") {
+      r.CheckKeys(*ds, "disturbance.", {"kind"});
+    } else if (kind == "sinusoids") {
+      r.CheckKeys(*ds, "disturbance.", {"kind", "terms"});
+      const toml::node* t = ds->get("terms");
+      if (t == nullptr) r.Fail(ds, "disturbance.terms", "missing");
+      ParseSinusoids(r, spec, *t, "disturbance.terms", "disturbance", false);
+    } else if (kind == "step") {
+      r.CheckKeys(*ds, "disturbance.", {"kind", "amplitude", "time"});
+      const toml::node* a = ds->get("amplitude");
+      if (a == nullptr) r.Fail(ds, "disturbance.amplitude", "missing");
+      Add(spec, "step_amplitude", r.GetUncertain(*a, "disturbance.amplitude"),
+          [](ClosedLoopConfig& c, double x) { c.plant.disturbance.step_amplitude = x; });
+      if (const toml::node* t = ds->get("time")) {
+        Add(spec, "step_time", r.GetUncertain(*t, "disturbance.time"),
+            [](ClosedLoopConfig& c, double x) { c.plant.disturbance.step_time = x; });
+      }
+    } else if (kind == "noise") {
+      r.CheckKeys(*ds, "disturbance.", {"kind", "rms", "bandwidth", "components"});
+      const toml::node* rms = ds->get("rms");
+      if (rms == nullptr) r.Fail(ds, "disturbance.rms", "missing");
+      spec.noise.rms = r.GetUncertain(*rms, "disturbance.rms");
+      if (!(SearchRange(spec.noise.rms).first >= 0.0)) r.Fail(rms, "disturbance.rms", "must be >= 0 over its whole range");
+      spec.noise.components = 32;
+      if (const toml::node* v = ds->get("components")) {
+        const std::int64_t m = r.Integer(*v, "disturbance.components");
+        if (m < 1 || m > 4096) r.Fail(v, "disturbance.components", "= " + std::to_string(m) + ". Violated constraint: 1 <= components <= 4096");
+        spec.noise.components = static_cast<int>(m);
+      }
+      if (const toml::node* v = ds->get("bandwidth")) {
+        spec.noise.bandwidth = r.Number(*v, "disturbance.bandwidth");
+        if (!(spec.noise.bandwidth > 0.0)) r.Fail(v, "disturbance.bandwidth", "must be > 0 (rad/s)");
+      }
+    } else {
+      r.Fail(kv, "disturbance.kind", "'" + kind + "' is not one of none, sinusoids, step, noise");
+    }
+  }
+
+  // [simulation]
+  if (const toml::table* sm = r.Table(root, "simulation")) {
+    r.CheckKeys(*sm, "simulation.", {"horizon", "output_dt", "transient", "method", "rtol", "atol",
+                                     "max_steps", "max_step"});
+    SimulationOptions& o = spec.simulation;
+    if (const toml::node* v = sm->get("horizon")) o.horizon = r.Number(*v, "simulation.horizon");
+    if (const toml::node* v = sm->get("output_dt")) o.output_dt = r.Number(*v, "simulation.output_dt");
+    if (const toml::node* v = sm->get("transient")) o.transient = r.Number(*v, "simulation.transient");
+    if (const toml::node* v = sm->get("rtol")) o.integrator.rtol = r.Number(*v, "simulation.rtol");
+    if (const toml::node* v = sm->get("atol")) o.integrator.atol = r.Number(*v, "simulation.atol");
+    if (const toml::node* v = sm->get("max_step")) o.integrator.max_step = r.Number(*v, "simulation.max_step");
+    if (const toml::node* v = sm->get("max_steps")) o.integrator.max_steps = r.Integer(*v, "simulation.max_steps");
+    if (const toml::node* v = sm->get("method")) {
+      const std::string m = r.String(*v, "simulation.method");
+      const std::optional<Method> method = ParseMethod(m);
+      if (!method) r.Fail(v, "simulation.method", "'" + m + "' is not one of bdf, dopri5");
+      o.integrator.method = *method;
+    }
+    try {
+      o.Validate();
+    } catch (const InvalidInput& e) {
+      r.Fail(sm, "simulation", e.what());
+    }
+  }
+
+  // The design constants and the nominal loop must be well posed before anything runs.
+  try {
+    std::vector<double> values;
+    const ClosedLoopConfig nominal = NominalConfig(spec, &values);
+    nominal.Validate(/*enforce_assumptions=*/false);
+    ClosedLoopConfig design_check = nominal;
+    design_check.controller.theta_hat0 = 0.0;
+    design_check.controller.Validate(n, static_cast<int>(nr), true);
+    const Controller controller(design_check.controller, n);  // (15): Hurwitz, P > 0
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(source_name + ": " + e.what());
+  }
+  return spec;
+}
+
+StudySpec LoadStudyFile(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    throw InvalidInput(path + ": cannot read the study file (no such file, or not a regular file)");
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InvalidInput(path + ": cannot read the study file (permission denied?)");
+  std::ostringstream os;
+  os << in.rdbuf();
+  return ParseStudy(os.str(), path);
+}
+
+}  // namespace trackbound::io

@@ -1,0 +1,384 @@
+#include "io/study_io.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "core/validate.hpp"
+#include "io/simulate_io.hpp"
+#include "io/study_file.hpp"
+
+#include <hdf5.h>
+#include "study/stats.hpp"
+
+namespace trackbound::io {
+
+namespace {
+double Flag(bool b) { return b ? 1.0 : 0.0; }
+double Code(SimStatusCode c) { return static_cast<double>(static_cast<int>(c)); }
+double ClassCode(RunClass c) { return static_cast<double>(static_cast<int>(c)); }
+}  // namespace
+
+const std::vector<SampleColumn>& SampleColumns() {
+  static const std::vector<SampleColumn> columns = {
+      {"index", "1", "sample index", [](const SampleResult& r) { return static_cast<double>(r.index); }},
+      {"class", "code", "0 holds, 1 violates_certified, 2 violates_empirical_only, 3 assumption_not_met, 4 numerical_failure",
+       [](const SampleResult& r) { return ClassCode(r.checks.cls); }},
+      {"status", "code", "0 reached_end, 1 step_size_underflow, 2 non_finite_state, 3 max_steps_exceeded, 4 solver_failure",
+       [](const SampleResult& r) { return Code(r.summary.status.code); }},
+      {"assumptions_met", "0/1", "1 if every assumption of Theorem 1 holds for this sample",
+       [](const SampleResult& r) { return Flag(r.checks.assumptions.empty()); }},
+      {"t_reached", "s", "last time the solution is valid at", [](const SampleResult& r) { return r.summary.status.t_reached; }},
+      {"ratio_certified", "1", "max_t ||e||/B(t), (34) with theta from the certified d0", [](const SampleResult& r) { return r.checks.ratio_certified; }},
+      {"ratio_empirical", "1", "max_t ||e||/B(t), (34) with theta from the empirical d0", [](const SampleResult& r) { return r.checks.ratio_empirical; }},
+      {"ratio_corrected", "1", "max_t ||e||/B(t), corrected bound of NOTES.md 3 (certified d0, R_bar)", [](const SampleResult& r) { return r.checks.ratio_corrected; }},
+      {"ratio_argmax_t", "s", "time of the largest ||e(t)|| exp(sigma1 t), where every ratio peaks", [](const SampleResult& r) { return r.summary.e_scaled_argmax_t; }},
+      {"bound0_certified", "x", "B(0) of (34), certified theta", [](const SampleResult& r) { return r.checks.bound0_certified; }},
+      {"r_bar", "1", "R_bar = max(1, max_y R(y, max_t theta_hat f)) of NOTES.md 3", [](const SampleResult& r) { return r.checks.r_bar; }},
+      {"d0_certified", "x^(n)", "certified d0 (NOTES.md 4)", [](const SampleResult& r) { return r.checks.d0_certified; }},
+      {"d0_empirical", "x^(n)", "sup over the run of |D(t)| + |x_d^(n)(t)|", [](const SampleResult& r) { return r.checks.d0_empirical; }},
+      {"theta_tilde_ratio", "1", "max |theta* - theta_hat| / bound (35), certified theta", [](const SampleResult& r) { return r.checks.theta_tilde_ratio; }},
+      {"v_ratio", "1", "max |v| / (theta_hat f + 0.2785 theta_hat^2 f^2), (36)", [](const SampleResult& r) { return r.checks.v_ratio; }},
+      {"decay_rate", "1/s", "empirical decay rate of ||e|| (fit to the log of its running envelope), compare sigma1", [](const SampleResult& r) { return r.summary.decay_rate; }},
+      {"e_norm_max_after_transient", "x", "max ||e(t)|| for t >= transient", [](const SampleResult& r) { return r.summary.e_norm_max_after_transient; }},
+      {"e_norm_final", "x", "||e(T)||", [](const SampleResult& r) { return r.summary.e_norm_final; }},
+      {"rms", "x", "RMS of ||e|| over the run", [](const SampleResult& r) { return r.summary.rms; }},
+      {"itae", "x s^2", "integral of t ||e(t)|| dt", [](const SampleResult& r) { return r.summary.itae; }},
+      {"v_abs_max", "v", "max |v|", [](const SampleResult& r) { return r.summary.v_abs_max; }},
+      {"u_abs_max", "u", "max |u|", [](const SampleResult& r) { return r.summary.u_abs_max; }},
+      {"theta_hat_final", "1", "theta_hat(T)", [](const SampleResult& r) { return r.summary.theta_hat_final; }},
+      {"rhs_evals", "1", "right-hand-side evaluations", [](const SampleResult& r) { return static_cast<double>(r.summary.stats.rhs_evals); }},
+      {"steps", "1", "accepted steps", [](const SampleResult& r) { return static_cast<double>(r.summary.stats.steps); }},
+      {"rerun", "0/1", "1 if re-simulated with BDF at 100x tighter tolerances (a violating class)", [](const SampleResult& r) { return Flag(r.rerun); }},
+      {"confirmed", "0/1", "1 if the rerun violates too", [](const SampleResult& r) { return Flag(r.confirmed); }},
+      {"confirm_class", "code", "class of the rerun (NaN if none)", [](const SampleResult& r) { return r.rerun ? ClassCode(r.confirm_checks.cls) : kNaN; }},
+      {"confirm_status", "code", "status of the rerun (NaN if none)", [](const SampleResult& r) { return r.rerun ? Code(r.confirm_summary.status.code) : kNaN; }},
+      {"confirm_ratio_certified", "1", "ratio_certified of the rerun", [](const SampleResult& r) { return r.rerun ? r.confirm_checks.ratio_certified : kNaN; }},
+      {"confirm_ratio_empirical", "1", "ratio_empirical of the rerun", [](const SampleResult& r) { return r.rerun ? r.confirm_checks.ratio_empirical : kNaN; }},
+      {"confirm_rhs_evals", "1", "RHS evaluations of the rerun", [](const SampleResult& r) { return r.rerun ? static_cast<double>(r.confirm_summary.stats.rhs_evals) : kNaN; }},
+  };
+  return columns;
+}
+
+std::vector<std::pair<std::string, double>> SampleRow(const StudySpec& spec, const SampleResult& r) {
+  std::vector<std::pair<std::string, double>> row;
+  const std::vector<std::string> names = ParameterNames(spec);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    row.emplace_back(names[i], i < r.values.size() ? r.values[i] : kNaN);
+  }
+  for (const SampleColumn& c : SampleColumns()) row.emplace_back(c.name, c.get(r));
+  return row;
+}
+
+struct StudyWriter::Impl {
+  std::string path, tmp;
+  const StudySpec* spec = nullptr;
+  int threads = 0;
+  h5::File file{-1};
+  h5::Group samples{-1};
+  std::vector<std::string> parameter_names;
+  std::vector<h5::Object> parameter_sets, column_sets;
+  h5::Object envelope_set, wall_set;
+  std::vector<std::size_t> envelope_index;
+  bool finished = false;
+};
+
+StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int threads)
+    : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  m.path = path;
+  m.tmp = path + ".partial";
+  m.spec = &spec;
+  m.threads = threads;
+  m.file = h5::File::Create(m.tmp);
+  WriteProvenance(m.file, "trackbound/study");
+  m.file.SetAttribute("study_name", spec.name);
+  m.file.SetAttribute("study_text", spec.source_text);
+  m.file.SetAttribute("study_hash", StudyHash(spec.source_text));
+  m.file.SetAttribute("seed", static_cast<long>(spec.seed));
+  m.file.SetAttribute("samples", static_cast<long>(spec.samples));
+  m.file.SetAttribute("design", ToString(spec.design));
+  m.file.SetAttribute("complete", 0L);
+  const auto n = static_cast<std::size_t>(spec.samples);
+  m.samples = m.file.CreateGroup("samples");
+  m.parameter_names = ParameterNames(spec);
+  for (std::size_t i = 0; i < m.parameter_names.size(); ++i) {
+    const std::string desc = i < spec.parameters.size()
+                                 ? "sampled " + Describe(spec.parameters[i].distribution)
+                                 : "sampled noise rms " + Describe(spec.noise.rms);
+    m.parameter_sets.push_back(m.samples.CreateDataset(m.parameter_names[i], n, 0, "", desc));
+  }
+  for (const SampleColumn& c : SampleColumns()) {
+    m.column_sets.push_back(m.samples.CreateDataset(c.name, n, 0, c.units, c.description));
+  }
+  const h5::Group env = m.file.CreateGroup("envelope");
+  const std::vector<double> grid = OutputGrid(spec.simulation.horizon, spec.simulation.output_dt);
+  m.envelope_index = EnvelopeIndices(grid.size(), spec.envelope_points);
+  std::vector<double> env_t;
+  for (std::size_t i : m.envelope_index) env_t.push_back(grid[i]);
+  env.WriteDataset("t", env_t, "s", "common time grid of the envelope");
+  m.envelope_set = env.CreateDataset("e_norm_samples", n, m.envelope_index.size(), "x",
+                                     "||e(t)|| of every sample on the envelope grid (NaN past t_reached)",
+                                     1024, 8);
+  m.wall_set = m.file.CreateGroup("timing").CreateDataset(
+      "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart");
+}
+
+StudyWriter::~StudyWriter() {
+  if (!impl_->finished) {
+    // Leave the partial file: the per-sample rows written so far stay readable.
+    impl_->file = h5::File(-1);
+  }
+}
+
+void StudyWriter::Write(std::span<const SampleResult> batch) {
+  Impl& m = *impl_;
+  if (batch.empty()) return;
+  const std::size_t first = static_cast<std::size_t>(batch.front().index);
+  std::vector<double> col(batch.size());
+  for (std::size_t p = 0; p < m.parameter_sets.size(); ++p) {
+    for (std::size_t k = 0; k < batch.size(); ++k) {
+      col[k] = p < batch[k].values.size() ? batch[k].values[p] : kNaN;
+    }
+    h5::Group::WriteRows(m.parameter_sets[p], first, col);
+  }
+  const std::vector<SampleColumn>& cols = SampleColumns();
+  for (std::size_t c = 0; c < cols.size(); ++c) {
+    for (std::size_t k = 0; k < batch.size(); ++k) col[k] = cols[c].get(batch[k]);
+    h5::Group::WriteRows(m.column_sets[c], first, col);
+  }
+  for (std::size_t k = 0; k < batch.size(); ++k) col[k] = batch[k].wall_s;
+  h5::Group::WriteRows(m.wall_set, first, col);
+  const std::size_t g = m.envelope_index.size();
+  std::vector<double> env(batch.size() * g, kNaN);
+  for (std::size_t k = 0; k < batch.size(); ++k) {
+    const std::vector<double>& e = batch[k].summary.envelope;
+    std::copy_n(e.begin(), std::min(e.size(), g), env.begin() + static_cast<std::ptrdiff_t>(k * g));
+  }
+  h5::Group::WriteRows(m.envelope_set, first, env);
+  H5Fflush(m.file.id(), H5F_SCOPE_GLOBAL);  // rows finished so far survive a crash
+}
+
+namespace {
+nlohmann::json Quantiles(const std::vector<double>& v) {
+  return {{"min", Quantile(v, 0.0)}, {"q05", Quantile(v, 0.05)}, {"q50", Quantile(v, 0.5)},
+          {"q95", Quantile(v, 0.95)}, {"max", Quantile(v, 1.0)}};
+}
+
+nlohmann::json NumberOrNull(double x) { return std::isfinite(x) ? nlohmann::json(x) : nullptr; }
+
+// Replaces non-finite numbers by null so the JSON stays valid.
+void Sanitize(nlohmann::json& j) {
+  if (j.is_object() || j.is_array()) {
+    for (auto& x : j) Sanitize(x);
+  } else if (j.is_number_float() && !std::isfinite(j.get<double>())) {
+    j = nullptr;
+  }
+}
+}  // namespace
+
+nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
+  Impl& m = *impl_;
+  const StudySpec& spec = *m.spec;
+  const auto n = static_cast<std::size_t>(spec.samples);
+
+  // Nominal run and the K worst, with full traces.
+  const auto write_run = [&](const h5::Group& g, const ClosedLoopConfig& config, std::uint64_t index,
+                             std::vector<double> values) {
+    Trace trace;
+    const SampleResult r = RunLoop(spec, config, index, values, &trace);
+    g.SetAttribute("sample", static_cast<long>(index));
+    g.SetAttribute("class", ToString(r.checks.cls));
+    g.SetAttribute("ratio_certified", r.checks.ratio_certified);
+    g.SetAttribute("status", ToString(r.summary.status.code));
+    const std::vector<std::string> names = ParameterNames(spec);
+    for (std::size_t i = 0; i < names.size() && i < r.values.size(); ++i) g.SetAttribute(names[i], r.values[i]);
+    try {
+      const ClosedLoop loop(config, false);
+      WriteParametersGroup(g.CreateGroup("parameters"), loop);
+    } catch (const std::exception&) {
+      // An ill-posed sample has no loop to describe; its status says why.
+    }
+    WriteTracesGroup(g.CreateGroup("traces"), trace);
+    return r;
+  };
+  std::vector<double> nominal_values;
+  const ClosedLoopConfig nominal = NominalConfig(spec, &nominal_values);
+  const SampleResult nominal_result =
+      write_run(m.file.CreateGroup("nominal"), nominal, 0, nominal_values);
+  const h5::Group worst = m.file.CreateGroup("worst");
+  const Design design = MakeDesign(spec);
+  nlohmann::json worst_json = nlohmann::json::array();
+  for (std::size_t k = 0; k < outcome.worst.size(); ++k) {
+    std::vector<double> values;
+    const ClosedLoopConfig c = SampleConfig(spec, design, outcome.worst[k], &values);
+    const SampleResult r = write_run(worst.CreateGroup("rank_" + std::to_string(k + 1)), c,
+                                     outcome.worst[k], values);
+    nlohmann::json w = {{"sample", outcome.worst[k]}, {"class", ToString(r.checks.cls)},
+                        {"ratio_certified", r.checks.ratio_certified},
+                        {"ratio_empirical", r.checks.ratio_empirical},
+                        {"ratio_corrected", r.checks.ratio_corrected}};
+    const std::vector<std::string> names = ParameterNames(spec);
+    for (std::size_t i = 0; i < names.size() && i < values.size(); ++i) w["parameters"][names[i]] = values[i];
+    worst_json.push_back(w);
+  }
+
+  // Envelope quantiles, eight columns at a time (bounded memory).
+  const h5::Group env = m.file.OpenGroup("envelope");
+  const std::size_t g = m.envelope_index.size();
+  std::vector<double> q05(g), q50(g), q95(g), qmax(g), qmin(g);
+  for (std::size_t c0 = 0; c0 < g; c0 += 8) {
+    const std::size_t nc = std::min<std::size_t>(8, g - c0);
+    std::size_t rows = 0;
+    const std::vector<double> block = env.ReadColumns("e_norm_samples", c0, nc, &rows);
+    std::vector<double> column(rows);
+    for (std::size_t c = 0; c < nc; ++c) {
+      for (std::size_t r = 0; r < rows; ++r) column[r] = block[r * nc + c];
+      qmin[c0 + c] = Quantile(column, 0.0);
+      q05[c0 + c] = Quantile(column, 0.05);
+      q50[c0 + c] = Quantile(column, 0.5);
+      q95[c0 + c] = Quantile(column, 0.95);
+      qmax[c0 + c] = Quantile(column, 1.0);
+    }
+  }
+  env.WriteDataset("e_norm_min", qmin, "x", "min over samples of ||e(t)||");
+  env.WriteDataset("e_norm_q05", q05, "x", "5% quantile over samples of ||e(t)||");
+  env.WriteDataset("e_norm_q50", q50, "x", "median over samples of ||e(t)||");
+  env.WriteDataset("e_norm_q95", q95, "x", "95% quantile over samples of ||e(t)||");
+  env.WriteDataset("e_norm_max", qmax, "x", "max over samples of ||e(t)||");
+  const std::vector<double> env_t = env.ReadDataset("t");
+  const std::vector<double> b0 = m.samples.ReadDataset("bound0_certified");
+  const double b0_min = Quantile(b0, 0.0);
+  const double sigma1 = spec.base.controller.sigma1;
+  std::vector<double> b_min(g), b_nominal(g);
+  for (std::size_t i = 0; i < g; ++i) {
+    b_min[i] = b0_min * std::exp(-sigma1 * env_t[i]);
+    b_nominal[i] = nominal_result.checks.bound0_certified * std::exp(-sigma1 * env_t[i]);
+  }
+  env.WriteDataset("B_min", b_min, "x", "smallest certified bound (34) over the samples");
+  env.WriteDataset("B_nominal", b_nominal, "x", "certified bound (34) of the nominal run");
+
+  // Summary: counts, Clopper-Pearson bounds, quantiles, worst runs.
+  nlohmann::json s;
+  s["study"] = spec.name;
+  s["samples"] = spec.samples;
+  s["seed"] = spec.seed;
+  s["design"] = ToString(spec.design);
+  const std::vector<double> cls = m.samples.ReadDataset("class");
+  const std::vector<double> confirmed = m.samples.ReadDataset("confirmed");
+  std::vector<std::uint64_t> count(kNumRunClasses, 0), confirmed_count(kNumRunClasses, 0);
+  std::uint64_t missing = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!std::isfinite(cls[i])) {
+      ++missing;
+      continue;
+    }
+    const auto c = static_cast<std::size_t>(cls[i]);
+    ++count[c];
+    if (confirmed[i] == 1.0) ++confirmed_count[c];
+  }
+  for (int c = 0; c < kNumRunClasses; ++c) {
+    s["classes"][ToString(static_cast<RunClass>(c))] = count[static_cast<std::size_t>(c)];
+  }
+  const std::uint64_t trials = n - missing;
+  for (RunClass c : {RunClass::kViolatesCertified, RunClass::kViolatesEmpiricalOnly}) {
+    const std::uint64_t k = confirmed_count[static_cast<std::size_t>(c)];
+    s["violations"][ToString(c)] = {
+        {"observed", count[static_cast<std::size_t>(c)]},
+        {"confirmed", k},
+        {"rate", trials ? static_cast<double>(k) / static_cast<double>(trials) : 0.0},
+        {"clopper_pearson_upper_95", ClopperPearsonUpper(k, trials, 0.95)},
+        {"statement", k == 0 ? "no confirmed violation in " + std::to_string(trials) + " runs; the rate is below " +
+                                   FormatValue(ClopperPearsonUpper(0, trials, 0.95)) + " with 95% confidence"
+                             : std::to_string(k) + " confirmed violations in " + std::to_string(trials) + " runs"}};
+  }
+  const std::vector<double> ratio = m.samples.ReadDataset("ratio_certified");
+  s["bound_ratio_max"] = NumberOrNull(Quantile(ratio, 1.0));
+  for (const char* metric : {"ratio_certified", "ratio_empirical", "ratio_corrected", "r_bar",
+                             "theta_tilde_ratio", "v_ratio", "decay_rate", "e_norm_max_after_transient",
+                             "e_norm_final", "rms", "itae", "v_abs_max", "u_abs_max",
+                             "theta_hat_final", "rhs_evals", "steps"}) {
+    s["quantiles"][metric] = Quantiles(m.samples.ReadDataset(metric));
+  }
+  s["sigma1"] = sigma1;
+  s["worst"] = worst_json;
+  s["nominal"] = {{"ratio_certified", nominal_result.checks.ratio_certified},
+                  {"class", ToString(nominal_result.checks.cls)}};
+  s["threads"] = m.threads;
+  s["wall_s"] = outcome.wall_s;
+  s["runs_per_s"] = outcome.wall_s > 0 ? static_cast<double>(outcome.done) / outcome.wall_s : 0.0;
+  Sanitize(s);
+  m.file.SetAttribute("summary_json", s.dump());
+  m.file.SetAttribute("complete", 1L);
+  m.file = h5::File(-1);  // close before the rename
+  std::error_code ec;
+  std::filesystem::rename(m.tmp, m.path, ec);
+  if (ec) throw h5::Error("cannot move results into '" + m.path + "': " + ec.message());
+  m.finished = true;
+  return s;
+}
+
+nlohmann::json ReadStudySummary(const std::string& path) {
+  const h5::File f = h5::File::OpenReadOnly(path);
+  if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
+    throw InvalidInput(path + ": not a trackbound study results file (attribute format is not "
+                              "trackbound/study)");
+  }
+  if (!f.HasAttribute("summary_json")) {
+    throw InvalidInput(path + ": the study in this file did not finish (no summary yet)");
+  }
+  return nlohmann::json::parse(f.GetStringAttribute("summary_json"));
+}
+
+std::string FormatStudySummary(const nlohmann::json& s) {
+  std::ostringstream os;
+  os.precision(4);
+  os << "study " << s["study"].get<std::string>() << ": " << s["samples"] << " samples ("
+     << s["design"].get<std::string>() << ", seed " << s["seed"] << "), " << s["threads"]
+     << " threads, " << s["wall_s"].get<double>() << " s, " << s["runs_per_s"].get<double>()
+     << " runs/s\n";
+  os << "  classes:";
+  for (const auto& [k, v] : s["classes"].items()) os << "  " << k << " " << v;
+  os << "\n";
+  for (const auto& [k, v] : s["violations"].items()) {
+    os << "  " << k << ": " << v["observed"] << " observed, " << v["confirmed"]
+       << " confirmed at 100x tighter tolerances; " << v["statement"].get<std::string>() << "\n";
+  }
+  os << "  quantiles            min        5%        50%        95%        max\n";
+  for (const auto& [k, q] : s["quantiles"].items()) {
+    char line[200];
+    const auto num = [&](const char* key) { return q[key].is_null() ? std::nan("") : q[key].get<double>(); };
+    std::snprintf(line, sizeof line, "  %-26s %10.4g %10.4g %10.4g %10.4g %10.4g\n", k.c_str(),
+                  num("min"), num("q05"), num("q50"), num("q95"), num("max"));
+    os << line;
+  }
+  os << "  worst runs (largest ||e||/B, certified):\n";
+  for (const auto& w : s["worst"]) {
+    os << "    sample " << w["sample"] << ": ratio " << w["ratio_certified"] << " (" << w["class"].get<std::string>() << ")";
+    if (w.contains("parameters")) {
+      for (const auto& [k, v] : w["parameters"].items()) os << " " << k << "=" << v;
+    }
+    os << "\n";
+  }
+  return os.str();
+}
+
+StoredSample ReadStoredSample(const std::string& path, std::uint64_t i) {
+  const h5::File f = h5::File::OpenReadOnly(path);
+  if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
+    throw InvalidInput(path + ": not a trackbound study results file");
+  }
+  StoredSample out;
+  out.study_text = f.GetStringAttribute("study_text");
+  out.study_name = f.GetStringAttribute("study_name");
+  const auto n = static_cast<std::uint64_t>(f.GetDoubleAttribute("samples"));
+  if (i >= n) ThrowViolation("--sample", i, "0 <= sample < " + std::to_string(n) + " (the study's samples)");
+  const h5::Group g = f.OpenGroup("samples");
+  const StudySpec spec = ParseStudy(out.study_text, out.study_name + " (stored in " + path + ")");
+  for (const std::string& name : ParameterNames(spec)) out.values.emplace_back(name, g.ReadDataset(name)[i]);
+  for (const SampleColumn& c : SampleColumns()) out.values.emplace_back(c.name, g.ReadDataset(c.name)[i]);
+  return out;
+}
+
+}  // namespace trackbound::io

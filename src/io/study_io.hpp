@@ -1,0 +1,55 @@
+#pragma once
+// Study results files (format "trackbound/study"): per-sample datasets streamed in batches,
+// traces of the nominal and worst runs, the ‖e(t)‖ envelope and the summary.
+// Layout: docs/hdf5-schema.md.
+
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "io/h5.hpp"
+#include "study/runner.hpp"
+
+namespace trackbound::io {
+
+// One per-sample dataset under /samples (besides the parameters).
+struct SampleColumn {
+  const char* name;
+  const char* units;
+  const char* description;
+  double (*get)(const SampleResult&);
+};
+const std::vector<SampleColumn>& SampleColumns();
+
+class StudyWriter : public StudySink {
+ public:
+  // Creates path + ".partial" with the study's metadata and all per-sample datasets (NaN-filled).
+  StudyWriter(const std::string& path, const StudySpec& spec, int threads);
+  ~StudyWriter() override;
+  void Write(std::span<const SampleResult> batch) override;
+  // Nominal and worst-run traces, envelope quantiles, summary; then renames to the final path.
+  nlohmann::json Finish(const StudyOutcome& outcome);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// The summary of a finished study file (the object `summary --json` prints).
+nlohmann::json ReadStudySummary(const std::string& path);
+// Human-readable summary.
+std::string FormatStudySummary(const nlohmann::json& summary);
+
+// Reads what replay needs: the study text, and the stored per-sample row of sample i
+// (name → value, parameters and metrics).
+struct StoredSample {
+  std::string study_text;
+  std::string study_name;
+  std::vector<std::pair<std::string, double>> values;
+};
+StoredSample ReadStoredSample(const std::string& path, std::uint64_t i);
+// The row of a fresh result in the same order and names as ReadStoredSample.
+std::vector<std::pair<std::string, double>> SampleRow(const StudySpec& spec, const SampleResult& r);
+
+}  // namespace trackbound::io

@@ -1,0 +1,12 @@
+# Studies: distributions, sampling designs, the parallel runner (oneTBB), bound checks, statistics.
+add_library(trackbound_study
+  checks.cpp
+  design.cpp
+  distribution.cpp
+  runner.cpp
+  stats.cpp
+  study.cpp)
+target_link_libraries(trackbound_study
+  PUBLIC trackbound_sim
+  PRIVATE TBB::tbb Boost::headers trackbound_warnings)
+target_include_directories(trackbound_study PRIVATE ${RANDOM123_INCLUDE_DIR})

@@ -1,0 +1,48 @@
+#pragma once
+// Uncertain quantities: a fixed value or a distribution (Drake's DistributionVariant). Every
+// distribution maps the design's uniform point u ∈ (0, 1) through its inverse CDF, which is
+// platform-independent (no std:: distribution objects).
+
+#include <string>
+#include <utility>
+#include <variant>
+#include <vector>
+
+namespace trackbound {
+
+struct Uniform {
+  double lo = 0.0, hi = 1.0;  // lo < hi
+};
+struct Normal {
+  double mean = 0.0, sd = 1.0;  // sd > 0
+};
+struct TruncatedNormal {
+  double mean = 0.0, sd = 1.0, lo = -1.0, hi = 1.0;  // sd > 0, lo < hi
+};
+struct LogUniform {
+  double lo = 1.0, hi = 10.0;  // 0 < lo < hi
+};
+struct Choice {
+  std::vector<double> values;  // equally likely, at least one
+};
+
+// A study file writes `c = 3.1635` (fixed) or `c = { uniform = [2.5, 3.8] }`.
+using Uncertain = std::variant<double, Uniform, Normal, TruncatedNormal, LogUniform, Choice>;
+
+bool IsFixed(const Uncertain& q);
+// The value at the design's uniform coordinate u ∈ (0, 1); a fixed value ignores u.
+double InverseCdf(const Uncertain& q, double u);
+// The median (the nominal point of a study): InverseCdf(q, 0.5).
+double Median(const Uncertain& q);
+// The box a worst-case search explores: the support, or the [q, 1 − q] quantile range for
+// unbounded distributions (q = 0.001 by default).
+std::pair<double, double> SearchRange(const Uncertain& q, double tail = 1e-3);
+// Throws InvalidInput naming `key` if the parameters are out of their domain.
+void Validate(const Uncertain& q, const std::string& key);
+std::string Describe(const Uncertain& q);  // e.g. "uniform [0.5, 1.5]"
+
+// Standard normal quantile Φ⁻¹(p) and CDF Φ(x) (Boost.Math, rational approximations).
+double NormalQuantile(double p);
+double NormalCdf(double x);
+
+}  // namespace trackbound

@@ -1,0 +1,120 @@
+#include "study/runner.hpp"
+
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <chrono>
+
+#include "core/validate.hpp"
+
+namespace trackbound {
+
+Design MakeDesign(const StudySpec& spec) {
+  return Design(spec.design, spec.dims(), spec.samples, spec.seed, spec.scramble);
+}
+
+namespace {
+void Fail(SampleResult& r, SimStatusCode code, RunClass cls, const std::string& message) {
+  r.summary.status.code = code;
+  r.summary.status.message = message;
+  r.checks.cls = cls;
+  r.checks.assumptions = cls == RunClass::kAssumptionNotMet ? message : "";
+}
+}  // namespace
+
+SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
+                     std::vector<double> values, Trace* trace) {
+  const auto start = std::chrono::steady_clock::now();
+  SampleResult r;
+  r.index = index;
+  r.values = std::move(values);
+  try {
+    const std::string assumptions = CheckAssumptions(config);
+    const ClosedLoop loop(config, /*enforce_assumptions=*/false);
+    const double d0 = CertifiedD0(loop);
+    const TheoremBound bound = MakeTheoremBound(loop, d0);
+    SimulationOptions options = spec.simulation;
+    options.envelope_points = spec.envelope_points;
+    r.summary = Simulate(loop, bound, options, trace);
+    r.checks = CheckRun(loop, r.summary, d0, assumptions);
+    if (r.checks.cls == RunClass::kViolatesCertified ||
+        r.checks.cls == RunClass::kViolatesEmpiricalOnly) {
+      SimulationOptions tight = options;
+      tight.integrator.method = Method::kBdf;
+      tight.integrator.rtol /= 100.0;
+      tight.integrator.atol /= 100.0;
+      tight.envelope_points = 0;
+      r.rerun = true;
+      r.confirm_summary = Simulate(loop, bound, tight);
+      r.confirm_checks = CheckRun(loop, r.confirm_summary, d0, assumptions);
+      r.confirmed = r.confirm_checks.cls == RunClass::kViolatesCertified ||
+                    r.confirm_checks.cls == RunClass::kViolatesEmpiricalOnly;
+    }
+  } catch (const InvalidInput& e) {
+    Fail(r, SimStatusCode::kSolverFailure, RunClass::kAssumptionNotMet,
+         std::string("not simulated: ") + e.what());
+  } catch (const std::exception& e) {
+    Fail(r, SimStatusCode::kSolverFailure, RunClass::kNumericalFailure,
+         std::string("exception: ") + e.what());
+  }
+  r.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return r;
+}
+
+SampleResult RunSample(const StudySpec& spec, const Design& design, std::uint64_t i) {
+  std::vector<double> values;
+  ClosedLoopConfig config;
+  try {
+    config = SampleConfig(spec, design, i, &values);
+  } catch (const std::exception& e) {
+    SampleResult r;
+    r.index = i;
+    r.values = values;
+    Fail(r, SimStatusCode::kSolverFailure, RunClass::kAssumptionNotMet, e.what());
+    return r;
+  }
+  return RunLoop(spec, config, i, std::move(values));
+}
+
+StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, StudySink& sink) {
+  const auto start = std::chrono::steady_clock::now();
+  const Design design = MakeDesign(spec);
+  const int threads = options.threads > 0 ? options.threads : tbb::info::default_concurrency();
+  tbb::task_arena arena(threads);
+  StudyOutcome out;
+  std::vector<std::pair<double, std::uint64_t>> worst;  // (ratio, index), at most keep_worst
+  const auto keep = static_cast<std::size_t>(std::max(spec.keep_worst, 0));
+  std::vector<SampleResult> batch;
+  for (std::uint64_t first = options.first; first < spec.samples; first += options.batch) {
+    const std::uint64_t last = std::min<std::uint64_t>(spec.samples, first + options.batch);
+    batch.assign(static_cast<std::size_t>(last - first), SampleResult{});
+    arena.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<std::uint64_t>(first, last, 1),
+                        [&](const tbb::blocked_range<std::uint64_t>& range) {
+                          for (std::uint64_t i = range.begin(); i != range.end(); ++i) {
+                            batch[static_cast<std::size_t>(i - first)] = RunSample(spec, design, i);
+                          }
+                        });
+    });
+    sink.Write(batch);
+    for (const SampleResult& r : batch) {
+      const double ratio = r.checks.ratio_certified;
+      if (!std::isfinite(ratio) || keep == 0) continue;
+      worst.emplace_back(ratio, r.index);
+      // Largest ratio first; equal ratios by index, so the choice is deterministic.
+      std::sort(worst.begin(), worst.end(), [](const auto& a, const auto& b) {
+        return a.first != b.first ? a.first > b.first : a.second < b.second;
+      });
+      if (worst.size() > keep) worst.pop_back();
+    }
+    out.done = last - options.first;
+    if (options.progress) options.progress(last, spec.samples);
+  }
+  for (const auto& w : worst) out.worst.push_back(w.second);
+  out.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+}  // namespace trackbound

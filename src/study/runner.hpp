@@ -1,0 +1,60 @@
+#pragma once
+// The parallel study runner: samples in batches, oneTBB inside a batch, results streamed to a sink
+// in index order so memory does not grow with the number of samples.
+
+#include <cstdint>
+#include <functional>
+#include <span>
+#include <vector>
+
+#include "study/checks.hpp"
+#include "study/study.hpp"
+
+namespace trackbound {
+
+struct SampleResult {
+  std::uint64_t index = 0;
+  std::vector<double> values;  // uncertain parameters, in ParameterNames order
+  RunSummary summary;
+  RunChecks checks;
+  // A violating run is simulated again with BDF at 100x tighter tolerances (both are kept);
+  // confirmed means the rerun is in a violating class too.
+  bool rerun = false;
+  RunSummary confirm_summary;
+  RunChecks confirm_checks;
+  bool confirmed = false;
+  double wall_s = 0.0;  // both runs; not deterministic, kept apart from the per-sample data
+};
+
+// Simulates and checks one loop. Never throws: an ill-posed sample (e.g. α ≤ 0 drawn) becomes
+// kAssumptionNotMet, any other exception kNumericalFailure, with the reason in the status message.
+SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
+                     std::vector<double> values, Trace* trace = nullptr);
+// Sample i of the study: a function of (study, i) only.
+SampleResult RunSample(const StudySpec& spec, const Design& design, std::uint64_t i);
+
+class StudySink {
+ public:
+  virtual ~StudySink() = default;
+  // Consecutive batches in index order.
+  virtual void Write(std::span<const SampleResult> batch) = 0;
+};
+
+struct RunnerOptions {
+  int threads = 0;             // 0: all cores
+  std::size_t batch = 512;     // samples per batch (memory is O(batch))
+  std::uint64_t first = 0;     // first sample index to run
+  std::function<void(std::uint64_t done, std::uint64_t total)> progress;  // after each batch
+};
+
+struct StudyOutcome {
+  std::uint64_t done = 0;
+  double wall_s = 0.0;
+  std::vector<std::uint64_t> worst;  // the keep_worst largest ratio_certified, largest first
+};
+
+StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, StudySink& sink);
+
+Design MakeDesign(const StudySpec& spec);
+
+}  // namespace trackbound

@@ -1,0 +1,29 @@
+#include "study/stats.hpp"
+
+#include <algorithm>
+#include <boost/math/special_functions/beta.hpp>
+#include <cmath>
+#include <limits>
+
+namespace trackbound {
+
+double ClopperPearsonUpper(std::uint64_t failures, std::uint64_t trials, double confidence) {
+  if (trials == 0) return 1.0;
+  if (failures >= trials) return 1.0;
+  // Upper limit = Beta quantile(confidence; x + 1, n − x).
+  return boost::math::ibeta_inv(static_cast<double>(failures + 1),
+                                static_cast<double>(trials - failures), confidence);
+}
+
+double Quantile(std::vector<double> values, double p) {
+  values.erase(std::remove_if(values.begin(), values.end(), [](double v) { return !std::isfinite(v); }),
+               values.end());
+  if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(values.begin(), values.end());
+  const double h = p * static_cast<double>(values.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(h));
+  const std::size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (h - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
+
+}  // namespace trackbound

@@ -1,0 +1,62 @@
+#include "study/study.hpp"
+
+#include <cmath>
+
+namespace trackbound {
+
+namespace {
+void AddNoise(const StudySpec& spec, std::uint64_t sample, double rms, ClosedLoopConfig& c) {
+  const int M = spec.noise.components;
+  if (M <= 0) return;
+  const double A = rms * std::sqrt(2.0 / M);
+  for (int k = 0; k < M; ++k) {
+    const double phase = 2.0 * M_PI * StreamUniform(spec.seed, sample, kStreamDisturbance, static_cast<std::uint64_t>(k));
+    c.plant.disturbance.terms.push_back(
+        Sinusoid{.amplitude = A, .omega = spec.noise.bandwidth * (k + 0.5) / M, .phase = phase});
+  }
+}
+
+ClosedLoopConfig Build(const StudySpec& spec, std::uint64_t sample, const double* u,
+                       std::vector<double>* values) {
+  ClosedLoopConfig c = spec.base;
+  if (values != nullptr) values->clear();
+  int d = 0;
+  for (const UncertainParameter& p : spec.parameters) {
+    const double v = u == nullptr ? Median(p.distribution) : InverseCdf(p.distribution, u[d]);
+    ++d;
+    p.apply(c, v);
+    if (values != nullptr) values->push_back(v);
+  }
+  if (spec.noise.components > 0) {
+    double rms = 0.0;
+    if (IsFixed(spec.noise.rms)) {
+      rms = std::get<double>(spec.noise.rms);
+    } else {
+      rms = u == nullptr ? Median(spec.noise.rms) : InverseCdf(spec.noise.rms, u[d]);
+      if (values != nullptr) values->push_back(rms);
+    }
+    AddNoise(spec, sample, rms, c);
+  }
+  return c;
+}
+}  // namespace
+
+ClosedLoopConfig SampleConfig(const StudySpec& spec, const Design& design, std::uint64_t i,
+                              std::vector<double>* values) {
+  std::vector<double> u(static_cast<std::size_t>(design.dims()));
+  design.Point(i, u.data());
+  return Build(spec, i, u.data(), values);
+}
+
+ClosedLoopConfig NominalConfig(const StudySpec& spec, std::vector<double>* values) {
+  return Build(spec, 0, nullptr, values);
+}
+
+std::vector<std::string> ParameterNames(const StudySpec& spec) {
+  std::vector<std::string> names;
+  for (const UncertainParameter& p : spec.parameters) names.push_back(p.name);
+  if (spec.noise.components > 0 && !IsFixed(spec.noise.rms)) names.push_back("noise_rms");
+  return names;
+}
+
+}  // namespace trackbound

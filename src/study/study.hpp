@@ -1,0 +1,59 @@
+#pragma once
+// A study: a closed loop whose unknown quantities are fixed values or distributions, a sampling
+// design, and what to keep. Built by the study-file reader (src/io); no file format here.
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/closed_loop.hpp"
+#include "sim/simulate.hpp"
+#include "study/design.hpp"
+#include "study/distribution.hpp"
+
+namespace trackbound {
+
+// One unknown quantity of the loop: a_i, b, α, c, B1, m, b_r, b_l, X(0)_i, θ̂(0), u(0),
+// reference and disturbance parameters.
+struct UncertainParameter {
+  std::string name;  // dataset name, e.g. "a2", "c", "x0_1", "reference_amplitude_1"
+  Uncertain distribution;
+  std::function<void(ClosedLoopConfig&, double)> apply;  // writes the value into a config
+};
+
+// Band-limited noise d(t) = Σ_{k=1..M} A sin(ω_k t + φ_k), ω_k = bandwidth (k − ½)/M,
+// A = rms √(2/M), phases uniform from the sample's own stream; sup |d| ≤ M A = rms √(2M).
+struct NoiseSpec {
+  int components = 0;       // M ≥ 1 when present
+  Uncertain rms = 0.0;      // root mean square of d
+  double bandwidth = 10.0;  // rad/s
+};
+
+struct StudySpec {
+  std::string name;
+  std::string source_text;  // the study file as read (stored in results for provenance)
+  ClosedLoopConfig base;    // fixed values; parameters overwrite their fields
+  std::vector<UncertainParameter> parameters;  // only the uncertain ones take a design dimension
+  NoiseSpec noise;
+  DesignKind design = DesignKind::kSobol;
+  bool scramble = true;
+  std::uint64_t samples = 1000;
+  std::uint64_t seed = 1;
+  int keep_worst = 5;          // full traces of the K worst runs
+  int envelope_points = 201;   // common time grid of the ‖e(t)‖ envelope
+  SimulationOptions simulation;
+
+  int dims() const { return static_cast<int>(parameters.size()) + (noise.components > 0 && !IsFixed(noise.rms) ? 1 : 0); }
+};
+
+// The loop of sample i (design point through each inverse CDF, noise phases from the stream);
+// values receives the sampled value of each uncertain parameter (then the noise rms, if sampled).
+ClosedLoopConfig SampleConfig(const StudySpec& spec, const Design& design, std::uint64_t i,
+                              std::vector<double>* values);
+// The nominal point: fixed values and each distribution's median (noise phases of sample 0).
+ClosedLoopConfig NominalConfig(const StudySpec& spec, std::vector<double>* values);
+// Names of the per-sample parameter datasets, in the order of `values`.
+std::vector<std::string> ParameterNames(const StudySpec& spec);
+
+}  // namespace trackbound
