@@ -16,10 +16,14 @@ trackbound_test(test_core trackbound_core
   core/test_controller.cpp core/test_plant_actuator.cpp core/test_bounds.cpp)
 trackbound_test(test_sim trackbound_sim
   sim/test_integrators.cpp sim/test_hysteresis.cpp sim/test_examples.cpp)
-trackbound_test(test_io trackbound_io io/test_h5.cpp)
+trackbound_test(test_study trackbound_study
+  study/test_distributions.cpp study/test_design.cpp study/test_checks_stats.cpp
+  study/test_runner.cpp)
+trackbound_test(test_io trackbound_io io/test_h5.cpp io/test_study_file.cpp)
 target_link_libraries(test_io PRIVATE HDF5::HDF5)
 
 # End-to-end tests of the executable (JSON keys, exit codes, HDF5 read by h5py, plots).
 add_test(NAME "cli: end to end"
   COMMAND ${TRACKBOUND_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.py
           $<TARGET_FILE:trackbound> ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
+target_compile_definitions(test_io PRIVATE TRACKBOUND_STUDIES_DIR="${PROJECT_SOURCE_DIR}/studies")

@@ -33,12 +33,24 @@ double MaxBoundaryLayerFactor(double a) {
     const double y = std::exp(log_y);
     return y * a / (y * std::tanh(y) * a + 1.0);
   };
-  // R is unimodal in log y with its peak near y ≈ 1/√a: golden-section search on a wide bracket.
-  double lo = -40.0, hi = 10.0;
+  // R can have an interior peak (near y ≈ 1/√a) and the limit 1 as y → ∞: scan log y on a grid
+  // wide enough for both, then refine the best cell by golden section.
+  constexpr int kGrid = 2000;
+  constexpr double kLo = -30.0, kHi = 10.0, kStep = (kHi - kLo) / kGrid;
+  int best = 0;
+  double best_value = R(kLo);
+  for (int i = 1; i <= kGrid; ++i) {
+    const double v = R(kLo + i * kStep);
+    if (v > best_value) {
+      best_value = v;
+      best = i;
+    }
+  }
+  double lo = kLo + std::max(best - 1, 0) * kStep, hi = kLo + std::min(best + 1, kGrid) * kStep;
   const double g = 0.5 * (std::sqrt(5.0) - 1.0);
   double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo);
   double f1 = R(x1), f2 = R(x2);
-  for (int it = 0; it < 200 && hi - lo > 1e-12; ++it) {
+  for (int it = 0; it < 100 && hi - lo > 1e-12; ++it) {
     if (f1 < f2) {
       lo = x1;
       x1 = x2;
@@ -53,7 +65,7 @@ double MaxBoundaryLayerFactor(double a) {
       f1 = R(x1);
     }
   }
-  return std::max(f1, f2);
+  return std::max({best_value, f1, f2});
 }
 
 TheoremBound MakeTheoremBound(const ClosedLoop& loop, double d0, double r_bar) {

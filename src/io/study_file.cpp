@@ -12,7 +12,7 @@
 namespace trackbound::io {
 
 std::string StudyHash(const std::string& text) {
-  std::uint64_t h = 1469598103934665603ULL;
+  std::uint64_t h = 14695981039346656037ULL;  // FNV-1a 64 offset basis
   for (unsigned char ch : text) {
     h ^= ch;
     h *= 1099511628211ULL;

@@ -9,9 +9,15 @@ parameter estimate theta_hat, and the control v / actuator output u.
 They are numbered as in the paper (example1: 2-5, example2: 6-9; any
 other run: a-e). Each PNG is written next to FILE.h5 as
 <stem>_fig<N>_<what>.png and its path is printed on its own line.
+A "trackbound/study" file (Monte Carlo study) gives three figures, written
+as <stem>_<what>.png: the envelope of ||e(t)|| across the runs with the
+bound (34) (envelope), histograms of max_t ||e||/B(t) (ratio_hist), and
+ratio_certified against every uncertain parameter (ratio_vs_params).
 Exit status: 0 on success, 2 when FILE.h5 is not a trackbound result.
 """
 
+import json
+import math
 import os
 import sys
 
@@ -115,8 +121,12 @@ def headroom(ax, fraction=0.25):
     ax.set_ylim(low, high + fraction * (high - low))
 
 
-def save(fig, path):
-    fig.tight_layout()
+def save(fig, path, rect=None):
+    """Lay out, write and close fig; print its path. rect: area kept for the axes."""
+    if rect is None:
+        fig.tight_layout()
+    else:
+        fig.tight_layout(rect=rect)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     print(path)
@@ -341,11 +351,361 @@ def plot_simulate_file(h5, h5_path):
             for (what, make), nr in zip(makers, numbers)]
 
 
+# ---------------------------------------------------------------- studies
+
+# Class codes of samples/class, in code order, with their colours and markers.
+STUDY_CLASSES = (
+    ("holds", "#6f8fb5", "o"),
+    ("violates_certified", "#d62728", "o"),
+    ("violates_empirical_only", "#d62728", "^"),
+    ("assumption_not_met", "#ff7f0e", "s"),
+    ("numerical_failure", "black", "X"),
+)
+SCATTER_MAX_POINTS = 5000   # points per scatter panel; every run not in class 0 is always drawn
+SCATTER_SEED = 0            # fixed seed of the subsample of class-0 runs (deterministic)
+RATIO_DATASETS = (          # name, legend text, colour, histogram style
+    ("ratio_certified", "ratio_certified: (34), certified d0", "tab:blue", "bar"),
+    ("ratio_empirical", "ratio_empirical: (34), empirical d0", "tab:green", "step"),
+    ("ratio_corrected", "ratio_corrected: corrected bound", "tab:purple", "step"),
+)
+
+
+class Study:
+    """What the study figures need from a trackbound/study file, read once."""
+
+    def __init__(self, h5, h5_path):
+        self.h5 = h5
+        self.path = h5_path
+        a = h5.attrs
+        self.name = text(a["study_name"]) if "study_name" in a else os.path.basename(h5_path)
+        self.complete = int(a["complete"]) == 1 if "complete" in a else True
+        try:
+            self.summary = json.loads(text(a["summary_json"])) if "summary_json" in a else {}
+        except ValueError:
+            self.summary = {}
+        if "samples" not in h5 or not isinstance(h5["samples"], h5py.Group):
+            raise NotOurs("study file without a 'samples' group")
+        self.samples = h5["samples"]
+        self.cls = self.column("class")
+        if self.cls is None:
+            raise NotOurs("study file without samples/class")
+        self.n = self.cls.size
+        self.params = [name for name, ds in self.samples.items()
+                       if isinstance(ds, h5py.Dataset) and ds.ndim == 1
+                       and text(ds.attrs.get("description", "")).startswith("sampled ")]
+        self.ranked = self.read_ranked()
+
+    def column(self, name):
+        """samples/<name> as a float array, or None when missing."""
+        ds = self.samples.get(name)
+        if not isinstance(ds, h5py.Dataset):
+            return None
+        return np.asarray(ds[()], dtype=float).reshape(-1)
+
+    def distribution(self, name):
+        """'uniform [0.5, 1.5]' from the description 'sampled uniform [0.5, 1.5]'."""
+        return text(self.samples[name].attrs.get("description", ""))[len("sampled "):].strip()
+
+    def read_ranked(self):
+        """[(label, group)] of the nominal run and the worst runs rank_1, rank_2, ..."""
+        ranked = []
+        if isinstance(self.h5.get("nominal"), h5py.Group):
+            ranked.append(("nominal", self.h5["nominal"]))
+        worst = self.h5.get("worst")
+        if isinstance(worst, h5py.Group):
+            keys = [k for k in worst if k.startswith("rank_") and k[5:].isdigit()]
+            for k in sorted(keys, key=lambda k: int(k[5:])):
+                ranked.append((k, worst[k]))
+        return ranked
+
+    def worst_runs(self):
+        return [(label, g) for label, g in self.ranked if label.startswith("rank_")]
+
+    def nominal(self):
+        return next((g for label, g in self.ranked if label == "nominal"), None)
+
+    def class_counts(self):
+        """[(name, count)] in code order, plus ('unknown', k) for NaN or other codes."""
+        counts = [(name, int(np.sum(self.cls == code)))
+                  for code, (name, _, _) in enumerate(STUDY_CLASSES)]
+        other = self.n - sum(c for _, c in counts)
+        if other:
+            counts.append(("unknown", other))
+        return counts
+
+    def class_line(self):
+        """One line like 'holds 38, violates_certified 2, ...'."""
+        return ", ".join(f"{name.replace('_', ' ')} {count}" for name, count in self.class_counts())
+
+    def bound_ratio_max(self):
+        value = self.summary.get("bound_ratio_max")
+        if value is None:
+            r = self.column("ratio_certified")
+            if r is not None and np.isfinite(r).any():
+                value = float(np.nanmax(r))
+        return None if value is None else float(value)
+
+    def heading(self):
+        """'Study <name> (N = ...)', with a note when the study did not finish."""
+        note = "" if self.complete else ", incomplete"
+        return f"Study {self.name} (N = {self.n}{note})"
+
+    def out(self, what):
+        stem, _ = os.path.splitext(self.path)
+        return f"{stem}_{what}.png"
+
+
+def positive(values):
+    """values with the non-positive ones as NaN, for a log axis."""
+    values = np.asarray(values, dtype=float)
+    return np.where(values > 0, values, np.nan)
+
+
+def spans_decades(values, decades=1.0):
+    """True when the finite positive values (always including 1) span more than `decades`."""
+    v = np.concatenate([np.asarray(values, dtype=float).reshape(-1), [1.0]])
+    v = v[np.isfinite(v) & (v > 0)]
+    return v.max() / v.min() > 10.0 ** decades
+
+
+def ratio_limits(values, log):
+    """Axis range that shows every finite ratio and the line ratio = 1."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v) & ((v > 0) if log else True)]
+    low, high = min(v.min(), 1.0) if v.size else 1.0, max(v.max(), 1.0) if v.size else 1.0
+    if log:
+        return low / 1.6, high * 1.6
+    pad = 0.06 * (high - low if high > low else 1.0)
+    return min(low, 0.0) - pad if low >= 0 else low - pad, high + pad
+
+
+def fig_study_envelope(study):
+    """||e(t)|| across the runs: 5-95 % band, median, min / max, B_min, B_nominal, worst run."""
+    env = study.h5["envelope"]
+    t = np.asarray(env["t"][()], dtype=float)
+    t_units = text(env["t"].attrs.get("units", ""))
+    e_units = text(env["e_norm_q50"].attrs.get("units", "")) if "e_norm_q50" in env else ""
+
+    def curve(name):
+        return positive(env[name][()]) if name in env else None
+
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    drawn = []
+    q05, q50, q95 = curve("e_norm_q05"), curve("e_norm_q50"), curve("e_norm_q95")
+    if q05 is not None and q95 is not None:
+        ax.fill_between(t, q05, q95, color="tab:blue", alpha=0.28, lw=0,
+                        label="5-95 % of the runs")
+        drawn += [q05, q95]
+    if q50 is not None:
+        ax.semilogy(t, q50, color="tab:blue", lw=1.5, label="median ||e(t)||")
+        drawn.append(q50)
+    lo, hi = curve("e_norm_min"), curve("e_norm_max")
+    for values, label in ((hi, "min / max over the runs"), (lo, None)):
+        if values is not None:
+            ax.semilogy(t, values, color="tab:blue", lw=0.6, alpha=0.8, label=label)
+            drawn.append(values)
+    worst = study.worst_runs()
+    if worst and "traces" in worst[0][1] and "e_norm" in worst[0][1]["traces"]:
+        label, group = worst[0]
+        tr = group["traces"]
+        en = positive(tr["e_norm"][()])
+        ratio = group.attrs.get("ratio_certified")
+        ratio_text = f", ratio {float(ratio):.3g}" if ratio is not None else ""
+        ax.semilogy(np.asarray(tr["t"][()], dtype=float), en, color="black", lw=0.7,
+                    label=f"worst run ({label.replace('_', ' ')}: sample "
+                          f"{int(group.attrs.get('sample', -1))}{ratio_text})")
+        drawn.append(en)
+    for name, style, label in (("B_min", dict(color="tab:red"), "bound (34), smallest over the runs"),
+                               ("B_nominal", dict(color="darkred", alpha=0.7),
+                                "bound (34), nominal run")):
+        values = curve(name)
+        if values is not None:
+            ax.semilogy(t, values, "--", lw=1.4, label=label, **style)
+            drawn.append(values)
+    if drawn:
+        flat = np.concatenate([np.nan_to_num(d, nan=0.0) for d in drawn])
+        limits = log_limits(flat, np.zeros(1))
+        if limits:
+            ax.set_ylim(*limits)
+    ax.set_ylabel(with_units("||e(t)||", e_units))
+    time_axis(ax, t, t_units)
+    ax.grid(True, which="minor", alpha=0.15)
+    ax.legend(loc="lower left", fontsize="small")
+    ratio = study.bound_ratio_max()
+    ratio_text = f", max ||e||/bound = {ratio:.3g}" if ratio is not None else ""
+    ax.set_title(f"{study.heading()}: ||e(t)|| across the runs{ratio_text}")
+    return fig
+
+
+def fig_study_ratio_hist(study):
+    """Histograms of max_t ||e||/B(t): certified (bars), empirical and corrected (steps)."""
+    ratios = [(name, label, colour, style, study.column(name))
+              for name, label, colour, style in RATIO_DATASETS]
+    ratios = [r for r in ratios if r[4] is not None]
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    everything = np.concatenate([r[4] for r in ratios]) if ratios else np.zeros(0)
+    finite = everything[np.isfinite(everything)]
+    log = bool(finite.size) and finite.min() > 0 and spans_decades(finite)
+    if finite.size:
+        n_bins = int(np.clip(2.0 * math.sqrt(max(study.n, 1)), 10, 60))
+        low, high = finite.min(), finite.max()
+        if high <= low:
+            low, high = low - 0.5 * abs(low or 1.0), high + 0.5 * abs(high or 1.0)
+        bins = (np.geomspace(low, high, n_bins + 1) if log
+                else np.linspace(low, high, n_bins + 1))
+    for name, label, colour, style, values in ratios:
+        ok = values[np.isfinite(values)]
+        missing = values.size - ok.size
+        note = f" ({ok.size} finite" + (f", {missing} NaN)" if missing else ")")
+        if ok.size == 0:
+            ax.plot([], [], color=colour, label=f"{label}: no finite value")
+            continue
+        if style == "bar":
+            ax.hist(ok, bins=bins, color=colour, alpha=0.55, label=label + note)
+        else:
+            ax.hist(ok, bins=bins, histtype="step", color=colour, lw=1.5,
+                    ls="--" if name == "ratio_empirical" else "-", label=label + note)
+    certified = study.column("ratio_certified")
+    above = int(np.sum(certified > 1.0)) if certified is not None else 0
+    ax.axvline(1.0, color="k", lw=1.2,
+               label=f"bound (34): ratio = 1 ({above} run{'s' if above != 1 else ''} "
+                     "of ratio_certified above)")
+    if log:
+        ax.set_xscale("log")
+    ax.set_xlim(*ratio_limits(finite, log))
+    headroom(ax, 0.35)
+    ax.set_xlabel("max$_t$ ||e(t)|| / B(t)")
+    ax.set_ylabel("runs per bin")
+    ax.grid(True, alpha=0.4)
+    ax.legend(loc="upper right", fontsize="small")
+    ax.set_title(f"{study.heading()}: max over t of ||e(t)|| / bound\n{study.class_line()}",
+                 fontsize="medium")
+    return fig
+
+
+def scatter_selection(cls):
+    """Indices drawn in the scatter plots: every run not in class 0, and a fixed-seed
+    random subset of the class-0 runs so that at most SCATTER_MAX_POINTS are drawn.
+    (A random subset rather than every k-th run: with a Sobol design every 2nd
+    point covers only half the range of some parameters.)"""
+    holds = np.flatnonzero(cls == 0)
+    others = np.flatnonzero(cls != 0)   # NaN class counts as "not 0"
+    budget = max(SCATTER_MAX_POINTS - others.size, SCATTER_MAX_POINTS // 5)
+    if holds.size > budget:
+        rng = np.random.default_rng(SCATTER_SEED)
+        holds = np.sort(rng.choice(holds, size=budget, replace=False))
+    return holds, others
+
+
+def fig_study_ratio_vs_params(study):
+    """ratio_certified against each uncertain parameter, coloured by class."""
+    ratio = study.column("ratio_certified")
+    params = study.params
+    n = len(params)
+    ncols = n if n <= 3 else (3 if n <= 6 else 4)
+    nrows = max(1, math.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols + 0.6, 2.6 * nrows + 1.5),
+                             sharey=True, squeeze=False)
+    holds, others = scatter_selection(study.cls)
+    log = spans_decades(ratio[np.isfinite(ratio)])
+    shown = np.concatenate([holds, others])
+    y_limits = ratio_limits(ratio[shown], log)
+    small = study.n > 2000
+    worst = [(label, g) for label, g in study.worst_runs()]
+    nominal = study.nominal()
+    handles = {}
+    for k, ax in enumerate(axes.flat):
+        if k >= n:
+            ax.set_visible(False)
+            continue
+        p = params[k]
+        x = study.column(p)
+        for code, (name, colour, marker) in enumerate(STUDY_CLASSES):
+            idx = holds if code == 0 else others[study.cls[others] == code]
+            if idx.size == 0:
+                continue
+            y = ratio[idx]
+            good = np.isfinite(y)
+            size = (3 if small else 10) if code == 0 else 16
+            h = ax.scatter(x[idx[good]], y[idx[good]], s=size, c=colour, marker=marker,
+                           alpha=0.45 if (code == 0 and small) else 0.85, lw=0,
+                           label=f"{name.replace('_', ' ')} ({int(np.sum(study.cls == code))})")
+            handles.setdefault(name, h)
+            if (~good).any():   # no ratio: drawn on the bottom edge of the panel
+                h = ax.scatter(x[idx[~good]], np.full((~good).sum(), 0.03), s=22, c=colour,
+                               marker="v", transform=ax.get_xaxis_transform(), clip_on=False,
+                               label="no finite ratio (on the bottom edge)")
+                handles.setdefault("nan", h)
+        unknown = others[~np.isin(study.cls[others], np.arange(len(STUDY_CLASSES)))]
+        if unknown.size:
+            good = np.isfinite(ratio[unknown])
+            h = ax.scatter(x[unknown[good]], ratio[unknown[good]], s=16, c="magenta", marker="D",
+                           label=f"unknown class ({unknown.size})")
+            handles.setdefault("unknown", h)
+        wx = [float(g.attrs[p]) for _, g in worst if p in g.attrs and "ratio_certified" in g.attrs]
+        wy = [float(g.attrs["ratio_certified"]) for _, g in worst
+              if p in g.attrs and "ratio_certified" in g.attrs]
+        if wx:
+            h = ax.scatter(wx, wy, s=70, facecolors="none", edgecolors="black", lw=1.1,
+                           marker="D", label=f"worst runs (rank 1-{len(worst)})")
+            handles.setdefault("worst", h)
+        if nominal is not None and p in nominal.attrs and "ratio_certified" in nominal.attrs:
+            h = ax.scatter([float(nominal.attrs[p])], [float(nominal.attrs["ratio_certified"])],
+                           s=90, c="tab:green", marker="P", edgecolors="white", lw=0.6,
+                           label="nominal run", zorder=3)
+            handles.setdefault("nominal", h)
+        h = ax.axhline(1.0, color="k", ls="--", lw=1.0, label="bound (34): ratio = 1")
+        handles.setdefault("bound", h)
+        if log:
+            ax.set_yscale("log")
+        ax.set_ylim(*y_limits)
+        ax.set_xlabel(f"{p}  ({study.distribution(p)})", fontsize="small")
+        ax.tick_params(labelsize="small")
+        ax.grid(True, alpha=0.4)
+        if k % ncols == 0:
+            ax.set_ylabel("ratio_certified")
+    order = [name for name, _, _ in STUDY_CLASSES] + ["unknown", "nan", "worst", "nominal", "bound"]
+    keys = [key for key in order if key in handles]
+    fig.legend([handles[key] for key in keys], [handles[key].get_label() for key in keys],
+               loc="lower center", ncol=min(len(keys), 4 if ncols >= 3 else 2), fontsize="small",
+               markerscale=1.5, frameon=False)
+    subset = ("" if holds.size == int(np.sum(study.cls == 0))
+              else f"; 'holds': random {holds.size} of {int(np.sum(study.cls == 0))} shown")
+    fig.suptitle(f"{study.heading()}: ratio_certified = max$_t$ ||e||/B(t) against the "
+                 f"uncertain parameters\n{study.class_line()}{subset}", fontsize="medium")
+    legend_rows = math.ceil(len(keys) / min(len(keys), 4 if ncols >= 3 else 2))
+    return fig, (0, (0.35 + 0.22 * legend_rows) / fig.get_figheight(), 1, 1)
+
+
+def plot_study_file(h5, h5_path):
+    """Envelope, ratio histograms and ratio against the parameters of a Monte Carlo study."""
+    study = Study(h5, h5_path)
+    paths = []
+    if isinstance(h5.get("envelope"), h5py.Group) and "t" in h5["envelope"]:
+        paths.append(save(fig_study_envelope(study), study.out("envelope")))
+    else:
+        print(f"trackbound_plot: note: '{h5_path}' has no envelope group, "
+              "no envelope figure", file=sys.stderr)
+    if study.column("ratio_certified") is not None:
+        paths.append(save(fig_study_ratio_hist(study), study.out("ratio_hist")))
+        if study.params:
+            fig, rect = fig_study_ratio_vs_params(study)
+            paths.append(save(fig, study.out("ratio_vs_params"), rect=rect))
+        else:
+            print(f"trackbound_plot: note: '{h5_path}' has no sampled parameters, "
+                  "no ratio_vs_params figure", file=sys.stderr)
+    else:
+        print(f"trackbound_plot: note: '{h5_path}' has no samples/ratio_certified, "
+              "no ratio figures", file=sys.stderr)
+    return paths
+
+
 # ---------------------------------------------------------------- main
 
 PLOTTERS = {
     "trackbound/hysteresis": plot_hysteresis_file,
     "trackbound/simulate": plot_simulate_file,
+    "trackbound/study": plot_study_file,
 }
 
 

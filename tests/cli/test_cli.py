@@ -102,6 +102,110 @@ class SimulateTest(unittest.TestCase):
                 self.assertFalse(os.path.exists(out + ".partial"))
 
 
+STUDIES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "studies")
+STUDY_KEYS = {"samples", "classes", "bound_ratio_max", "runs_per_s", "wall_s", "violations",
+              "quantiles", "worst"}
+
+
+class StudyTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.quick = os.path.join(STUDIES, "quick.toml")
+        cls.out1 = os.path.join(WORK, "quick_t1.h5")
+        cls.out2 = os.path.join(WORK, "quick_t2.h5")
+        cls.p1 = run("run", cls.quick, "-o", cls.out1, "--threads", "1", "--json")
+        cls.p2 = run("run", cls.quick, "-o", cls.out2, "--threads", "2", "--json")
+
+    def test_run_prints_the_summary_json(self):
+        self.assertEqual(self.p1.returncode, 0, self.p1.stderr)
+        j = json.loads(self.p1.stdout)
+        self.assertTrue(STUDY_KEYS <= set(j), STUDY_KEYS - set(j))
+        self.assertEqual(j["samples"], 40)
+        self.assertEqual(sum(j["classes"].values()), 40)
+        self.assertIn("progress: 40/40", self.p1.stderr)  # plain lines when not a terminal
+        up = j["violations"]["violates_certified"]["clopper_pearson_upper_95"]
+        self.assertAlmostEqual(up, 1 - 0.05 ** (1 / 40), places=12)
+
+    def test_thread_count_does_not_change_per_sample_datasets(self):
+        with h5py.File(self.out1, "r") as a, h5py.File(self.out2, "r") as b:
+            self.assertEqual(set(a["samples"]), set(b["samples"]))
+            for name in a["samples"]:
+                np.testing.assert_array_equal(a["samples"][name][:], b["samples"][name][:], err_msg=name)
+            np.testing.assert_array_equal(a["envelope/e_norm_samples"][:], b["envelope/e_norm_samples"][:])
+
+    def test_results_file_reads_in_h5py(self):
+        with h5py.File(self.out1, "r") as f:
+            self.assertEqual(f.attrs["format"], "trackbound/study")
+            self.assertEqual(f.attrs["complete"], 1)
+            with open(self.quick) as sf:
+                self.assertEqual(f.attrs["study_text"], sf.read())
+            cols = {k: f["samples"][k][:] for k in f["samples"]}  # what pandas.DataFrame takes
+            self.assertTrue(all(len(v) == 40 for v in cols.values()))
+            for name in ("b", "m", "b_r", "theta_hat0", "x0_1", "ratio_certified", "class", "status"):
+                self.assertIn(name, cols)
+                self.assertIn("description", f["samples"][name].attrs)
+            self.assertTrue(np.all((cols["b"] >= 0.7) & (cols["b"] <= 1.3)))
+            self.assertTrue(set(np.unique(cols["theta_hat0"])) <= {0.0, 0.5, 1.0})
+            # LHS: one b per stratum of width 0.6/40.
+            strata = np.floor((cols["b"] - 0.7) / 0.6 * 40).astype(int)
+            self.assertEqual(len(set(strata)), 40)
+            env = f["envelope"]
+            g = len(env["t"])
+            self.assertEqual(g, 51)
+            self.assertEqual(env["e_norm_samples"].shape, (40, g))
+            self.assertTrue(np.all(env["e_norm_q05"][:] <= env["e_norm_q95"][:]))
+            self.assertIn("traces", f["nominal"])
+            self.assertEqual(len(f["worst"]), 3)
+            r1 = f["worst/rank_1"].attrs["ratio_certified"]
+            self.assertAlmostEqual(r1, np.nanmax(cols["ratio_certified"]), places=14)
+
+    def test_summary_command(self):
+        p = run("summary", self.out1, "--json")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertEqual(json.loads(p.stdout)["samples"], 40)
+        p = run("summary", self.out1)
+        self.assertIn("classes", p.stdout)
+        self.assertIn("with 95% confidence", p.stdout)
+        p = run("summary", os.path.join(WORK, "ex2_h5py.h5") if os.path.exists(os.path.join(WORK, "ex2_h5py.h5")) else self.quick)
+        self.assertEqual(p.returncode, 2)
+
+    def test_replay_reproduces_a_sample_bit_for_bit(self):
+        out = os.path.join(WORK, "replay17.h5")
+        p = run("replay", self.out1, "--sample", "17", "-o", out, "--json")
+        self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
+        j = json.loads(p.stdout)
+        self.assertTrue(j["identical"], j["differing"])
+        with h5py.File(self.out1, "r") as f, h5py.File(out, "r") as r:
+            self.assertEqual(r.attrs["format"], "trackbound/simulate")
+            self.assertEqual(j["row"]["ratio_certified"], f["samples/ratio_certified"][17])
+            self.assertEqual(r["parameters"].attrs["b"], f["samples/b"][17])
+        p = run("replay", self.out1, "--sample", "40")
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("sample", p.stderr)
+
+    def test_simulate_runs_the_nominal_point(self):
+        p, j = simulate_json(self.quick, "--no-output")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertEqual(j["status"], "reached_end")
+        self.assertEqual(j["horizon"], 5.0)  # from the study's [simulation]
+
+    def test_bad_study_exits_2_and_writes_nothing(self):
+        bad = os.path.join(WORK, "bad_study.toml")
+        with open(self.quick) as f:
+            text = f.read().replace("samples = 40", "samples = 0")
+        with open(bad, "w") as f:
+            f.write(text)
+        out = os.path.join(WORK, "bad_out.h5")
+        p = run("run", bad, "-o", out)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("bad_study.toml:5", p.stderr)
+        self.assertIn("study.samples", p.stderr)
+        self.assertFalse(os.path.exists(out))
+        self.assertFalse(os.path.exists(out + ".partial"))
+        p = run("run", os.path.join(WORK, "no_such.toml"))
+        self.assertEqual(p.returncode, 2)
+
+
 class PlotTest(unittest.TestCase):
     def test_figures_1_to_9(self):
         for example in ("1", "2"):

@@ -1,0 +1,93 @@
+// Classification of runs, the corrected-bound factor and the statistics of summaries.
+
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "core/bounds.hpp"
+#include "core/examples.hpp"
+#include "study/checks.hpp"
+#include "study/stats.hpp"
+
+using namespace trackbound;
+
+TEST_CASE("Run classes follow their precedence", "[checks]") {
+  CHECK(Classify(true, true, 0.5, 0.9) == RunClass::kHolds);
+  CHECK(Classify(true, true, 1.2, 1.5) == RunClass::kViolatesCertified);
+  CHECK(Classify(true, true, 0.8, 1.1) == RunClass::kViolatesEmpiricalOnly);
+  CHECK(Classify(false, true, 3.0, 3.0) == RunClass::kAssumptionNotMet);
+  CHECK(Classify(true, false, 0.5, 0.6) == RunClass::kNumericalFailure);
+  // A violation seen before the solver failed is still a violation.
+  CHECK(Classify(true, false, 2.0, 2.0) == RunClass::kViolatesCertified);
+  // No ratio at all (nothing simulated) is never a pass.
+  CHECK(Classify(true, true, std::nan(""), std::nan("")) == RunClass::kNumericalFailure);
+}
+
+TEST_CASE("CheckRun on constructed summaries", "[checks]") {
+  const ClosedLoop loop(Example2());
+  const double d0 = CertifiedD0(loop);
+  const TheoremBound cert = MakeTheoremBound(loop, d0);
+  const double B0 = cert.ErrorBound(0.0);
+  RunSummary s;
+  s.status.code = SimStatusCode::kReachedEnd;
+  s.d0_empirical = 2.0;
+  s.a_max = 10.0;
+  s.theta_hat_min = 0.0;
+  s.theta_hat_max = 5.0;
+  s.v_bound_ratio_max = 0.3;
+  SECTION("a trace well inside the bound holds") {
+    s.e_scaled_max = 0.5 * B0;
+    const RunChecks c = CheckRun(loop, s, d0, "");
+    CHECK(c.ratio_certified == Approx(0.5).epsilon(1e-12));
+    CHECK(c.ratio_empirical >= c.ratio_certified);  // smaller d0, smaller bound
+    CHECK(c.ratio_corrected < c.ratio_certified);   // R̄ > 1 enlarges the bound
+    CHECK(c.r_bar == Approx(MaxBoundaryLayerFactor(10.0)));
+    CHECK(c.cls == RunClass::kHolds);
+  }
+  SECTION("a trace above the certified bound violates it") {
+    s.e_scaled_max = 1.01 * B0;
+    const RunChecks c = CheckRun(loop, s, d0, "");
+    CHECK(c.cls == RunClass::kViolatesCertified);
+    CHECK(c.ratio_certified == Approx(1.01).epsilon(1e-12));
+    CHECK(c.corrected_holds);  // R̄(10) = 1.61 explains this one (NOTES.md §3)
+  }
+  SECTION("an unmet assumption wins") {
+    s.e_scaled_max = 5.0 * B0;
+    const RunChecks c = CheckRun(loop, s, d0, "b m > 0");
+    CHECK(c.cls == RunClass::kAssumptionNotMet);
+  }
+  SECTION("a failed run with no violation is a numerical failure") {
+    s.e_scaled_max = 0.1 * B0;
+    s.status.code = SimStatusCode::kMaxStepsExceeded;
+    CHECK(CheckRun(loop, s, d0, "").cls == RunClass::kNumericalFailure);
+  }
+}
+
+TEST_CASE("The boundary-layer factor R of NOTES.md 3", "[checks]") {
+  // NOTES.md §3 gives these maxima to 2-3 digits.
+  CHECK(MaxBoundaryLayerFactor(4.0) == Approx(1.05).margin(0.005));
+  CHECK(MaxBoundaryLayerFactor(10.0) == Approx(1.61).margin(0.005));
+  CHECK(MaxBoundaryLayerFactor(13.0) == Approx(1.83).margin(0.005));
+  CHECK(MaxBoundaryLayerFactor(30.0) == Approx(2.75).margin(0.005));
+  CHECK(MaxBoundaryLayerFactor(100.0) == Approx(5.0).margin(0.01));
+  CHECK(CorrectionFactor(1.0) == 1.0);  // R ≤ 1 for small a: the printed bound stands
+}
+
+TEST_CASE("Clopper-Pearson upper bounds against known values", "[stats]") {
+  // 0 failures: 1 − 0.05^{1/n} (the "rule of three" ≈ 3/n).
+  CHECK(ClopperPearsonUpper(0, 100) == Approx(1.0 - std::pow(0.05, 0.01)).epsilon(1e-12));
+  CHECK(ClopperPearsonUpper(0, 10000) == Approx(0.0002995283597765907).epsilon(1e-10));
+  // The p with P(X <= k | n, p) = 0.05, found by bisection on the exact binomial sum
+  // (Python, math.comb): 0.3941633024365048 for 1 in 10, 0.10225337764327451 for 5 in 100.
+  CHECK(ClopperPearsonUpper(1, 10) == Approx(0.3941633024365048).epsilon(1e-10));
+  CHECK(ClopperPearsonUpper(5, 100) == Approx(0.10225337764327451).epsilon(1e-10));
+  CHECK(ClopperPearsonUpper(10, 10) == 1.0);
+}
+
+TEST_CASE("Quantiles interpolate like numpy's default", "[stats]") {
+  const std::vector<double> v = {4.0, 1.0, 3.0, 2.0, std::nan("")};
+  CHECK(Quantile(v, 0.0) == 1.0);
+  CHECK(Quantile(v, 1.0) == 4.0);
+  CHECK(Quantile(v, 0.5) == 2.5);
+  CHECK(Quantile(v, 0.05) == Approx(1.15));
+  CHECK(std::isnan(Quantile({std::nan("")}, 0.5)));
+}

@@ -1,0 +1,146 @@
+// The parallel runner: serial equals parallel, samples are reproducible one by one, and a bad
+// sample never stops a study.
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <cstring>
+
+#include "core/examples.hpp"
+#include "study/runner.hpp"
+
+using namespace trackbound;
+
+namespace {
+StudySpec SmallStudy(std::uint64_t samples) {
+  StudySpec s;
+  s.name = "test";
+  s.base = Example2();
+  s.samples = samples;
+  s.seed = 11;
+  s.design = DesignKind::kMonteCarlo;
+  s.keep_worst = 3;
+  s.envelope_points = 11;
+  s.simulation.horizon = 3.0;
+  s.simulation.output_dt = 0.05;
+  s.simulation.integrator.rtol = 1e-6;
+  s.simulation.integrator.atol = 1e-9;
+  s.parameters.push_back({"b", Uniform{0.7, 1.3}, [](ClosedLoopConfig& c, double x) { c.plant.b = x; }});
+  s.parameters.push_back({"x0_1", Uniform{-3.0, -2.0}, [](ClosedLoopConfig& c, double x) { c.x0[0] = x; }});
+  return s;
+}
+
+class Collect : public StudySink {
+ public:
+  void Write(std::span<const SampleResult> batch) override {
+    for (const SampleResult& r : batch) rows.push_back(r);
+  }
+  std::vector<SampleResult> rows;
+};
+
+bool Same(double a, double b) { return (std::isnan(a) && std::isnan(b)) || std::memcmp(&a, &b, sizeof a) == 0; }
+
+void CheckSame(const SampleResult& a, const SampleResult& b) {
+  CHECK(a.index == b.index);
+  CHECK(a.values == b.values);
+  CHECK(Same(a.checks.ratio_certified, b.checks.ratio_certified));
+  CHECK(Same(a.summary.theta_hat_final, b.summary.theta_hat_final));
+  CHECK(Same(a.summary.e_norm_final, b.summary.e_norm_final));
+  CHECK(a.summary.stats.rhs_evals == b.summary.stats.rhs_evals);
+  CHECK(a.summary.envelope.size() == b.summary.envelope.size());
+  for (std::size_t i = 0; i < a.summary.envelope.size(); ++i) {
+    CHECK(Same(a.summary.envelope[i], b.summary.envelope[i]));
+  }
+  CHECK(a.checks.cls == b.checks.cls);
+}
+}  // namespace
+
+TEST_CASE("1 and 2 threads give identical per-sample results", "[runner]") {
+  const StudySpec spec = SmallStudy(24);
+  Collect one, two;
+  RunnerOptions o1;
+  o1.threads = 1;
+  o1.batch = 7;  // batches that do not divide the sample count
+  RunnerOptions o2;
+  o2.threads = 2;
+  o2.batch = 5;
+  const StudyOutcome a = RunStudy(spec, o1, one);
+  const StudyOutcome b = RunStudy(spec, o2, two);
+  REQUIRE(one.rows.size() == 24);
+  REQUIRE(two.rows.size() == 24);
+  for (std::size_t i = 0; i < 24; ++i) CheckSame(one.rows[i], two.rows[i]);
+  CHECK(a.worst == b.worst);
+  CHECK(a.worst.size() == 3);
+  // Worst first.
+  CHECK(one.rows[a.worst[0]].checks.ratio_certified >= one.rows[a.worst[1]].checks.ratio_certified);
+}
+
+TEST_CASE("A sample re-run alone equals the same sample inside the study", "[runner]") {
+  const StudySpec spec = SmallStudy(10);
+  Collect all;
+  RunStudy(spec, RunnerOptions{}, all);
+  const Design d = MakeDesign(spec);
+  CheckSame(RunSample(spec, d, 6), all.rows[6]);
+}
+
+TEST_CASE("Diverging, non-finite and ill-posed samples get a status and never stop the study",
+          "[runner]") {
+  StudySpec spec = SmallStudy(30);
+  spec.simulation.integrator.max_steps = 3000;
+  // b drawn from a range across zero: b ≤ 0 breaks Assumption 2 (b m > 0) and b < 0 reverses the
+  // loop's gain, so those runs diverge; theta_hat0 = -1 also violates an assumption.
+  spec.parameters[0] = {"b", Uniform{-1.0, 1.0}, [](ClosedLoopConfig& c, double x) { c.plant.b = x; }};
+  Collect rows;
+  RunStudy(spec, RunnerOptions{}, rows);
+  REQUIRE(rows.rows.size() == 30);
+  int assumption = 0, holds = 0;
+  for (const SampleResult& r : rows.rows) {
+    const bool negative = r.values[0] <= 0.0;
+    if (negative) {
+      CHECK(r.checks.cls == RunClass::kAssumptionNotMet);
+      CHECK_FALSE(r.checks.assumptions.empty());
+      ++assumption;
+    } else {
+      CHECK(r.checks.cls != RunClass::kAssumptionNotMet);
+      holds += r.checks.cls == RunClass::kHolds;
+    }
+  }
+  CHECK(assumption > 5);
+  CHECK(holds > 5);
+
+  // A step budget far too small: every run is a numerical failure, none a pass.
+  StudySpec starved = SmallStudy(6);
+  starved.simulation.integrator.max_steps = 20;
+  Collect failed;
+  RunStudy(starved, RunnerOptions{}, failed);
+  for (const SampleResult& r : failed.rows) {
+    CHECK(r.summary.status.code == SimStatusCode::kMaxStepsExceeded);
+    CHECK(r.checks.cls == RunClass::kNumericalFailure);
+  }
+
+  // The printed sign of (21) as an injected unstable controller: the bound breaks before the
+  // solver gives up, and the breach is confirmed by the tight rerun.
+  StudySpec unstable = SmallStudy(4);
+  unstable.base.controller.sign = ControlSign::kPrinted;
+  unstable.simulation.integrator.max_steps = 5000;
+  Collect bad;
+  RunStudy(unstable, RunnerOptions{}, bad);
+  for (const SampleResult& r : bad.rows) {
+    CHECK(r.checks.cls != RunClass::kHolds);
+    CHECK_FALSE(r.summary.status.ok());
+  }
+}
+
+TEST_CASE("An ill-posed sample (alpha <= 0 drawn) is reported, not thrown", "[runner]") {
+  StudySpec spec = SmallStudy(8);
+  spec.base = Example1();
+  spec.parameters = {{"alpha", Uniform{-1.0, 1.0},
+                      [](ClosedLoopConfig& c, double x) { c.actuator.hysteresis.alpha = x; }}};
+  Collect rows;
+  RunStudy(spec, RunnerOptions{}, rows);
+  for (const SampleResult& r : rows.rows) {
+    if (r.values[0] <= 0.0) {
+      CHECK(r.checks.cls == RunClass::kAssumptionNotMet);
+      CHECK_THAT(r.summary.status.message, Catch::Matchers::Contains("alpha"));
+    }
+  }
+}
