@@ -7,6 +7,9 @@ PACKAGES=(
   g++ cmake ninja-build git pkg-config          # toolchain
   libeigen3-dev                                 # linear algebra in the numeric core
   libsundials-dev                               # CVODE (BDF) and ARKODE (explicit RK) integrators
+  libtbb-dev                                    # parallel study runner (oneTBB)
+  libboost-dev librandom123-dev                 # Sobol points, quantiles, Clopper-Pearson; Philox streams
+  libtomlplusplus-dev                           # study files
   libhdf5-dev                                   # results files
   libcli11-dev nlohmann-json3-dev               # command line and JSON output
   catch2                                        # unit tests (Catch2 v2)

@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # README command (a): install dependencies, build build/trackbound, run the main job on the
-# built-in default (both paper examples) and draw their figures.
+# default study (Example 2 with every unknown +-50%, 10 000 samples, about 15 s on 2 cores),
+# simulate both paper examples and draw the figures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install_deps.sh
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
 cmake --build build
+./build/trackbound run studies/example2_uncertain.toml
 ./build/trackbound simulate --example 1
 ./build/trackbound simulate --example 2
 ./build/trackbound hysteresis
-for f in results/example1.h5 results/example2.h5 results/hysteresis.h5; do
+for f in results/example2_uncertain.h5 results/example1.h5 results/example2.h5 results/hysteresis.h5; do
   ./build/trackbound plot "$f"
 done

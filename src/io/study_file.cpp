@@ -32,7 +32,9 @@ class Reader {
     std::ostringstream os;
     os << file_;
     if (node != nullptr && node->source().begin.line > 0) os << ":" << node->source().begin.line;
-    os << ": " << key << ": " << msg;
+    os << ": ";
+    if (!key.empty() && msg.rfind(key + " = ", 0) != 0) os << key << ": ";  // no "k: k = ..."
+    os << msg;
     throw InvalidInput(os.str());
   }
 

@@ -26,6 +26,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
+import matplotlib.lines  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 FORMAT_PREFIX = "trackbound/"
@@ -515,12 +517,11 @@ def fig_study_envelope(study):
                     label=f"worst run ({label.replace('_', ' ')}: sample "
                           f"{int(group.attrs.get('sample', -1))}{ratio_text})")
         drawn.append(en)
-    for name, style, label in (("B_min", dict(color="tab:red"), "bound (34), smallest over the runs"),
-                               ("B_nominal", dict(color="darkred", alpha=0.7),
-                                "bound (34), nominal run")):
+    for name, colour, label in (("B_min", "tab:red", "bound (34): smallest over the runs, B_min"),
+                                ("B_nominal", "tab:purple", "bound (34): nominal run, B_nominal")):
         values = curve(name)
         if values is not None:
-            ax.semilogy(t, values, "--", lw=1.4, label=label, **style)
+            ax.semilogy(t, values, "--", color=colour, lw=1.4, label=label)
             drawn.append(values)
     if drawn:
         flat = np.concatenate([np.nan_to_num(d, nan=0.0) for d in drawn])
@@ -533,8 +534,34 @@ def fig_study_envelope(study):
     ax.legend(loc="lower left", fontsize="small")
     ratio = study.bound_ratio_max()
     ratio_text = f", max ||e||/bound = {ratio:.3g}" if ratio is not None else ""
-    ax.set_title(f"{study.heading()}: ||e(t)|| across the runs{ratio_text}")
+    ax.set_title(f"{study.heading()}: ||e(t)|| across the runs{ratio_text}", fontsize="medium")
     return fig
+
+
+def ratio_bins(ratios, log, n):
+    """Bin edges shared by all ratio histograms: about 1.5 sqrt(n) bins (8 to 50) across
+    the range of ratio_certified, at the same width across the range of all ratios."""
+    finite = np.concatenate([v[np.isfinite(v)] for _, _, _, _, v in ratios])
+    scale = np.log if log else (lambda v: v)
+    unscale = np.exp if log else (lambda v: v)
+    low, high = scale(finite.min()), scale(finite.max())
+    if high <= low:
+        return unscale(np.linspace(low - 0.5, high + 0.5, 11)) if log else \
+            np.linspace(low - 0.5 * abs(low or 1.0), high + 0.5 * abs(high or 1.0), 11)
+    main = ratios[0][4][np.isfinite(ratios[0][4])]
+    span = high - low
+    if main.size and main.max() > main.min():
+        span = scale(main.max()) - scale(main.min())
+    per_span = float(np.clip(1.5 * math.sqrt(max(n, 1)), 8, 50))
+    count = int(np.clip(math.ceil((high - low) / span * per_span), 8, 150))
+    return unscale(np.linspace(low, high, count + 1))
+
+
+def ratio_ticks(axis):
+    """Labels 0.02, 0.05, 0.1, 0.2, ... on a logarithmic ratio axis."""
+    axis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
 
 
 def fig_study_ratio_hist(study):
@@ -547,12 +574,7 @@ def fig_study_ratio_hist(study):
     finite = everything[np.isfinite(everything)]
     log = bool(finite.size) and finite.min() > 0 and spans_decades(finite)
     if finite.size:
-        n_bins = int(np.clip(2.0 * math.sqrt(max(study.n, 1)), 10, 60))
-        low, high = finite.min(), finite.max()
-        if high <= low:
-            low, high = low - 0.5 * abs(low or 1.0), high + 0.5 * abs(high or 1.0)
-        bins = (np.geomspace(low, high, n_bins + 1) if log
-                else np.linspace(low, high, n_bins + 1))
+        bins = ratio_bins(ratios, log, study.n)
     for name, label, colour, style, values in ratios:
         ok = values[np.isfinite(values)]
         missing = values.size - ok.size
@@ -560,11 +582,15 @@ def fig_study_ratio_hist(study):
         if ok.size == 0:
             ax.plot([], [], color=colour, label=f"{label}: no finite value")
             continue
+        counts, _ = np.histogram(ok, bins=bins)
+        used = np.flatnonzero(counts)
+        first, last = used[0], used[-1] + 1   # steps only where this ratio has runs
         if style == "bar":
-            ax.hist(ok, bins=bins, color=colour, alpha=0.55, label=label + note)
+            ax.stairs(counts[first:last], bins[first:last + 1], fill=True, color=colour,
+                      alpha=0.55, label=label + note)
         else:
-            ax.hist(ok, bins=bins, histtype="step", color=colour, lw=1.5,
-                    ls="--" if name == "ratio_empirical" else "-", label=label + note)
+            ax.stairs(counts[first:last], bins[first:last + 1], color=colour, lw=1.5,
+                      ls="--" if name == "ratio_empirical" else "-", label=label + note)
     certified = study.column("ratio_certified")
     above = int(np.sum(certified > 1.0)) if certified is not None else 0
     ax.axvline(1.0, color="k", lw=1.2,
@@ -572,9 +598,12 @@ def fig_study_ratio_hist(study):
                      "of ratio_certified above)")
     if log:
         ax.set_xscale("log")
+        ratio_ticks(ax.xaxis)
     ax.set_xlim(*ratio_limits(finite, log))
+    ax.set_ylim(bottom=0)
     headroom(ax, 0.35)
-    ax.set_xlabel("max$_t$ ||e(t)|| / B(t)")
+    ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True, steps=[1, 2, 2.5, 5, 10]))
+    ax.set_xlabel("max$_t$ ||e(t)|| / B(t)" + ("  (log-spaced bins)" if log else ""))
     ax.set_ylabel("runs per bin")
     ax.grid(True, alpha=0.4)
     ax.legend(loc="upper right", fontsize="small")
@@ -583,98 +612,124 @@ def fig_study_ratio_hist(study):
     return fig
 
 
-def scatter_selection(cls):
-    """Indices drawn in the scatter plots: every run not in class 0, and a fixed-seed
-    random subset of the class-0 runs so that at most SCATTER_MAX_POINTS are drawn.
-    (A random subset rather than every k-th run: with a Sobol design every 2nd
-    point covers only half the range of some parameters.)"""
+def scatter_selection(cls, keep=()):
+    """Indices drawn in the scatter plots: every run not in class 0, the runs in keep,
+    and a fixed-seed random subset of the other class-0 runs so that at most
+    SCATTER_MAX_POINTS are drawn (at least a fifth of that when the other classes
+    alone exceed it). A random subset, not every k-th run: in a Sobol design the
+    even-numbered points cover only half the range of some parameters."""
     holds = np.flatnonzero(cls == 0)
     others = np.flatnonzero(cls != 0)   # NaN class counts as "not 0"
+    keep = np.intersect1d(np.asarray(keep, dtype=int), holds)
     budget = max(SCATTER_MAX_POINTS - others.size, SCATTER_MAX_POINTS // 5)
     if holds.size > budget:
         rng = np.random.default_rng(SCATTER_SEED)
-        holds = np.sort(rng.choice(holds, size=budget, replace=False))
+        rest = np.setdiff1d(holds, keep)
+        pick = rng.choice(rest, size=max(budget - keep.size, 0), replace=False)
+        holds = np.union1d(pick, keep)
     return holds, others
 
 
+def class_groups(study, holds, others):
+    """[(legend label, indices, colour, marker, size)] per class, in code order."""
+    groups = []
+    big = study.n > 2000
+    for code, (name, colour, marker) in enumerate(STUDY_CLASSES):
+        idx = holds if code == 0 else others[study.cls[others] == code]
+        if idx.size:
+            size = (3 if big else 12) if code == 0 else 18
+            total = int(np.sum(study.cls == code))
+            groups.append((f"{name.replace('_', ' ')} ({total})", idx, colour, marker, size))
+    unknown = others[~np.isin(study.cls[others], np.arange(len(STUDY_CLASSES)))]
+    if unknown.size:
+        groups.append((f"unknown class ({unknown.size})", unknown, "magenta", "D", 18))
+    return groups
+
+
+def legend_proxy(marker, colour, size, **style):
+    return matplotlib.lines.Line2D([], [], ls="", marker=marker, color=colour,
+                                   markersize=size, **style)
+
+
 def fig_study_ratio_vs_params(study):
-    """ratio_certified against each uncertain parameter, coloured by class."""
+    """ratio_certified against each uncertain parameter, coloured by class, with the
+    worst runs (open diamonds) and the nominal run (green plus)."""
     ratio = study.column("ratio_certified")
     params = study.params
     n = len(params)
     ncols = n if n <= 3 else (3 if n <= 6 else 4)
     nrows = max(1, math.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols + 0.6, 2.6 * nrows + 1.5),
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols + 0.6, 2.6 * nrows + 1.3),
                              sharey=True, squeeze=False)
-    holds, others = scatter_selection(study.cls)
-    log = spans_decades(ratio[np.isfinite(ratio)])
-    shown = np.concatenate([holds, others])
-    y_limits = ratio_limits(ratio[shown], log)
-    small = study.n > 2000
-    worst = [(label, g) for label, g in study.worst_runs()]
+    worst = [g for _, g in study.worst_runs() if "ratio_certified" in g.attrs]
+    keep = [int(g.attrs["sample"]) for g in worst
+            if "sample" in g.attrs and 0 <= int(g.attrs["sample"]) < study.n]
+    holds, others = scatter_selection(study.cls, keep)
+    groups = class_groups(study, holds, others)
     nominal = study.nominal()
-    handles = {}
+    if nominal is not None and "ratio_certified" not in nominal.attrs:
+        nominal = None
+    extra = [float(g.attrs["ratio_certified"]) for g in worst]
+    if nominal is not None:
+        extra.append(float(nominal.attrs["ratio_certified"]))
+    shown = np.concatenate([ratio[np.concatenate([holds, others])], extra])
+    finite = ratio[np.isfinite(ratio)]
+    log = bool(finite.size) and finite.min() > 0 and spans_decades(finite, 0.5)
+    y_limits = ratio_limits(shown, log)
+    any_nan = False
     for k, ax in enumerate(axes.flat):
         if k >= n:
             ax.set_visible(False)
             continue
         p = params[k]
         x = study.column(p)
-        for code, (name, colour, marker) in enumerate(STUDY_CLASSES):
-            idx = holds if code == 0 else others[study.cls[others] == code]
-            if idx.size == 0:
-                continue
+        for label, idx, colour, marker, size in groups:
             y = ratio[idx]
             good = np.isfinite(y)
-            size = (3 if small else 10) if code == 0 else 16
-            h = ax.scatter(x[idx[good]], y[idx[good]], s=size, c=colour, marker=marker,
-                           alpha=0.45 if (code == 0 and small) else 0.85, lw=0,
-                           label=f"{name.replace('_', ' ')} ({int(np.sum(study.cls == code))})")
-            handles.setdefault(name, h)
-            if (~good).any():   # no ratio: drawn on the bottom edge of the panel
-                h = ax.scatter(x[idx[~good]], np.full((~good).sum(), 0.03), s=22, c=colour,
-                               marker="v", transform=ax.get_xaxis_transform(), clip_on=False,
-                               label="no finite ratio (on the bottom edge)")
-                handles.setdefault("nan", h)
-        unknown = others[~np.isin(study.cls[others], np.arange(len(STUDY_CLASSES)))]
-        if unknown.size:
-            good = np.isfinite(ratio[unknown])
-            h = ax.scatter(x[unknown[good]], ratio[unknown[good]], s=16, c="magenta", marker="D",
-                           label=f"unknown class ({unknown.size})")
-            handles.setdefault("unknown", h)
-        wx = [float(g.attrs[p]) for _, g in worst if p in g.attrs and "ratio_certified" in g.attrs]
-        wy = [float(g.attrs["ratio_certified"]) for _, g in worst
-              if p in g.attrs and "ratio_certified" in g.attrs]
-        if wx:
-            h = ax.scatter(wx, wy, s=70, facecolors="none", edgecolors="black", lw=1.1,
-                           marker="D", label=f"worst runs (rank 1-{len(worst)})")
-            handles.setdefault("worst", h)
-        if nominal is not None and p in nominal.attrs and "ratio_certified" in nominal.attrs:
-            h = ax.scatter([float(nominal.attrs[p])], [float(nominal.attrs["ratio_certified"])],
-                           s=90, c="tab:green", marker="P", edgecolors="white", lw=0.6,
-                           label="nominal run", zorder=3)
-            handles.setdefault("nominal", h)
-        h = ax.axhline(1.0, color="k", ls="--", lw=1.0, label="bound (34): ratio = 1")
-        handles.setdefault("bound", h)
+            ax.scatter(x[idx[good]], y[good], s=size, c=colour, marker=marker, lw=0,
+                       alpha=0.45 if size <= 3 else 0.85)
+            if (~good).any():   # no finite ratio: drawn on the bottom edge of the panel
+                any_nan = True
+                ax.scatter(x[idx[~good]], np.full(int((~good).sum()), 0.0), s=24, c=colour,
+                           marker="v", transform=ax.get_xaxis_transform(), clip_on=False,
+                           zorder=3)
+        w = [(float(g.attrs[p]), float(g.attrs["ratio_certified"])) for g in worst if p in g.attrs]
+        if w:
+            ax.scatter(*zip(*w), s=60, facecolors="none", edgecolors="black", lw=1.0,
+                       marker="D", zorder=3)
+        if nominal is not None and p in nominal.attrs:
+            ax.scatter([float(nominal.attrs[p])], [float(nominal.attrs["ratio_certified"])],
+                       s=80, c="tab:green", marker="P", edgecolors="white", lw=0.6, zorder=4)
+        ax.axhline(1.0, color="k", ls="--", lw=1.0)
         if log:
             ax.set_yscale("log")
+            ratio_ticks(ax.yaxis)
         ax.set_ylim(*y_limits)
         ax.set_xlabel(f"{p}  ({study.distribution(p)})", fontsize="small")
         ax.tick_params(labelsize="small")
         ax.grid(True, alpha=0.4)
         if k % ncols == 0:
             ax.set_ylabel("ratio_certified")
-    order = [name for name, _, _ in STUDY_CLASSES] + ["unknown", "nan", "worst", "nominal", "bound"]
-    keys = [key for key in order if key in handles]
-    fig.legend([handles[key] for key in keys], [handles[key].get_label() for key in keys],
-               loc="lower center", ncol=min(len(keys), 4 if ncols >= 3 else 2), fontsize="small",
-               markerscale=1.5, frameon=False)
-    subset = ("" if holds.size == int(np.sum(study.cls == 0))
-              else f"; 'holds': random {holds.size} of {int(np.sum(study.cls == 0))} shown")
+    handles = [(legend_proxy(marker, colour, 6 if size > 3 else 4), label)
+               for label, _, colour, marker, size in groups]
+    if any_nan:
+        handles.append((legend_proxy("v", "grey", 6), "no finite ratio (bottom edge)"))
+    if worst:
+        handles.append((legend_proxy("D", "black", 7, markerfacecolor="none"),
+                        f"worst runs (rank 1-{len(worst)})"))
+    if nominal is not None:
+        handles.append((legend_proxy("P", "tab:green", 8), "nominal run"))
+    handles.append((matplotlib.lines.Line2D([], [], color="k", ls="--", lw=1.0),
+                    "bound (34): ratio = 1"))
+    per_row = min(len(handles), 5 if ncols >= 3 else 3)
+    fig.legend(*zip(*handles), loc="lower center", ncol=per_row, fontsize="small",
+               frameon=False, borderaxespad=0.3)
+    n_holds = int(np.sum(study.cls == 0))
+    subset = "" if holds.size == n_holds else f"; holds: {holds.size} of {n_holds} drawn (random)"
     fig.suptitle(f"{study.heading()}: ratio_certified = max$_t$ ||e||/B(t) against the "
                  f"uncertain parameters\n{study.class_line()}{subset}", fontsize="medium")
-    legend_rows = math.ceil(len(keys) / min(len(keys), 4 if ncols >= 3 else 2))
-    return fig, (0, (0.35 + 0.22 * legend_rows) / fig.get_figheight(), 1, 1)
+    legend_rows = math.ceil(len(handles) / per_row)
+    return fig, (0, (0.1 + 0.24 * legend_rows) / fig.get_figheight(), 1, 1)
 
 
 def plot_study_file(h5, h5_path):
