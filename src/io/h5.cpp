@@ -13,6 +13,9 @@ namespace {
 void SilenceHdf5() {
   static const bool silenced = [] {
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    // HDF5 keeps freed blocks on internal free lists without a limit by default, so its memory
+    // would grow with the number of chunks touched; cap them (bytes: global, per list).
+    H5set_free_list_limits(1 << 20, 1 << 18, 1 << 20, 1 << 18, 1 << 20, 1 << 18);
     return true;
   }();
   (void)silenced;
@@ -178,7 +181,8 @@ Object Group::WriteDataset(const std::string& name, const std::vector<double>& d
 
 Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size_t cols,
                             const std::string& units, const std::string& description,
-                            std::size_t chunk_rows, std::size_t chunk_cols) const {
+                            std::size_t chunk_rows, std::size_t chunk_cols,
+                            std::size_t cache_bytes) const {
   const int rank = cols == 0 ? 1 : 2;
   const hsize_t width = cols == 0 ? 1 : cols;
   const hsize_t dims[2] = {rows, width};
@@ -194,9 +198,8 @@ Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size
     H5Pset_shuffle(dcpl);
     H5Pset_deflate(dcpl, 4);
   }
-  // A chunk cache that holds a whole batch of rows, so each chunk is compressed once.
   const hid_t dapl = H5Pcreate(H5P_DATASET_ACCESS);
-  H5Pset_chunk_cache(dapl, 12421, 32 * 1024 * 1024, 1.0);
+  H5Pset_chunk_cache(dapl, 521, cache_bytes, 1.0);
   const hid_t ds = H5Dcreate2(id(), name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, dapl);
   H5Pclose(dcpl);
   H5Pclose(dapl);
@@ -228,9 +231,9 @@ void Group::WriteRows(const Object& dataset, std::size_t first, const std::vecto
   CheckStatus(st, "write rows");
 }
 
-Object Group::OpenDataset(const std::string& name) const {
+Object Group::OpenDataset(const std::string& name, std::size_t cache_bytes) const {
   const hid_t dapl = H5Pcreate(H5P_DATASET_ACCESS);
-  H5Pset_chunk_cache(dapl, 12421, 32 * 1024 * 1024, 1.0);
+  H5Pset_chunk_cache(dapl, 521, cache_bytes, 1.0);
   const hid_t ds = H5Dopen2(id(), name.c_str(), dapl);
   H5Pclose(dapl);
   return Object(Check(ds, "open dataset " + name));
@@ -238,7 +241,7 @@ Object Group::OpenDataset(const std::string& name) const {
 
 std::vector<double> Group::ReadColumns(const std::string& name, std::size_t first_col,
                                        std::size_t ncols, std::size_t* rows) const {
-  const Object ds = OpenDataset(name);
+  const Object ds = OpenDataset(name, 0);  // column blocks are read once: no cache
   const hid_t file_space = H5Dget_space(ds.id());
   hsize_t dims[2] = {0, 0};
   if (H5Sget_simple_extent_ndims(file_space) != 2) {
@@ -282,7 +285,22 @@ std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* col
 
 File File::Create(const std::string& path) {
   SilenceHdf5();
-  const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  // A small, fixed metadata cache: the default adapts up to 32 MB as the chunk index of a large
+  // study grows, which would make memory grow with the number of samples.
+  const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
+  H5AC_cache_config_t mdc;
+  mdc.version = H5AC__CURR_CACHE_CONFIG_VERSION;
+  H5Pget_mdc_config(fapl, &mdc);
+  mdc.set_initial_size = true;
+  mdc.initial_size = 1 << 20;
+  mdc.min_size = 1 << 19;
+  mdc.max_size = 1 << 20;
+  H5Pset_mdc_config(fapl, &mdc);
+  // The 1.10 file format indexes fixed-size chunked datasets with a compact fixed array instead
+  // of v1 B-trees (h5py, pandas and HDFView 3 read it).
+  H5Pset_libver_bounds(fapl, H5F_LIBVER_V110, H5F_LIBVER_LATEST);
+  const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
+  H5Pclose(fapl);
   if (id < 0) throw Error("cannot create HDF5 file '" + path + "'");
   return File(id);
 }

@@ -54,16 +54,19 @@ class Group : public Object {
                       const std::string& units, const std::string& description,
                       std::size_t cols = 0) const;
   // A dataset of fixed shape rows × cols (cols = 0: 1-D) filled with NaN, to be written in row
-  // blocks by WriteRows. chunk_rows × chunk_cols chunks (chunk_cols ignored for 1-D).
+  // blocks by WriteRows. chunk_rows × chunk_cols chunks (chunk_cols ignored for 1-D). The chunk
+  // cache (cache_bytes) should hold the chunks one block of rows touches, and no more: memory
+  // must not grow with the number of rows.
   Object CreateDataset(const std::string& name, std::size_t rows, std::size_t cols,
                        const std::string& units, const std::string& description,
-                       std::size_t chunk_rows = 4096, std::size_t chunk_cols = 0) const;
+                       std::size_t chunk_rows = 1024, std::size_t chunk_cols = 0,
+                       std::size_t cache_bytes = 32 << 10) const;
   // Writes rows [first, first + data.size()/width) of a dataset made by CreateDataset.
   static void WriteRows(const Object& dataset, std::size_t first, const std::vector<double>& data);
   // Reads columns [first_col, first_col + ncols) of all rows of a 2-D dataset, row-major.
   std::vector<double> ReadColumns(const std::string& name, std::size_t first_col,
                                   std::size_t ncols, std::size_t* rows) const;
-  Object OpenDataset(const std::string& name) const;
+  Object OpenDataset(const std::string& name, std::size_t cache_bytes = 1 << 20) const;
   // Reads a 1-D or 2-D dataset; *cols is 0 for 1-D.
   std::vector<double> ReadDataset(const std::string& name, std::size_t* cols = nullptr) const;
   bool Has(const std::string& name) const;

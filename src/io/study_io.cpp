@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <sstream>
 
 #include "core/validate.hpp"
@@ -15,6 +16,8 @@
 namespace trackbound::io {
 
 namespace {
+// The nominal point is not a sample; its noise phases are those of sample 0.
+constexpr std::uint64_t kNominalIndex = ~std::uint64_t{0};
 double Flag(bool b) { return b ? 1.0 : 0.0; }
 double Code(SimStatusCode c) { return static_cast<double>(static_cast<int>(c)); }
 double ClassCode(RunClass c) { return static_cast<double>(static_cast<int>(c)); }
@@ -81,7 +84,41 @@ struct StudyWriter::Impl {
   std::vector<h5::Object> parameter_sets, column_sets;
   h5::Object envelope_set, wall_set;
   std::vector<std::size_t> envelope_index;
+  // Streaming quantiles of ‖e(t)‖ per envelope time: log-spaced bins from 1e-16 to 1e8, so memory
+  // does not depend on the number of samples (the exact min and max are kept beside them).
+  static constexpr int kBins = 1200;
+  static constexpr double kLogLo = -16.0, kLogHi = 8.0;
+  std::vector<std::uint64_t> histogram;  // G × kBins
+  std::vector<std::uint64_t> finite_count;
+  std::vector<double> env_min, env_max;
   bool finished = false;
+
+  void Accumulate(std::size_t column, double e) {
+    if (!std::isfinite(e)) return;
+    const double x = std::log10(std::max(e, 1e-300));
+    int bin = static_cast<int>(std::floor((x - kLogLo) / (kLogHi - kLogLo) * kBins));
+    bin = std::clamp(bin, 0, kBins - 1);
+    ++histogram[column * kBins + static_cast<std::size_t>(bin)];
+    ++finite_count[column];
+    env_min[column] = std::min(env_min[column], e);
+    env_max[column] = std::max(env_max[column], e);
+  }
+  // Quantile p (type 7 rank) read from the histogram: the geometric centre of the bin holding
+  // that rank, clamped to the exact [min, max]. Relative error below half a bin, 10^(24/2400) - 1.
+  double HistogramQuantile(std::size_t column, double p) const {
+    const std::uint64_t n = finite_count[column];
+    if (n == 0) return kNaN;
+    const double rank = p * static_cast<double>(n - 1);
+    std::uint64_t seen = 0;
+    for (int b = 0; b < kBins; ++b) {
+      seen += histogram[column * kBins + static_cast<std::size_t>(b)];
+      if (static_cast<double>(seen) > rank) {
+        const double centre = std::pow(10.0, kLogLo + (b + 0.5) * (kLogHi - kLogLo) / kBins);
+        return std::clamp(centre, env_min[column], env_max[column]);
+      }
+    }
+    return env_max[column];
+  }
 };
 
 StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int threads)
@@ -120,7 +157,11 @@ StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int thr
   env.WriteDataset("t", env_t, "s", "common time grid of the envelope");
   m.envelope_set = env.CreateDataset("e_norm_samples", n, m.envelope_index.size(), "x",
                                      "||e(t)|| of every sample on the envelope grid (NaN past t_reached)",
-                                     1024, 8);
+                                     512, 0, 1u << 20);  // one chunk per batch of 512 rows
+  m.histogram.assign(m.envelope_index.size() * Impl::kBins, 0);
+  m.finite_count.assign(m.envelope_index.size(), 0);
+  m.env_min.assign(m.envelope_index.size(), std::numeric_limits<double>::infinity());
+  m.env_max.assign(m.envelope_index.size(), -std::numeric_limits<double>::infinity());
   m.wall_set = m.file.CreateGroup("timing").CreateDataset(
       "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart");
 }
@@ -155,15 +196,16 @@ void StudyWriter::Write(std::span<const SampleResult> batch) {
   for (std::size_t k = 0; k < batch.size(); ++k) {
     const std::vector<double>& e = batch[k].summary.envelope;
     std::copy_n(e.begin(), std::min(e.size(), g), env.begin() + static_cast<std::ptrdiff_t>(k * g));
+    for (std::size_t c = 0; c < std::min(e.size(), g); ++c) m.Accumulate(c, e[c]);
   }
   h5::Group::WriteRows(m.envelope_set, first, env);
   H5Fflush(m.file.id(), H5F_SCOPE_GLOBAL);  // rows finished so far survive a crash
 }
 
 namespace {
-nlohmann::json Quantiles(const std::vector<double>& v) {
-  return {{"min", Quantile(v, 0.0)}, {"q05", Quantile(v, 0.05)}, {"q50", Quantile(v, 0.5)},
-          {"q95", Quantile(v, 0.95)}, {"max", Quantile(v, 1.0)}};
+nlohmann::json QuantileJson(std::vector<double> v) {
+  const std::vector<double> q = Quantiles(std::move(v), {0.0, 0.05, 0.5, 0.95, 1.0});
+  return {{"min", q[0]}, {"q05", q[1]}, {"q50", q[2]}, {"q95", q[3]}, {"max", q[4]}};
 }
 
 nlohmann::json NumberOrNull(double x) { return std::isfinite(x) ? nlohmann::json(x) : nullptr; }
@@ -188,7 +230,8 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
                              std::vector<double> values) {
     Trace trace;
     const SampleResult r = RunLoop(spec, config, index, values, &trace);
-    g.SetAttribute("sample", static_cast<long>(index));
+    if (index == kNominalIndex) g.SetAttribute("sample", "nominal");
+    else g.SetAttribute("sample", static_cast<long>(index));
     g.SetAttribute("class", ToString(r.checks.cls));
     g.SetAttribute("ratio_certified", r.checks.ratio_certified);
     g.SetAttribute("status", ToString(r.summary.status.code));
@@ -206,7 +249,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   std::vector<double> nominal_values;
   const ClosedLoopConfig nominal = NominalConfig(spec, &nominal_values);
   const SampleResult nominal_result =
-      write_run(m.file.CreateGroup("nominal"), nominal, 0, nominal_values);
+      write_run(m.file.CreateGroup("nominal"), nominal, kNominalIndex, nominal_values);
   const h5::Group worst = m.file.CreateGroup("worst");
   const Design design = MakeDesign(spec);
   nlohmann::json worst_json = nlohmann::json::array();
@@ -224,32 +267,25 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
     worst_json.push_back(w);
   }
 
-  // Envelope quantiles, eight columns at a time (bounded memory).
+  // Envelope quantiles from the streaming histograms (exact min and max).
   const h5::Group env = m.file.OpenGroup("envelope");
   const std::size_t g = m.envelope_index.size();
   std::vector<double> q05(g), q50(g), q95(g), qmax(g), qmin(g);
-  for (std::size_t c0 = 0; c0 < g; c0 += 8) {
-    const std::size_t nc = std::min<std::size_t>(8, g - c0);
-    std::size_t rows = 0;
-    const std::vector<double> block = env.ReadColumns("e_norm_samples", c0, nc, &rows);
-    std::vector<double> column(rows);
-    for (std::size_t c = 0; c < nc; ++c) {
-      for (std::size_t r = 0; r < rows; ++r) column[r] = block[r * nc + c];
-      qmin[c0 + c] = Quantile(column, 0.0);
-      q05[c0 + c] = Quantile(column, 0.05);
-      q50[c0 + c] = Quantile(column, 0.5);
-      q95[c0 + c] = Quantile(column, 0.95);
-      qmax[c0 + c] = Quantile(column, 1.0);
-    }
+  for (std::size_t c = 0; c < g; ++c) {
+    const bool any = m.finite_count[c] > 0;
+    qmin[c] = any ? m.env_min[c] : kNaN;
+    qmax[c] = any ? m.env_max[c] : kNaN;
+    q05[c] = m.HistogramQuantile(c, 0.05);
+    q50[c] = m.HistogramQuantile(c, 0.5);
+    q95[c] = m.HistogramQuantile(c, 0.95);
   }
   env.WriteDataset("e_norm_min", qmin, "x", "min over samples of ||e(t)||");
-  env.WriteDataset("e_norm_q05", q05, "x", "5% quantile over samples of ||e(t)||");
-  env.WriteDataset("e_norm_q50", q50, "x", "median over samples of ||e(t)||");
-  env.WriteDataset("e_norm_q95", q95, "x", "95% quantile over samples of ||e(t)||");
+  env.WriteDataset("e_norm_q05", q05, "x", "5% quantile over samples of ||e(t)|| (log histogram, within 2.3%)");
+  env.WriteDataset("e_norm_q50", q50, "x", "median over samples of ||e(t)|| (log histogram, within 2.3%)");
+  env.WriteDataset("e_norm_q95", q95, "x", "95% quantile over samples of ||e(t)|| (log histogram, within 2.3%)");
   env.WriteDataset("e_norm_max", qmax, "x", "max over samples of ||e(t)||");
   const std::vector<double> env_t = env.ReadDataset("t");
-  const std::vector<double> b0 = m.samples.ReadDataset("bound0_certified");
-  const double b0_min = Quantile(b0, 0.0);
+  const double b0_min = Quantile(m.samples.ReadDataset("bound0_certified"), 0.0);
   const double sigma1 = spec.base.controller.sigma1;
   std::vector<double> b_min(g), b_nominal(g);
   for (std::size_t i = 0; i < g; ++i) {
@@ -265,18 +301,20 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   s["samples"] = spec.samples;
   s["seed"] = spec.seed;
   s["design"] = ToString(spec.design);
-  const std::vector<double> cls = m.samples.ReadDataset("class");
-  const std::vector<double> confirmed = m.samples.ReadDataset("confirmed");
   std::vector<std::uint64_t> count(kNumRunClasses, 0), confirmed_count(kNumRunClasses, 0);
   std::uint64_t missing = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!std::isfinite(cls[i])) {
-      ++missing;
-      continue;
+  {
+    const std::vector<double> cls = m.samples.ReadDataset("class");
+    const std::vector<double> confirmed = m.samples.ReadDataset("confirmed");
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!std::isfinite(cls[i])) {
+        ++missing;
+        continue;
+      }
+      const auto c = static_cast<std::size_t>(cls[i]);
+      ++count[c];
+      if (confirmed[i] == 1.0) ++confirmed_count[c];
     }
-    const auto c = static_cast<std::size_t>(cls[i]);
-    ++count[c];
-    if (confirmed[i] == 1.0) ++confirmed_count[c];
   }
   for (int c = 0; c < kNumRunClasses; ++c) {
     s["classes"][ToString(static_cast<RunClass>(c))] = count[static_cast<std::size_t>(c)];
@@ -293,13 +331,12 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
                                    FormatValue(ClopperPearsonUpper(0, trials, 0.95)) + " with 95% confidence"
                              : std::to_string(k) + " confirmed violations in " + std::to_string(trials) + " runs"}};
   }
-  const std::vector<double> ratio = m.samples.ReadDataset("ratio_certified");
-  s["bound_ratio_max"] = NumberOrNull(Quantile(ratio, 1.0));
+  s["bound_ratio_max"] = NumberOrNull(Quantile(m.samples.ReadDataset("ratio_certified"), 1.0));
   for (const char* metric : {"ratio_certified", "ratio_empirical", "ratio_corrected", "r_bar",
                              "theta_tilde_ratio", "v_ratio", "decay_rate", "e_norm_max_after_transient",
                              "e_norm_final", "rms", "itae", "v_abs_max", "u_abs_max",
                              "theta_hat_final", "rhs_evals", "steps"}) {
-    s["quantiles"][metric] = Quantiles(m.samples.ReadDataset(metric));
+    s["quantiles"][metric] = QuantileJson(m.samples.ReadDataset(metric));
   }
   s["sigma1"] = sigma1;
   s["worst"] = worst_json;

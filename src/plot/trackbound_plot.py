@@ -20,6 +20,7 @@ import json
 import math
 import os
 import sys
+import warnings
 
 import h5py
 import matplotlib
@@ -388,9 +389,15 @@ class Study:
         if "samples" not in h5 or not isinstance(h5["samples"], h5py.Group):
             raise NotOurs("study file without a 'samples' group")
         self.samples = h5["samples"]
-        self.cls = self.column("class")
-        if self.cls is None:
+        if not isinstance(self.samples.get("class"), h5py.Dataset):
             raise NotOurs("study file without samples/class")
+        cls = np.asarray(self.samples["class"][()], dtype=float).reshape(-1)
+        self.total = cls.size
+        # Rows of an unfinished study that no run has reached yet are NaN: leave them out.
+        self.rows = np.isfinite(cls) if not self.complete else np.ones(cls.size, dtype=bool)
+        self.row_of_sample = np.full(cls.size, -1)
+        self.row_of_sample[self.rows] = np.arange(int(self.rows.sum()))
+        self.cls = cls[self.rows]
         self.n = self.cls.size
         self.params = [name for name, ds in self.samples.items()
                        if isinstance(ds, h5py.Dataset) and ds.ndim == 1
@@ -398,11 +405,16 @@ class Study:
         self.ranked = self.read_ranked()
 
     def column(self, name):
-        """samples/<name> as a float array, or None when missing."""
+        """samples/<name> of the rows in use as a float array, or None when missing."""
         ds = self.samples.get(name)
-        if not isinstance(ds, h5py.Dataset):
+        if not isinstance(ds, h5py.Dataset) or ds.ndim != 1 or ds.shape[0] != self.total:
             return None
-        return np.asarray(ds[()], dtype=float).reshape(-1)
+        return np.asarray(ds[()], dtype=float)[self.rows]
+
+    def row(self, group):
+        """Row (in column()) of the run a nominal/worst group describes, or -1."""
+        sample = int(group.attrs.get("sample", -1))
+        return int(self.row_of_sample[sample]) if 0 <= sample < self.total else -1
 
     def distribution(self, name):
         """'uniform [0.5, 1.5]' from the description 'sampled uniform [0.5, 1.5]'."""
@@ -427,17 +439,32 @@ class Study:
         return next((g for label, g in self.ranked if label == "nominal"), None)
 
     def class_counts(self):
-        """[(name, count)] in code order, plus ('unknown', k) for NaN or other codes."""
+        """[(name, count)] in code order, plus ('no class', k) and ('unknown', k) for NaN
+        and for codes outside 0-4."""
         counts = [(name, int(np.sum(self.cls == code)))
                   for code, (name, _, _) in enumerate(STUDY_CLASSES)]
+        missing = int(np.sum(~np.isfinite(self.cls)))
+        if missing:
+            counts.append(("no class", missing))
         other = self.n - sum(c for _, c in counts)
         if other:
             counts.append(("unknown", other))
         return counts
 
-    def class_line(self):
-        """One line like 'holds 38, violates_certified 2, ...'."""
-        return ", ".join(f"{name.replace('_', ' ')} {count}" for name, count in self.class_counts())
+    def class_line(self, width=95, extra=""):
+        """'holds 38, violates certified 2, ...' + extra, wrapped at about width characters."""
+        parts = [f"{name.replace('_', ' ')} {count}" for name, count in self.class_counts()]
+        if extra:
+            parts[-1] += extra
+        lines = [""]
+        for part in parts:
+            candidate = f"{lines[-1]}, {part}" if lines[-1] else part
+            if len(candidate) > width and lines[-1]:
+                lines[-1] += ","
+                lines.append(part)
+            else:
+                lines[-1] = candidate
+        return "\n".join(lines)
 
     def bound_ratio_max(self):
         value = self.summary.get("bound_ratio_max")
@@ -449,8 +476,9 @@ class Study:
 
     def heading(self):
         """'Study <name> (N = ...)', with a note when the study did not finish."""
-        note = "" if self.complete else ", incomplete"
-        return f"Study {self.name} (N = {self.n}{note})"
+        if self.complete:
+            return f"Study {self.name} (N = {self.n})"
+        return f"Study {self.name} (incomplete: N = {self.n} of {self.total} finished)"
 
     def out(self, what):
         stem, _ = os.path.splitext(self.path)
@@ -481,14 +509,42 @@ def ratio_limits(values, log):
     return min(low, 0.0) - pad if low >= 0 else low - pad, high + pad
 
 
+ENVELOPE_CURVES = {"e_norm_min": 0.0, "e_norm_q05": 0.05, "e_norm_q50": 0.5,
+                   "e_norm_q95": 0.95, "e_norm_max": 1.0}
+
+
+def envelope_from_samples(study, env):
+    """The envelope quantiles computed from envelope/e_norm_samples of the rows in use, for
+    files without them (a study that did not finish). Read a few columns at a time."""
+    ds = env.get("e_norm_samples")
+    if not isinstance(ds, h5py.Dataset) or ds.ndim != 2 or ds.shape[0] != study.total:
+        return {}
+    g = ds.shape[1]
+    step = max(1, min(g, 4_000_000 // max(study.total, 1)))
+    out = {name: np.full(g, np.nan) for name in ENVELOPE_CURVES}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # columns that no run reached
+        for j in range(0, g, step):
+            block = np.asarray(ds[:, j:j + step], dtype=float)[study.rows]
+            if block.shape[0] == 0:
+                continue
+            for name, q in ENVELOPE_CURVES.items():
+                out[name][j:j + step] = np.nanquantile(block, q, axis=0)
+    return out
+
+
 def fig_study_envelope(study):
     """||e(t)|| across the runs: 5-95 % band, median, min / max, B_min, B_nominal, worst run."""
     env = study.h5["envelope"]
     t = np.asarray(env["t"][()], dtype=float)
     t_units = text(env["t"].attrs.get("units", ""))
-    e_units = text(env["e_norm_q50"].attrs.get("units", "")) if "e_norm_q50" in env else ""
+    units_of = next((env[k] for k in ("e_norm_q50", "e_norm_samples") if k in env), None)
+    e_units = text(units_of.attrs.get("units", "")) if units_of is not None else ""
+    computed = {} if all(k in env for k in ENVELOPE_CURVES) else envelope_from_samples(study, env)
 
     def curve(name):
+        if name in computed:
+            return positive(computed[name])
         return positive(env[name][()]) if name in env else None
 
     fig, ax = plt.subplots(figsize=FIGSIZE)
@@ -531,15 +587,22 @@ def fig_study_envelope(study):
     ax.set_ylabel(with_units("||e(t)||", e_units))
     time_axis(ax, t, t_units)
     ax.grid(True, which="minor", alpha=0.15)
-    ax.legend(loc="lower left", fontsize="small")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower left", fontsize="small",
+                  title="from e_norm_samples of the finished runs" if computed else None,
+                  title_fontsize="small")
     ratio = study.bound_ratio_max()
-    ratio_text = f", max ||e||/bound = {ratio:.3g}" if ratio is not None else ""
-    ax.set_title(f"{study.heading()}: ||e(t)|| across the runs{ratio_text}", fontsize="medium")
+    title = f"{study.heading()}: ||e(t)|| across the runs"
+    if ratio is not None:
+        ratio_text = f"max ||e||/bound = {ratio:.3g}"
+        joined = f"{title}, {ratio_text}"
+        title = joined if len(joined) <= 13.5 * fig.get_figwidth() else f"{title}\n{ratio_text}"
+    ax.set_title(title, fontsize="medium")
     return fig
 
 
 def ratio_bins(ratios, log, n):
-    """Bin edges shared by all ratio histograms: about 1.5 sqrt(n) bins (8 to 50) across
+    """Bin edges shared by all ratio histograms: about 0.6 sqrt(n) bins (8 to 50) across
     the range of ratio_certified, at the same width across the range of all ratios."""
     finite = np.concatenate([v[np.isfinite(v)] for _, _, _, _, v in ratios])
     scale = np.log if log else (lambda v: v)
@@ -552,7 +615,7 @@ def ratio_bins(ratios, log, n):
     span = high - low
     if main.size and main.max() > main.min():
         span = scale(main.max()) - scale(main.min())
-    per_span = float(np.clip(1.5 * math.sqrt(max(n, 1)), 8, 50))
+    per_span = float(np.clip(0.6 * math.sqrt(max(n, 1)), 8, 50))
     count = int(np.clip(math.ceil((high - low) / span * per_span), 8, 150))
     return unscale(np.linspace(low, high, count + 1))
 
@@ -593,6 +656,10 @@ def fig_study_ratio_hist(study):
                       ls="--" if name == "ratio_empirical" else "-", label=label + note)
     certified = study.column("ratio_certified")
     above = int(np.sum(certified > 1.0)) if certified is not None else 0
+    if above:   # a few runs above the bound vanish in a bar of height 1: show each as a tick
+        ax.plot(certified[certified > 1.0], np.zeros(above), ls="", marker="|", ms=14,
+                mew=1.5, color="tab:red", clip_on=False, zorder=4,
+                label="runs with ratio_certified > 1 (one tick each)")
     ax.axvline(1.0, color="k", lw=1.2,
                label=f"bound (34): ratio = 1 ({above} run{'s' if above != 1 else ''} "
                      "of ratio_certified above)")
@@ -602,13 +669,14 @@ def fig_study_ratio_hist(study):
     ax.set_xlim(*ratio_limits(finite, log))
     ax.set_ylim(bottom=0)
     headroom(ax, 0.35)
-    ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True, steps=[1, 2, 2.5, 5, 10]))
+    ax.yaxis.set_major_locator(
+        matplotlib.ticker.MaxNLocator(integer=True, steps=[1, 2, 2.5, 5, 10]))
     ax.set_xlabel("max$_t$ ||e(t)|| / B(t)" + ("  (log-spaced bins)" if log else ""))
     ax.set_ylabel("runs per bin")
     ax.grid(True, alpha=0.4)
     ax.legend(loc="upper right", fontsize="small")
-    ax.set_title(f"{study.heading()}: max over t of ||e(t)|| / bound\n{study.class_line()}",
-                 fontsize="medium")
+    ax.set_title(f"{study.heading()}: max over t of ||e(t)|| / bound\n"
+                 f"{study.class_line(int(13.5 * fig.get_figwidth()))}", fontsize="medium")
     return fig
 
 
@@ -640,9 +708,13 @@ def class_groups(study, holds, others):
             size = (3 if big else 12) if code == 0 else 18
             total = int(np.sum(study.cls == code))
             groups.append((f"{name.replace('_', ' ')} ({total})", idx, colour, marker, size))
-    unknown = others[~np.isin(study.cls[others], np.arange(len(STUDY_CLASSES)))]
+    missing = others[~np.isfinite(study.cls[others])]
+    if missing.size:
+        groups.append((f"no class ({missing.size})", missing, "magenta", "D", 18))
+    unknown = others[np.isfinite(study.cls[others])
+                     & ~np.isin(study.cls[others], np.arange(len(STUDY_CLASSES)))]
     if unknown.size:
-        groups.append((f"unknown class ({unknown.size})", unknown, "magenta", "D", 18))
+        groups.append((f"unknown class ({unknown.size})", unknown, "magenta", "*", 30))
     return groups
 
 
@@ -662,8 +734,7 @@ def fig_study_ratio_vs_params(study):
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols + 0.6, 2.6 * nrows + 1.3),
                              sharey=True, squeeze=False)
     worst = [g for _, g in study.worst_runs() if "ratio_certified" in g.attrs]
-    keep = [int(g.attrs["sample"]) for g in worst
-            if "sample" in g.attrs and 0 <= int(g.attrs["sample"]) < study.n]
+    keep = [r for r in (study.row(g) for g in worst) if r >= 0]
     holds, others = scatter_selection(study.cls, keep)
     groups = class_groups(study, holds, others)
     nominal = study.nominal()
@@ -727,7 +798,8 @@ def fig_study_ratio_vs_params(study):
     n_holds = int(np.sum(study.cls == 0))
     subset = "" if holds.size == n_holds else f"; holds: {holds.size} of {n_holds} drawn (random)"
     fig.suptitle(f"{study.heading()}: ratio_certified = max$_t$ ||e||/B(t) against the "
-                 f"uncertain parameters\n{study.class_line()}{subset}", fontsize="medium")
+                 f"uncertain parameters\n"
+                 f"{study.class_line(int(13.5 * fig.get_figwidth()), subset)}", fontsize="medium")
     legend_rows = math.ceil(len(handles) / per_row)
     return fig, (0, (0.1 + 0.24 * legend_rows) / fig.get_figheight(), 1, 1)
 

@@ -3,7 +3,6 @@
 #include <Random123/philox.h>
 
 #include <boost/random/sobol.hpp>
-#include <numeric>
 
 #include "core/validate.hpp"
 
@@ -42,20 +41,7 @@ Design::Design(DesignKind kind, int dims, std::uint64_t samples, std::uint64_t s
   if (dims < 0) ThrowViolation("design dimensions", dims, ">= 0");
   if (samples < 1) ThrowViolation("study.samples", samples, "samples >= 1");
   if (kind == DesignKind::kLatinHypercube) {
-    if (samples > 0xffffffffULL) ThrowViolation("study.samples", samples, "< 2^32 for lhs");
-    permutations_.resize(static_cast<std::size_t>(dims));
-    for (int j = 0; j < dims; ++j) {
-      std::vector<std::uint32_t>& p = permutations_[static_cast<std::size_t>(j)];
-      p.resize(samples);
-      std::iota(p.begin(), p.end(), 0u);
-      // Fisher–Yates driven by the (seed, dimension) stream.
-      for (std::uint64_t i = samples - 1; i > 0; --i) {
-        const std::uint64_t r = StreamWord(seed, static_cast<std::uint64_t>(j),
-                                           kStreamLhsPermutation, samples - 1 - i);
-        const std::uint64_t k = r % (i + 1);  // bias < (i+1)/2^64: negligible
-        std::swap(p[i], p[k]);
-      }
-    }
+    while ((std::uint64_t{1} << (2 * half_bits_)) < samples) ++half_bits_;
   }
   if (kind == DesignKind::kSobol) {
     if (dims > 3667) ThrowViolation("design dimensions", dims, "<= 3667 for sobol");
@@ -69,6 +55,25 @@ Design::Design(DesignKind kind, int dims, std::uint64_t samples, std::uint64_t s
   }
 }
 
+std::uint64_t Design::Stratum(int dim, std::uint64_t i) const {
+  // A 4-round balanced Feistel network on 2·half_bits_ bits is a bijection of [0, 4^h); walking
+  // the cycle until the value falls below N restricts it to a bijection of [0, N).
+  const std::uint64_t mask = (std::uint64_t{1} << half_bits_) - 1;
+  std::uint64_t x = i;
+  do {
+    std::uint64_t left = x >> half_bits_, right = x & mask;
+    for (std::uint64_t round = 0; round < 4; ++round) {
+      const std::uint64_t f =
+          StreamWord(seed_, static_cast<std::uint64_t>(dim), kStreamLhsPermutation, (round << 32) | right) & mask;
+      const std::uint64_t next = left ^ f;
+      left = right;
+      right = next;
+    }
+    x = (left << half_bits_) | right;
+  } while (x >= samples_);
+  return x;
+}
+
 void Design::Point(std::uint64_t i, double* u) const {
   switch (kind_) {
     case DesignKind::kMonteCarlo:
@@ -77,8 +82,7 @@ void Design::Point(std::uint64_t i, double* u) const {
     case DesignKind::kLatinHypercube:
       for (int j = 0; j < dims_; ++j) {
         const double jitter = StreamUniform(seed_, i, kStreamDesign, static_cast<std::uint64_t>(j));
-        u[j] = (static_cast<double>(permutations_[static_cast<std::size_t>(j)][i]) + jitter) /
-               static_cast<double>(samples_);
+        u[j] = (static_cast<double>(Stratum(j, i)) + jitter) / static_cast<double>(samples_);
       }
       return;
     case DesignKind::kSobol: {

@@ -35,7 +35,10 @@ class Design {
   std::uint64_t samples_;
   std::uint64_t seed_;
   bool scramble_;
-  std::vector<std::vector<std::uint32_t>> permutations_;  // LHS: one permutation per dimension
+  // LHS: the stratum of sample i in dimension j is a pseudo-random permutation of [0, N) evaluated
+  // on demand (a keyed Feistel network with cycle walking), so no O(N) table is stored.
+  std::uint64_t Stratum(int dim, std::uint64_t i) const;
+  int half_bits_ = 1;  // the Feistel network permutes [0, 4^half_bits_) ⊇ [0, N)
   std::vector<std::uint64_t> shifts_;                      // Sobol digital shift per dimension
 };
 

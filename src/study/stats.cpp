@@ -15,15 +15,26 @@ double ClopperPearsonUpper(std::uint64_t failures, std::uint64_t trials, double 
                                 static_cast<double>(trials - failures), confidence);
 }
 
-double Quantile(std::vector<double> values, double p) {
+std::vector<double> Quantiles(std::vector<double> values, const std::vector<double>& ps) {
   values.erase(std::remove_if(values.begin(), values.end(), [](double v) { return !std::isfinite(v); }),
                values.end());
-  if (values.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> out;
+  if (values.empty()) {
+    out.assign(ps.size(), std::numeric_limits<double>::quiet_NaN());
+    return out;
+  }
   std::sort(values.begin(), values.end());
-  const double h = p * static_cast<double>(values.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(h));
-  const std::size_t hi = std::min(lo + 1, values.size() - 1);
-  return values[lo] + (h - static_cast<double>(lo)) * (values[hi] - values[lo]);
+  for (double p : ps) {
+    const double h = p * static_cast<double>(values.size() - 1);
+    const auto lo = static_cast<std::size_t>(std::floor(h));
+    const std::size_t hi = std::min(lo + 1, values.size() - 1);
+    out.push_back(values[lo] + (h - static_cast<double>(lo)) * (values[hi] - values[lo]));
+  }
+  return out;
+}
+
+double Quantile(std::vector<double> values, double p) {
+  return Quantiles(std::move(values), {p})[0];
 }
 
 }  // namespace trackbound

@@ -13,5 +13,7 @@ double ClopperPearsonUpper(std::uint64_t failures, std::uint64_t trials, double 
 // Quantile p ∈ [0, 1] of the finite values (linear interpolation between order statistics,
 // Hyndman–Fan type 7, as numpy's default). NaN if there are no finite values.
 double Quantile(std::vector<double> values, double p);
+// Several quantiles with one sort, in place: values is consumed.
+std::vector<double> Quantiles(std::vector<double> values, const std::vector<double>& ps);
 
 }  // namespace trackbound
