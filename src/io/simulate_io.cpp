@@ -34,6 +34,7 @@ void WriteProvenance(const h5::Group& file, const std::string& format) {
   file.SetAttribute("tool_version", ToolVersion());
   file.SetAttribute("git_revision", GitRevision());
   file.SetAttribute("hdf5_version", h5::LibraryVersion());
+  file.SetAttribute("sundials_version", SundialsVersion());
   file.SetAttribute("created_utc", UtcNow());
 }
 

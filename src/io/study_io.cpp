@@ -137,6 +137,7 @@ StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int thr
   m.file.SetAttribute("samples", static_cast<long>(spec.samples));
   m.file.SetAttribute("design", ToString(spec.design));
   m.file.SetAttribute("complete", 0L);
+  m.file.SetAttribute("library_versions", LibraryVersions() + "; HDF5 " + h5::LibraryVersion());
   const auto n = static_cast<std::size_t>(spec.samples);
   m.samples = m.file.CreateGroup("samples");
   m.parameter_names = ParameterNames(spec);
@@ -319,17 +320,29 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   for (int c = 0; c < kNumRunClasses; ++c) {
     s["classes"][ToString(static_cast<RunClass>(c))] = count[static_cast<std::size_t>(c)];
   }
-  const std::uint64_t trials = n - missing;
+  // Rates are over the conclusive runs: those that could have shown a violation. A numerical
+  // failure or an unmet assumption is neither a pass nor a violation, and is reported apart.
+  const auto at = [&](RunClass c) { return count[static_cast<std::size_t>(c)]; };
+  const std::uint64_t trials =
+      at(RunClass::kHolds) + at(RunClass::kViolatesCertified) + at(RunClass::kViolatesEmpiricalOnly);
+  s["conclusive_runs"] = trials;
+  s["missing_rows"] = missing;
+  const std::string excluded = " (excluded: " + std::to_string(at(RunClass::kNumericalFailure)) +
+                               " numerical failures, " + std::to_string(at(RunClass::kAssumptionNotMet)) +
+                               " with an assumption not met)";
   for (RunClass c : {RunClass::kViolatesCertified, RunClass::kViolatesEmpiricalOnly}) {
     const std::uint64_t k = confirmed_count[static_cast<std::size_t>(c)];
+    const double upper = ClopperPearsonUpper(k, trials, 0.95);
     s["violations"][ToString(c)] = {
-        {"observed", count[static_cast<std::size_t>(c)]},
+        {"observed", at(c)},
         {"confirmed", k},
         {"rate", trials ? static_cast<double>(k) / static_cast<double>(trials) : 0.0},
-        {"clopper_pearson_upper_95", ClopperPearsonUpper(k, trials, 0.95)},
-        {"statement", k == 0 ? "no confirmed violation in " + std::to_string(trials) + " runs; the rate is below " +
-                                   FormatValue(ClopperPearsonUpper(0, trials, 0.95)) + " with 95% confidence"
-                             : std::to_string(k) + " confirmed violations in " + std::to_string(trials) + " runs"}};
+        {"clopper_pearson_upper_95", upper},
+        {"statement", (k == 0 ? "no confirmed violation in " + std::to_string(trials) + " conclusive runs"
+                              : std::to_string(k) + " confirmed violations in " + std::to_string(trials) +
+                                    " conclusive runs") +
+                          excluded + "; rate below " + FormatValue(upper) +
+                          " with 95% confidence (exact one-sided Clopper-Pearson)"}};
   }
   s["bound_ratio_max"] = NumberOrNull(Quantile(m.samples.ReadDataset("ratio_certified"), 1.0));
   for (const char* metric : {"ratio_certified", "ratio_empirical", "ratio_corrected", "r_bar",
@@ -380,7 +393,7 @@ std::string FormatStudySummary(const nlohmann::json& s) {
   os << "\n";
   for (const auto& [k, v] : s["violations"].items()) {
     os << "  " << k << ": " << v["observed"] << " observed, " << v["confirmed"]
-       << " confirmed at 100x tighter tolerances; " << v["statement"].get<std::string>() << "\n";
+       << " confirmed at 100x tighter tolerances;\n    " << v["statement"].get<std::string>() << "\n";
   }
   os << "  quantiles            min        5%        50%        95%        max\n";
   for (const auto& [k, q] : s["quantiles"].items()) {

@@ -3,6 +3,7 @@
 #include <arkode/arkode_erkstep.h>
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
+#include <sundials/sundials_config.h>
 #include <sundials/sundials_context.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
@@ -23,6 +24,8 @@ std::string ToString(Method m) {
   }
   return "?";
 }
+
+std::string SundialsVersion() { return SUNDIALS_VERSION; }
 
 std::optional<Method> ParseMethod(std::string_view name) {
   if (name == "bdf") return Method::kBdf;

@@ -16,6 +16,7 @@ enum class Method {
   kDopri5,  // ARKODE ERKStep, Dormand–Prince 5(4), adaptive explicit
 };
 std::string ToString(Method m);
+std::string SundialsVersion();  // e.g. "6.4.1"
 std::optional<Method> ParseMethod(std::string_view name);  // "bdf", "dopri5"
 
 struct IntegratorOptions {

@@ -3,6 +3,9 @@
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
+#include <tbb/version.h>
+
+#include <boost/version.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -10,6 +13,14 @@
 #include "core/validate.hpp"
 
 namespace trackbound {
+
+std::string LibraryVersions() {
+  return "SUNDIALS " + SundialsVersion() + "; oneTBB " + std::to_string(TBB_VERSION_MAJOR) + "." +
+         std::to_string(TBB_VERSION_MINOR) + "; Boost " + std::to_string(BOOST_VERSION / 100000) + "." +
+         std::to_string(BOOST_VERSION / 100 % 1000) + "." + std::to_string(BOOST_VERSION % 100) +
+         "; Eigen " + std::to_string(EIGEN_WORLD_VERSION) + "." + std::to_string(EIGEN_MAJOR_VERSION) +
+         "." + std::to_string(EIGEN_MINOR_VERSION);
+}
 
 Design MakeDesign(const StudySpec& spec) {
   return Design(spec.design, spec.dims(), spec.samples, spec.seed, spec.scramble);

@@ -57,4 +57,7 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
 
 Design MakeDesign(const StudySpec& spec);
 
+// "SUNDIALS x.y.z; oneTBB x.y; Boost x.y.z; Eigen x.y.z" for provenance attributes.
+std::string LibraryVersions();
+
 }  // namespace trackbound

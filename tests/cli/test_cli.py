@@ -124,7 +124,11 @@ class StudyTest(unittest.TestCase):
         self.assertEqual(sum(j["classes"].values()), 40)
         self.assertIn("progress: 40/40", self.p1.stderr)  # plain lines when not a terminal
         up = j["violations"]["violates_certified"]["clopper_pearson_upper_95"]
-        self.assertAlmostEqual(up, 1 - 0.05 ** (1 / 40), places=12)
+        n = j["conclusive_runs"]
+        self.assertEqual(n, j["classes"]["holds"] + j["classes"]["violates_certified"]
+                         + j["classes"]["violates_empirical_only"])
+        if j["violations"]["violates_certified"]["confirmed"] == 0:
+            self.assertAlmostEqual(up, 1 - 0.05 ** (1 / n), places=12)
 
     def test_thread_count_does_not_change_per_sample_datasets(self):
         with h5py.File(self.out1, "r") as a, h5py.File(self.out2, "r") as b:
@@ -158,6 +162,20 @@ class StudyTest(unittest.TestCase):
             self.assertEqual(len(f["worst"]), 3)
             r1 = f["worst/rank_1"].attrs["ratio_certified"]
             self.assertAlmostEqual(r1, np.nanmax(cols["ratio_certified"]), places=14)
+
+    def test_plot_draws_the_study_figures(self):
+        p = run("plot", self.out1)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        for suffix in ("_envelope.png", "_ratio_hist.png", "_ratio_vs_params.png"):
+            path = os.path.join(WORK, "quick_t1" + suffix)
+            self.assertTrue(os.path.getsize(path) > 10000, path)
+
+    def test_provenance_attributes(self):
+        with h5py.File(self.out1, "r") as f:
+            for key in ("tool_version", "git_revision", "study_hash", "seed", "library_versions"):
+                self.assertIn(key, f.attrs)
+            self.assertIn("SUNDIALS 6.", f.attrs["library_versions"])
+            self.assertIn("oneTBB", f.attrs["library_versions"])
 
     def test_summary_command(self):
         p = run("summary", self.out1, "--json")
