@@ -7,10 +7,10 @@ cd "$(dirname "$0")/.."
 bash scripts/install_deps.sh
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
 cmake --build build
-./build/trackbound run studies/example2_uncertain.toml
-./build/trackbound simulate --example 1
-./build/trackbound simulate --example 2
-./build/trackbound hysteresis
+./build/trackbound run studies/example2_uncertain.toml --force
+./build/trackbound simulate --example 1 --force
+./build/trackbound simulate --example 2 --force
+./build/trackbound hysteresis --force
 for f in results/example2_uncertain.h5 results/example1.h5 results/example2.h5 results/hysteresis.h5; do
   ./build/trackbound plot "$f"
 done

@@ -58,6 +58,16 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
 
 }  // namespace
 
+bool RefuseOverwrite(const std::string& command, const std::string& path, bool force) {
+  std::error_code ec;
+  if (force || !std::filesystem::exists(path, ec)) return false;
+  std::fprintf(stderr,
+               "trackbound %s: error: output file '%s' exists; use --force to overwrite it or -o "
+               "to choose another\n",
+               command.c_str(), path.c_str());
+  return true;
+}
+
 int RunSimulate(const SimulateArgs& args) {
   SimulationOptions options;
   ClosedLoopConfig config;
@@ -99,13 +109,16 @@ int RunSimulate(const SimulateArgs& args) {
   } catch (const InvalidInput& e) {
     return BadInput("simulate", e.what());
   }
+  std::string output;
+  if (!args.no_output) {
+    output = args.output.empty() ? default_output : args.output;
+    if (RefuseOverwrite("simulate", output, args.force)) return kExitBadInput;
+  }
   const TheoremBound bound = MakeTheoremBound(*loop, CertifiedD0(*loop));
   Trace trace;
   const RunSummary summary = Simulate(*loop, bound, options, &trace);
 
-  std::string output;
   if (!args.no_output) {
-    output = args.output.empty() ? default_output : args.output;
     try {
       EnsureParentDirectory(output);
       io::WriteSimulationFile(output, *loop, bound, options, summary, trace);
@@ -137,6 +150,7 @@ int RunHysteresis(const HysteresisArgs& args) {
   } catch (const InvalidInput& e) {
     return BadInput("hysteresis", e.what());
   }
+  if (RefuseOverwrite("hysteresis", args.output, args.force)) return kExitBadInput;
   IntegratorOptions integrator;
   integrator.rtol = 1e-10;
   integrator.atol = 1e-12;

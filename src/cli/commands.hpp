@@ -13,6 +13,7 @@ inline constexpr int kExitOk = 0;
 inline constexpr int kExitRunFailed = 1;
 inline constexpr int kExitBadInput = 2;
 inline constexpr int kExitInternal = 3;
+inline constexpr int kExitInterrupted = 130;  // SIGINT: stopped cleanly, resumable
 
 struct SimulateArgs {
   std::string study;  // if set, the study's nominal point instead of --example
@@ -25,6 +26,7 @@ struct SimulateArgs {
   bool json = false;
   bool printed_sign = false;
   bool no_output = false;
+  bool force = false;  // overwrite an existing output file
   // Which of horizon, output_dt, method, rtol, atol, max_steps, max_step were given on the command
   // line (they override a study's [simulation] settings).
   bool horizon_set = false, output_dt_set = false, method_set = false, rtol_set = false,
@@ -36,6 +38,7 @@ struct HysteresisArgs {
   double alpha = 1.0, c = 3.1635, B1 = 0.345, u0 = 0.0;
   double amplitude = 6.5, omega = 2.3, horizon = 10.0, output_dt = 0.002;
   std::string output = "results/hysteresis.h5";
+  bool force = false;
 };
 int RunHysteresis(const HysteresisArgs& args);
 
@@ -45,10 +48,17 @@ struct RunArgs {
   int threads = 0;     // 0: all cores
   bool json = false;
   bool quiet = false;
+  bool force = false;       // overwrite an existing result (or discard an interrupted one)
+  std::string resume;       // FILE.h5 (or FILE.h5.partial) of an interrupted run of this study
+  std::size_t batch = 512;  // samples per batch: the unit of progress, flushing and resume
 };
 int RunStudyCommand(const RunArgs& args);
 int RunSummaryCommand(const std::string& file, bool json);
-int RunReplayCommand(const std::string& file, long long sample, const std::string& output, bool json);
+int RunReplayCommand(const std::string& file, long long sample, const std::string& output, bool json,
+                     bool force);
+
+// Refuses (exit 2, message on stderr) to overwrite an existing file without --force.
+bool RefuseOverwrite(const std::string& command, const std::string& path, bool force);
 
 int RunPlot(const std::string& file, const std::string& script, const std::string& python);
 

@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   simulate->add_option("-o,--output", sim.output, "HDF5 file (default results/example<N>.h5)");
   simulate->add_flag("--no-output", sim.no_output, "write no HDF5 file");
+  simulate->add_flag("--force", sim.force, "overwrite an existing output file");
   simulate->add_flag("--json", sim.json, "print one JSON object instead of the human summary");
   simulate->add_flag("--printed-sign", sim.printed_sign,
                      "evaluate (21) with the sign as printed (diverges; NOTES.md 1)");
@@ -56,6 +57,7 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   hysteresis->add_option("-o,--output", hys.output, "HDF5 file")->capture_default_str();
+  hysteresis->add_flag("--force", hys.force, "overwrite an existing output file");
 
   cli::RunArgs run;
   CLI::App* run_cmd = app.add_subcommand("run", "run a Monte Carlo study in parallel, results to HDF5");
@@ -64,6 +66,11 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--threads", run.threads, "worker threads (0: all cores)")->capture_default_str();
   run_cmd->add_flag("--json", run.json, "print the summary as one JSON object");
   run_cmd->add_flag("-q,--quiet", run.quiet, "no progress output");
+  run_cmd->add_flag("--force", run.force, "overwrite an existing result, or discard an interrupted one");
+  run_cmd->add_option("--resume", run.resume,
+                      "complete an interrupted or killed run: its FILE.h5 (the .partial beside it is used)");
+  run_cmd->add_option("--batch", run.batch, "samples per batch (progress, flush and resume unit)")
+      ->capture_default_str();
 
   std::string summary_file;
   bool summary_json = false;
@@ -79,6 +86,8 @@ int main(int argc, char** argv) {
   replay_cmd->add_option("--sample", replay_sample, "sample index")->required();
   replay_cmd->add_option("-o,--output", replay_output, "HDF5 file for the traces");
   replay_cmd->add_flag("--json", replay_json, "one JSON object");
+  bool replay_force = false;
+  replay_cmd->add_flag("--force", replay_force, "overwrite an existing output file");
 
   std::string plot_file;
   std::string plot_script = TRACKBOUND_PLOT_SCRIPT;
@@ -111,7 +120,7 @@ int main(int argc, char** argv) {
     }
     if (*run_cmd) return cli::RunStudyCommand(run);
     if (*summary_cmd) return cli::RunSummaryCommand(summary_file, summary_json);
-    if (*replay_cmd) return cli::RunReplayCommand(replay_file, replay_sample, replay_output, replay_json);
+    if (*replay_cmd) return cli::RunReplayCommand(replay_file, replay_sample, replay_output, replay_json, replay_force);
     if (*hysteresis) return cli::RunHysteresis(hys);
     if (*plot) return cli::RunPlot(plot_file, plot_script, plot_python);
   } catch (const std::exception& e) {

@@ -1,6 +1,10 @@
 // `trackbound run`, `summary`, `replay` and `simulate STUDY.toml`.
 
+#include <signal.h>
 #include <unistd.h>
+
+#include <atomic>
+#include <optional>
 
 #include <chrono>
 #include <cmath>
@@ -58,6 +62,13 @@ class Progress {
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
 };
 
+std::atomic<bool> g_stop{false};
+extern "C" void OnSigint(int) { g_stop.store(true); }
+
+bool EndsWith(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
 }  // namespace
 
 int RunStudyCommand(const RunArgs& args) {
@@ -68,23 +79,89 @@ int RunStudyCommand(const RunArgs& args) {
     return Bad("run", e.what());
   }
   if (args.threads < 0) return Bad("run", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0 (0: all cores)");
-  const std::string output = args.output.empty() ? "results/" + spec.name + ".h5" : args.output;
+  if (args.batch < 1 || args.batch > 1000000) {
+    return Bad("run", "--batch = " + std::to_string(args.batch) + ". Violated constraint: 1 <= batch <= 1000000");
+  }
   std::error_code ec;
+  std::string output = args.output.empty() ? "results/" + spec.name + ".h5" : args.output;
+  std::string resume_from;
+  if (!args.resume.empty()) {
+    const std::string given = args.resume;
+    const std::string final_name = EndsWith(given, ".partial") ? given.substr(0, given.size() - 8) : given;
+    if (args.output.empty()) output = final_name;
+    const std::string partial = final_name + ".partial";
+    // A resume that died while copying left its source under ".resume": start from that.
+    resume_from = std::filesystem::exists(partial + ".resume", ec) ? partial + ".resume" : partial;
+    if (!std::filesystem::exists(resume_from, ec)) {
+      if (std::filesystem::exists(final_name, ec)) {
+        return Bad("run", "--resume " + given + ": nothing to resume, '" + final_name + "' is complete");
+      }
+      return Bad("run", "--resume " + given + ": '" + partial + "' not found (no interrupted run there)");
+    }
+    if (output != final_name && RefuseOverwrite("run", output, args.force)) return kExitBadInput;
+  } else {
+    if (RefuseOverwrite("run", output, args.force)) return kExitBadInput;
+    if (!args.force && std::filesystem::exists(output + ".partial", ec)) {
+      return Bad("run", "'" + output + ".partial' holds an interrupted run; continue it with --resume " +
+                            output + ", or start over with --force");
+    }
+  }
   const auto parent = std::filesystem::path(output).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent, ec);
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   nlohmann::json summary;
+  std::string partial_path = output + ".partial";
   try {
-    io::StudyWriter writer(output, spec, threads);
+    std::string source;
+    if (!resume_from.empty()) {
+      // Move the interrupted file aside, copy its finished rows into a fresh one, then drop it.
+      source = EndsWith(resume_from, ".resume") ? resume_from : resume_from + ".resume";
+      if (source != resume_from) std::filesystem::rename(resume_from, source);
+    }
+    std::optional<io::StudyWriter> writer;
+    try {
+      writer.emplace(output, spec, threads, source);
+    } catch (const InvalidInput& e) {
+      // Nothing changes: drop the fresh file, put the interrupted one back where it was.
+      std::filesystem::remove(output + ".partial", ec);
+      if (!source.empty() && source != resume_from) std::filesystem::rename(source, resume_from, ec);
+      return Bad("run", e.what());
+    }
+    if (!source.empty()) std::filesystem::remove(source, ec);
     Progress progress(spec.samples);
     RunnerOptions options;
     options.threads = threads;
+    options.batch = args.batch;
+    options.first = writer->first_missing();
+    options.stop = &g_stop;
     options.progress = [&](std::uint64_t done, std::uint64_t) {
       if (!args.quiet) progress.Update(done);
     };
-    const StudyOutcome outcome = RunStudy(spec, options, writer);
-    summary = writer.Finish(outcome);
+    if (!resume_from.empty() && !args.quiet) {
+      std::fprintf(stderr, "resuming: %llu of %llu samples were finished\n",
+                   static_cast<unsigned long long>(options.first), static_cast<unsigned long long>(spec.samples));
+    }
+    struct sigaction sa {};
+    sa.sa_handler = OnSigint;
+    sigemptyset(&sa.sa_mask);
+    struct sigaction previous {};
+    sigaction(SIGINT, &sa, &previous);
+    const StudyOutcome outcome = RunStudy(spec, options, *writer);
+    sigaction(SIGINT, &previous, nullptr);
+    if (outcome.interrupted) {
+      writer.reset();  // closes the partial file cleanly
+      std::fprintf(stderr,
+                   "trackbound run: interrupted after %llu of %llu samples; they are in '%s'.\n"
+                   "  resume with: trackbound run %s --resume %s\n",
+                   static_cast<unsigned long long>(outcome.next), static_cast<unsigned long long>(spec.samples),
+                   partial_path.c_str(), args.study.c_str(), output.c_str());
+      return kExitInterrupted;
+    }
+    summary = writer->Finish(outcome);
   } catch (const h5::Error& e) {
+    std::fprintf(stderr, "trackbound run: error: %s\n", e.what());
+    return kExitRunFailed;
+  } catch (const std::filesystem::filesystem_error& e) {
     std::fprintf(stderr, "trackbound run: error: %s\n", e.what());
     return kExitRunFailed;
   }
@@ -110,7 +187,8 @@ int RunSummaryCommand(const std::string& file, bool json) {
   return kExitOk;
 }
 
-int RunReplayCommand(const std::string& file, long long sample, const std::string& output_arg, bool json) {
+int RunReplayCommand(const std::string& file, long long sample, const std::string& output_arg, bool json,
+                     bool force) {
   if (sample < 0) return Bad("replay", "--sample = " + std::to_string(sample) + ". Violated constraint: sample >= 0");
   io::StoredSample stored;
   StudySpec spec;
@@ -137,6 +215,7 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   const std::string output = output_arg.empty()
                                  ? "results/" + spec.name + "_sample" + std::to_string(sample) + ".h5"
                                  : output_arg;
+  if (RefuseOverwrite("replay", output, force)) return kExitBadInput;
   try {
     const ClosedLoop loop(config, false);
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));

@@ -263,6 +263,30 @@ std::vector<double> Group::ReadColumns(const std::string& name, std::size_t firs
   return out;
 }
 
+std::vector<double> Group::ReadRows(const std::string& name, std::size_t first,
+                                    std::size_t count) const {
+  const Object ds = OpenDataset(name);
+  const hid_t file_space = H5Dget_space(ds.id());
+  hsize_t dims[2] = {0, 1};
+  const int rank = H5Sget_simple_extent_ndims(file_space);
+  H5Sget_simple_extent_dims(file_space, dims, nullptr);
+  const hsize_t width = rank == 2 ? dims[1] : 1;
+  std::vector<double> out(count * width);
+  if (count == 0) {
+    H5Sclose(file_space);
+    return out;
+  }
+  const hsize_t start[2] = {first, 0};
+  const hsize_t cnt[2] = {count, width};
+  H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, cnt, nullptr);
+  const hid_t mem_space = H5Screate_simple(rank, cnt, nullptr);
+  const herr_t st = H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, out.data());
+  H5Sclose(mem_space);
+  H5Sclose(file_space);
+  CheckStatus(st, "read rows of " + name);
+  return out;
+}
+
 std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* cols) const {
   Object ds(Check(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), "open dataset " + name));
   const hid_t space = H5Dget_space(ds.id());
@@ -308,9 +332,21 @@ File File::Create(const std::string& path) {
 File File::OpenReadOnly(const std::string& path) {
   SilenceHdf5();
   if (H5Fis_hdf5(path.c_str()) <= 0) throw Error("'" + path + "' is not a readable HDF5 file");
-  const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (id < 0) id = H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT);
   if (id < 0) throw Error("cannot open HDF5 file '" + path + "'");
   return File(id);
+}
+
+File File::OpenReadWrite(const std::string& path) {
+  SilenceHdf5();
+  const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  if (id < 0) throw Error("cannot open HDF5 file '" + path + "' for writing");
+  return File(id);
+}
+
+void File::StartSwmrWrite() const {
+  CheckStatus(H5Fstart_swmr_write(id()), "start SWMR write");
 }
 
 std::string LibraryVersion() {

@@ -67,6 +67,8 @@ class Group : public Object {
   std::vector<double> ReadColumns(const std::string& name, std::size_t first_col,
                                   std::size_t ncols, std::size_t* rows) const;
   Object OpenDataset(const std::string& name, std::size_t cache_bytes = 1 << 20) const;
+  // Reads rows [first, first + count) of a 1-D or 2-D dataset, row-major.
+  std::vector<double> ReadRows(const std::string& name, std::size_t first, std::size_t count) const;
   // Reads a 1-D or 2-D dataset; *cols is 0 for 1-D.
   std::vector<double> ReadDataset(const std::string& name, std::size_t* cols = nullptr) const;
   bool Has(const std::string& name) const;
@@ -76,7 +78,13 @@ class File : public Group {
  public:
   // Creates (truncating) a file.
   static File Create(const std::string& path);
+  // Read-only; falls back to SWMR read for a file whose writer was killed (its superblock still
+  // says "open for write", which a plain open refuses).
   static File OpenReadOnly(const std::string& path);
+  static File OpenReadWrite(const std::string& path);
+  // From here on the file is written in single-writer/multiple-reader mode: what was flushed
+  // stays readable (with SWMR read) even if the process is killed. No new objects or attributes.
+  void StartSwmrWrite() const;
   explicit File(std::int64_t id) : Group(id) {}
 };
 

@@ -91,7 +91,22 @@ struct StudyWriter::Impl {
   std::vector<std::uint64_t> histogram;  // G × kBins
   std::vector<std::uint64_t> finite_count;
   std::vector<double> env_min, env_max;
+  std::uint64_t first_missing = 0;
   bool finished = false;
+
+  void CloseHandles() {
+    parameter_sets.clear();
+    column_sets.clear();
+    envelope_set = h5::Object();
+    wall_set = h5::Object();
+    samples = h5::Group(-1);
+  }
+  void AccumulateRows(const std::vector<double>& rows) {
+    const std::size_t g = envelope_index.size();
+    for (std::size_t r = 0; r * g < rows.size(); ++r)
+      for (std::size_t c = 0; c < g; ++c) Accumulate(c, rows[r * g + c]);
+  }
+  void CopyFrom(const std::string& old_path, const StudySpec& study);
 
   void Accumulate(std::size_t column, double e) {
     if (!std::isfinite(e)) return;
@@ -121,7 +136,46 @@ struct StudyWriter::Impl {
   }
 };
 
-StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int threads)
+void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& study) {
+  const h5::File old = h5::File::OpenReadOnly(old_path);
+  if (!old.HasAttribute("format") || old.GetStringAttribute("format") != "trackbound/study") {
+    throw InvalidInput(old_path + ": not a trackbound study results file; cannot resume from it");
+  }
+  const std::string hash = StudyHash(study.source_text);
+  if (old.GetStringAttribute("study_hash") != hash) {
+    throw InvalidInput(old_path + ": made from a different study file (hash " +
+                       old.GetStringAttribute("study_hash") + ", this study " + hash +
+                       "); refusing to resume. Violated constraint: the same study file");
+  }
+  const h5::Group os = old.OpenGroup("samples");
+  // Batches are written in index order, so the finished rows are a prefix.
+  const std::vector<double> index = os.ReadDataset("index");
+  std::uint64_t k = 0;
+  while (k < index.size() && std::isfinite(index[k])) ++k;
+  first_missing = k;
+  const auto copy = [&](const h5::Group& from, const std::string& name, const h5::Object& to) {
+    for (std::uint64_t r = 0; r < k; r += 4096) {
+      const std::size_t count = static_cast<std::size_t>(std::min<std::uint64_t>(4096, k - r));
+      h5::Group::WriteRows(to, static_cast<std::size_t>(r), from.ReadRows(name, static_cast<std::size_t>(r), count));
+    }
+  };
+  for (std::size_t p = 0; p < parameter_names.size(); ++p) copy(os, parameter_names[p], parameter_sets[p]);
+  for (std::size_t c = 0; c < SampleColumns().size(); ++c) copy(os, SampleColumns()[c].name, column_sets[c]);
+  copy(old.OpenGroup("timing"), "wall_s", wall_set);
+  const h5::Group env = old.OpenGroup("envelope");
+  for (std::uint64_t r = 0; r < k; r += 512) {
+    const std::size_t count = static_cast<std::size_t>(std::min<std::uint64_t>(512, k - r));
+    const std::vector<double> rows = env.ReadRows("e_norm_samples", static_cast<std::size_t>(r), count);
+    h5::Group::WriteRows(envelope_set, static_cast<std::size_t>(r), rows);
+    AccumulateRows(rows);
+  }
+}
+
+std::uint64_t StudyWriter::first_missing() const { return impl_->first_missing; }
+const std::string& StudyWriter::partial_path() const { return impl_->tmp; }
+
+StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int threads,
+                         const std::string& resume_from)
     : impl_(std::make_unique<Impl>()) {
   Impl& m = *impl_;
   m.path = path;
@@ -165,11 +219,15 @@ StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int thr
   m.env_max.assign(m.envelope_index.size(), -std::numeric_limits<double>::infinity());
   m.wall_set = m.file.CreateGroup("timing").CreateDataset(
       "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart");
+  if (!resume_from.empty()) m.CopyFrom(resume_from, spec);
+  H5Fflush(m.file.id(), H5F_SCOPE_GLOBAL);
+  m.file.StartSwmrWrite();
 }
 
 StudyWriter::~StudyWriter() {
   if (!impl_->finished) {
-    // Leave the partial file: the per-sample rows written so far stay readable.
+    // Leave the partial file, closed properly: the rows written so far stay readable.
+    impl_->CloseHandles();
     impl_->file = h5::File(-1);
   }
 }
@@ -197,8 +255,8 @@ void StudyWriter::Write(std::span<const SampleResult> batch) {
   for (std::size_t k = 0; k < batch.size(); ++k) {
     const std::vector<double>& e = batch[k].summary.envelope;
     std::copy_n(e.begin(), std::min(e.size(), g), env.begin() + static_cast<std::ptrdiff_t>(k * g));
-    for (std::size_t c = 0; c < std::min(e.size(), g); ++c) m.Accumulate(c, e[c]);
   }
+  m.AccumulateRows(env);
   h5::Group::WriteRows(m.envelope_set, first, env);
   H5Fflush(m.file.id(), H5F_SCOPE_GLOBAL);  // rows finished so far survive a crash
 }
@@ -225,6 +283,11 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   Impl& m = *impl_;
   const StudySpec& spec = *m.spec;
   const auto n = static_cast<std::size_t>(spec.samples);
+  // Leave SWMR mode (it allows no new objects) by closing; reopen for the final objects.
+  m.CloseHandles();
+  m.file = h5::File(-1);
+  m.file = h5::File::OpenReadWrite(m.tmp);
+  m.samples = m.file.OpenGroup("samples");
 
   // Nominal run and the K worst, with full traces.
   const auto write_run = [&](const h5::Group& g, const ClosedLoopConfig& config, std::uint64_t index,
@@ -251,15 +314,28 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   const ClosedLoopConfig nominal = NominalConfig(spec, &nominal_values);
   const SampleResult nominal_result =
       write_run(m.file.CreateGroup("nominal"), nominal, kNominalIndex, nominal_values);
+  // The K worst by ratio_certified over all rows (also those copied on a resume); ties by index.
+  std::vector<std::uint64_t> worst_index;
+  {
+    const std::vector<double> ratio = m.samples.ReadDataset("ratio_certified");
+    std::vector<std::pair<double, std::uint64_t>> ranked;
+    for (std::size_t i = 0; i < ratio.size(); ++i) {
+      if (std::isfinite(ratio[i])) ranked.emplace_back(ratio[i], i);
+    }
+    const std::size_t keep = std::min<std::size_t>(ranked.size(), static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
+    std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(keep), ranked.end(),
+                      [](const auto& a, const auto& b) { return a.first != b.first ? a.first > b.first : a.second < b.second; });
+    for (std::size_t k = 0; k < keep; ++k) worst_index.push_back(ranked[k].second);
+  }
   const h5::Group worst = m.file.CreateGroup("worst");
   const Design design = MakeDesign(spec);
   nlohmann::json worst_json = nlohmann::json::array();
-  for (std::size_t k = 0; k < outcome.worst.size(); ++k) {
+  for (std::size_t k = 0; k < worst_index.size(); ++k) {
     std::vector<double> values;
-    const ClosedLoopConfig c = SampleConfig(spec, design, outcome.worst[k], &values);
+    const ClosedLoopConfig c = SampleConfig(spec, design, worst_index[k], &values);
     const SampleResult r = write_run(worst.CreateGroup("rank_" + std::to_string(k + 1)), c,
-                                     outcome.worst[k], values);
-    nlohmann::json w = {{"sample", outcome.worst[k]}, {"class", ToString(r.checks.cls)},
+                                     worst_index[k], values);
+    nlohmann::json w = {{"sample", worst_index[k]}, {"class", ToString(r.checks.cls)},
                         {"ratio_certified", r.checks.ratio_certified},
                         {"ratio_empirical", r.checks.ratio_empirical},
                         {"ratio_corrected", r.checks.ratio_corrected}};
@@ -361,6 +437,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   Sanitize(s);
   m.file.SetAttribute("summary_json", s.dump());
   m.file.SetAttribute("complete", 1L);
+  m.CloseHandles();
   m.file = h5::File(-1);  // close before the rename
   std::error_code ec;
   std::filesystem::rename(m.tmp, m.path, ec);

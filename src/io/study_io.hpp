@@ -25,7 +25,12 @@ const std::vector<SampleColumn>& SampleColumns();
 class StudyWriter : public StudySink {
  public:
   // Creates path + ".partial" with the study's metadata and all per-sample datasets (NaN-filled).
-  StudyWriter(const std::string& path, const StudySpec& spec, int threads);
+  // With resume_from (an interrupted or killed run's partial file of the same study, checked by
+  // hash), the rows it finished are copied over first; first_missing() says where to go on.
+  StudyWriter(const std::string& path, const StudySpec& spec, int threads,
+              const std::string& resume_from = "");
+  std::uint64_t first_missing() const;
+  const std::string& partial_path() const;
   ~StudyWriter() override;
   void Write(std::span<const SampleResult> batch) override;
   // Nominal and worst-run traces, envelope quantiles, summary; then renames to the final path.

@@ -121,8 +121,14 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
       if (worst.size() > keep) worst.pop_back();
     }
     out.done = last - options.first;
+    out.next = last;
     if (options.progress) options.progress(last, spec.samples);
+    if (options.stop != nullptr && options.stop->load() && last < spec.samples) {
+      out.interrupted = true;
+      break;
+    }
   }
+  if (options.first >= spec.samples) out.next = spec.samples;
   for (const auto& w : worst) out.worst.push_back(w.second);
   out.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;

@@ -2,6 +2,7 @@
 // The parallel study runner: samples in batches, oneTBB inside a batch, results streamed to a sink
 // in index order so memory does not grow with the number of samples.
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <span>
@@ -43,12 +44,17 @@ class StudySink {
 struct RunnerOptions {
   int threads = 0;             // 0: all cores
   std::size_t batch = 512;     // samples per batch (memory is O(batch))
-  std::uint64_t first = 0;     // first sample index to run
+  std::uint64_t first = 0;     // first sample index to run (a resume goes on from here)
+  // Checked between batches: when it turns true the runner returns after the current batch
+  // (SIGINT). Null: never stop early.
+  const std::atomic<bool>* stop = nullptr;
   std::function<void(std::uint64_t done, std::uint64_t total)> progress;  // after each batch
 };
 
 struct StudyOutcome {
-  std::uint64_t done = 0;
+  std::uint64_t done = 0;         // samples run by this call
+  std::uint64_t next = 0;         // first sample not run (samples when complete)
+  bool interrupted = false;
   double wall_s = 0.0;
   std::vector<std::uint64_t> worst;  // the keep_worst largest ratio_certified, largest first
 };

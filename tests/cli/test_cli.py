@@ -224,6 +224,124 @@ class StudyTest(unittest.TestCase):
         self.assertEqual(p.returncode, 2)
 
 
+def same_samples(test, a_path, b_path):
+    with h5py.File(a_path, "r") as a, h5py.File(b_path, "r") as b:
+        test.assertEqual(set(a["samples"]), set(b["samples"]))
+        for name in a["samples"]:
+            np.testing.assert_array_equal(a["samples"][name][:], b["samples"][name][:], err_msg=name)
+        np.testing.assert_array_equal(a["envelope/e_norm_samples"][:], b["envelope/e_norm_samples"][:])
+        for name in ("e_norm_q05", "e_norm_q50", "e_norm_q95"):
+            np.testing.assert_array_equal(a["envelope"][name][:], b["envelope"][name][:])
+        test.assertEqual([a["worst"][k].attrs["sample"] for k in sorted(a["worst"])],
+                         [b["worst"][k].attrs["sample"] for k in sorted(b["worst"])])
+
+
+class ReliabilityTest(unittest.TestCase):
+    """Crash safety, resume, interruption and overwrite protection of `run`."""
+
+    @classmethod
+    def setUpClass(cls):
+        with open(os.path.join(STUDIES, "quick.toml")) as f:
+            text = f.read().replace("samples = 40", "samples = 2400")
+        cls.study = os.path.join(WORK, "reliability.toml")
+        with open(cls.study, "w") as f:
+            f.write(text)
+        cls.full = os.path.join(WORK, "reliability_full.h5")
+        p = run("run", cls.study, "-o", cls.full, "-q", "--batch", "100")
+        assert p.returncode == 0, p.stderr
+        cls.rng = np.random.default_rng(12345)
+
+    def start(self, out):
+        return subprocess.Popen([EXE, "run", self.study, "-o", out, "-q", "--batch", "100"],
+                                cwd=WORK, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def test_sigkill_then_resume_equals_an_uninterrupted_run(self):
+        import signal
+        import time
+        for k, delay in enumerate(self.rng.uniform(0.15, 0.9, size=4)):
+            with self.subTest(kill_after_s=round(float(delay), 3)):
+                out = os.path.join(WORK, f"killed_{k}.h5")
+                proc = self.start(out)
+                time.sleep(float(delay))
+                proc.send_signal(signal.SIGKILL)
+                proc.communicate()
+                if proc.returncode == 0:  # finished before the kill: nothing to test at this point
+                    same_samples(self, self.full, out)
+                    continue
+                # The killed file is readable (SWMR read) and holds a finished prefix of rows.
+                with h5py.File(out + ".partial", "r", swmr=True) as f:
+                    idx = f["samples/index"][:]
+                    done = int(np.sum(np.isfinite(idx)))
+                    np.testing.assert_array_equal(idx[:done], np.arange(done))
+                    self.assertTrue(np.all(np.isnan(idx[done:])))
+                with h5py.File(self.full, "r") as f:
+                    for name in ("ratio_certified", "theta_hat_final", "b"):
+                        with h5py.File(out + ".partial", "r", swmr=True) as g:
+                            np.testing.assert_array_equal(g["samples"][name][:done], f["samples"][name][:done])
+                p = run("run", self.study, "--resume", out, "-q", "--batch", "100")
+                self.assertEqual(p.returncode, 0, p.stderr)
+                self.assertFalse(os.path.exists(out + ".partial"))
+                same_samples(self, self.full, out)
+
+    def test_sigint_stops_cleanly_and_says_how_to_resume(self):
+        import signal
+        import time
+        out = os.path.join(WORK, "interrupted.h5")
+        proc = self.start(out)
+        time.sleep(0.4)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate()
+        if proc.returncode == 0:
+            self.skipTest("the study finished before the interrupt")
+        self.assertEqual(proc.returncode, 130, err)
+        self.assertIn("interrupted after", err)
+        self.assertIn("--resume " + out, err)
+        with h5py.File(out + ".partial", "r") as f:  # closed cleanly: a plain open works
+            self.assertEqual(f.attrs["complete"], 0)
+        p = run("run", self.study, "--resume", out, "-q", "--batch", "100")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        same_samples(self, self.full, out)
+
+    def test_resume_of_another_study_is_refused(self):
+        import signal
+        import time
+        out = os.path.join(WORK, "other.h5")
+        proc = self.start(out)
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
+        if proc.returncode == 0:
+            self.skipTest("finished before the kill")
+        other = os.path.join(WORK, "other_study.toml")
+        with open(self.study) as f:
+            text = f.read().replace("seed = 7", "seed = 8")
+        with open(other, "w") as f:
+            f.write(text)
+        p = run("run", other, "--resume", out)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("different study file", p.stderr)
+        self.assertTrue(os.path.exists(out + ".partial"))  # left as it was
+        p = run("run", self.study, "-o", out)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("--resume", p.stderr)
+
+    def test_existing_results_are_not_overwritten_without_force(self):
+        p = run("run", self.study, "-o", self.full, "-q")
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("--force", p.stderr)
+        target = os.path.join(WORK, "once.h5")
+        self.assertEqual(run("simulate", "--example", "2", "-o", target).returncode, 0)
+        before = os.path.getmtime(target)
+        p = run("simulate", "--example", "2", "-o", target)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("exists", p.stderr)
+        self.assertEqual(os.path.getmtime(target), before)
+        self.assertEqual(run("simulate", "--example", "2", "-o", target, "--force").returncode, 0)
+        p = run("run", self.study, "--resume", self.full)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("nothing to resume", p.stderr)
+
+
 class PlotTest(unittest.TestCase):
     def test_figures_1_to_9(self):
         for example in ("1", "2"):
