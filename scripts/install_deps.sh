@@ -13,6 +13,7 @@ PACKAGES=(
   libhdf5-dev                                   # results files
   libcli11-dev nlohmann-json3-dev               # command line and JSON output
   catch2                                        # unit tests (Catch2 v2)
+  clang libclang-rt-14-dev                      # libFuzzer target of the study-file parser
   python3 python3-numpy python3-h5py python3-matplotlib   # plots and end-to-end tests
 )
 

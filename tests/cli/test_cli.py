@@ -342,6 +342,74 @@ class ReliabilityTest(unittest.TestCase):
         self.assertIn("nothing to resume", p.stderr)
 
 
+BAD_STUDIES = [
+    # (replace this, with this, the message must contain these)
+    ("samples = 40", "samples = = 40", ["syntax error", ":5"]),
+    ("keep_worst = 3", "keep_worst = 3\nworst = 2", ["study.worst", "unknown key"]),
+    ("samples = 40", "samples = \"forty\"", ["study.samples", "integer"]),
+    ("samples = 40", "samples = 0", ["study.samples", "samples >= 1"]),
+    ("[controller]", "[controller]\nsigma2 = 0.001", ["sigma2", "sigma2 > sigma1"]),
+    ("b_r = { uniform = [0.4, 0.6] }", "b_r = { uniform = [0.6, 0.4] }", ["b_r", "lo < hi"]),
+    ("b_r = { uniform = [0.4, 0.6] }", "b_r = { uniform = [0.4, 0.4] }", ["b_r", "lo < hi"]),
+    ("rtol = 1e-6", "rtol = -1e-6", ["rtol", "rtol > 0"]),
+    ("example = 2", "example = 7", ["plant.example", "1 and 2"]),
+    ("kind = \"deadzone\"", "kind = \"saturation\"", ["actuator.kind", "hysteresis, deadzone, none"]),
+    ("[controller]", "[controller]\nk = [0.5, -1.1]", ["Hurwitz"]),
+    ("m = { normal = [1.0, 0.1] }", "m = { normal = [1.0, -0.1] }", ["actuator.m", "sd > 0"]),
+]
+
+
+class BadInputTest(unittest.TestCase):
+    def test_every_bad_study_exits_2_names_the_problem_and_writes_nothing(self):
+        with open(os.path.join(STUDIES, "quick.toml")) as f:
+            good = f.read()
+        for k, (old, new, needles) in enumerate(BAD_STUDIES):
+            with self.subTest(new=new):
+                self.assertIn(old, good)
+                path = os.path.join(WORK, f"bad_{k}.toml")
+                with open(path, "w") as f:
+                    f.write(good.replace(old, new, 1))
+                out = os.path.join(WORK, f"bad_{k}.h5")
+                for cmd in (["run", path, "-o", out], ["simulate", path, "-o", out]):
+                    p = run(*cmd)
+                    self.assertEqual(p.returncode, 2, p.stdout + p.stderr)
+                    self.assertEqual(len(p.stderr.strip().splitlines()), 1, p.stderr)  # one line
+                    self.assertIn(f"bad_{k}.toml", p.stderr)
+                    for needle in needles:
+                        self.assertIn(needle, p.stderr)
+                    self.assertFalse(os.path.exists(out))
+                    self.assertFalse(os.path.exists(out + ".partial"))
+
+    def test_missing_unreadable_and_foreign_files(self):
+        p = run("run", os.path.join(WORK, "missing.toml"))
+        self.assertEqual(p.returncode, 2)
+        p = run("run", WORK)  # a directory is not a study file
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("not a regular file", p.stderr)
+        foreign = os.path.join(WORK, "foreign_for_bad.h5")
+        with h5py.File(foreign, "w") as f:
+            f["x"] = np.arange(3.0)
+        for cmd in (["summary", foreign], ["replay", foreign, "--sample", "0"],
+                    ["plot", foreign]):
+            p = run(*cmd)
+            self.assertEqual(p.returncode, 2, cmd)
+            self.assertIn("not a trackbound", p.stderr)
+        text = os.path.join(WORK, "not_hdf5.h5")
+        with open(text, "w") as f:
+            f.write("plain text\n")
+        for cmd in (["summary", text], ["replay", text, "--sample", "0"]):
+            p = run(*cmd)
+            self.assertEqual(p.returncode, 2, cmd)
+            self.assertIn("not a readable HDF5 file", p.stderr)
+        p = run("run", os.path.join(STUDIES, "quick.toml"), "--threads", "-1", "-o", os.path.join(WORK, "t.h5"))
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("threads", p.stderr)
+        p = run("run", os.path.join(STUDIES, "quick.toml"), "--batch", "0", "-o", os.path.join(WORK, "t.h5"))
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("batch", p.stderr)
+        self.assertFalse(os.path.exists(os.path.join(WORK, "t.h5")))
+
+
 class PlotTest(unittest.TestCase):
     def test_figures_1_to_9(self):
         for example in ("1", "2"):

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Sanitizer and fuzzing runs (part of the test command, scripts/test.sh):
+#   1. the whole test suite built with AddressSanitizer + UndefinedBehaviorSanitizer (GCC);
+#   2. the parallel runner's tests built with ThreadSanitizer;
+#   3. the study-file parser under libFuzzer (clang) for FUZZ_SECONDS (default 60) from a seed corpus.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+jobs=$(nproc)
+fuzz_seconds=${FUZZ_SECONDS:-60}
+
+echo "== AddressSanitizer + UndefinedBehaviorSanitizer: whole test suite"
+cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
+  -DTRACKBOUND_SANITIZE=address,undefined -DTRACKBOUND_BUILD_BENCH=OFF > /dev/null
+cmake --build build-asan
+ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+  ctest --test-dir build-asan --output-on-failure -j "$jobs"
+
+echo "== ThreadSanitizer: the parallel runner"
+cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
+  -DTRACKBOUND_SANITIZE=thread -DTRACKBOUND_BUILD_BENCH=OFF > /dev/null
+cmake --build build-tsan --target test_study
+TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 build-tsan/tests/test_study "[runner]"
+
+echo "== libFuzzer: study-file parser for ${fuzz_seconds} s"
+CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
+  -DTRACKBOUND_FUZZ=ON -DTRACKBOUND_BUILD_TESTS=OFF -DTRACKBOUND_BUILD_BENCH=OFF > /dev/null
+cmake --build build-fuzz --target fuzz_study_file
+mkdir -p build-fuzz/corpus
+ASAN_OPTIONS=detect_leaks=1 build-fuzz/fuzz_study_file -max_total_time="$fuzz_seconds" \
+  -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 build-fuzz/corpus tests/fuzz/corpus
+echo "sanitizers and fuzzing: clean"
