@@ -19,7 +19,8 @@ echo "== ThreadSanitizer: the parallel runner"
 cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
   -DTRACKBOUND_SANITIZE=thread -DTRACKBOUND_BUILD_BENCH=OFF > /dev/null
 cmake --build build-tsan --target test_study
-TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 build-tsan/tests/test_study "[runner]"
+TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/tsan.supp" \
+  build-tsan/tests/test_study "[runner]"
 
 echo "== libFuzzer: study-file parser for ${fuzz_seconds} s"
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \

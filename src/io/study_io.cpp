@@ -473,7 +473,9 @@ std::string FormatStudySummary(const nlohmann::json& s) {
        << " confirmed at 100x tighter tolerances;\n    " << v["statement"].get<std::string>() << "\n";
   }
   os << "  quantiles            min        5%        50%        95%        max\n";
-  for (const auto& [k, q] : s["quantiles"].items()) {
+  for (const auto& item : s["quantiles"].items()) {
+    const std::string& k = item.key();
+    const nlohmann::json& q = item.value();
     char line[200];
     const auto num = [&](const char* key) { return q[key].is_null() ? std::nan("") : q[key].get<double>(); };
     std::snprintf(line, sizeof line, "  %-26s %10.4g %10.4g %10.4g %10.4g %10.4g\n", k.c_str(),

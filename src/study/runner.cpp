@@ -12,6 +12,18 @@
 
 #include "core/validate.hpp"
 
+// Debian's libtbb.so is not built with ThreadSanitizer, so TSan cannot see that parallel_for's join
+// orders the workers' writes of batch[i] before the caller reads them. Tell it explicitly.
+#if defined(__SANITIZE_THREAD__)
+extern "C" void __tsan_acquire(void* addr);
+extern "C" void __tsan_release(void* addr);
+#define TRACKBOUND_TSAN_RELEASE(p) __tsan_release(p)
+#define TRACKBOUND_TSAN_ACQUIRE(p) __tsan_acquire(p)
+#else
+#define TRACKBOUND_TSAN_RELEASE(p) static_cast<void>(p)
+#define TRACKBOUND_TSAN_ACQUIRE(p) static_cast<void>(p)
+#endif
+
 namespace trackbound {
 
 std::string LibraryVersions() {
@@ -105,10 +117,13 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
       tbb::parallel_for(tbb::blocked_range<std::uint64_t>(first, last, 1),
                         [&](const tbb::blocked_range<std::uint64_t>& range) {
                           for (std::uint64_t i = range.begin(); i != range.end(); ++i) {
-                            batch[static_cast<std::size_t>(i - first)] = RunSample(spec, design, i);
+                            SampleResult& slot = batch[static_cast<std::size_t>(i - first)];
+                            slot = RunSample(spec, design, i);
+                            TRACKBOUND_TSAN_RELEASE(&slot);
                           }
                         });
     });
+    for (SampleResult& slot : batch) TRACKBOUND_TSAN_ACQUIRE(&slot);
     sink.Write(batch);
     for (const SampleResult& r : batch) {
       const double ratio = r.checks.ratio_certified;

@@ -408,6 +408,16 @@ class BadInputTest(unittest.TestCase):
         self.assertEqual(p.returncode, 2)
         self.assertIn("batch", p.stderr)
         self.assertFalse(os.path.exists(os.path.join(WORK, "t.h5")))
+        p = run("run", os.path.join(STUDIES, "quick.toml"), "--resume", os.path.join(WORK, "never.h5"))
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("not found", p.stderr)
+        hys = os.path.join(WORK, "hys_bad.h5")
+        p = run("hysteresis", "--B1", "5", "-o", hys)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("c > B1", p.stderr)
+        self.assertFalse(os.path.exists(hys))
+        p = run("replay", os.path.join(WORK, "missing.h5"), "--sample", "0")
+        self.assertEqual(p.returncode, 2)
 
 
 class PlotTest(unittest.TestCase):
