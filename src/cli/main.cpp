@@ -100,6 +100,14 @@ int main(int argc, char** argv) {
                    "python3 with numpy, h5py and matplotlib (env TRACKBOUND_PYTHON)")
       ->capture_default_str();
 
+  // One line for every bad flag, in the same form as the other input errors.
+  const auto one_line = [&app](const CLI::App*, const CLI::Error& e) {
+    std::string name;  // the subcommand being parsed, if any
+    for (const CLI::App* sub : app.get_subcommands()) name = " " + sub->get_name();
+    return "trackbound" + name + ": error: " + e.what() + " (run with --help for the usage)\n";
+  };
+  app.failure_message(one_line);
+  for (CLI::App* sub : app.get_subcommands({})) sub->failure_message(one_line);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

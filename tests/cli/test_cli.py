@@ -98,6 +98,8 @@ class SimulateTest(unittest.TestCase):
                 p = run("simulate", "-o", out, *args)
                 self.assertEqual(p.returncode, 2, p.stdout + p.stderr)
                 self.assertIn(needle, p.stderr)
+                self.assertEqual(len(p.stderr.strip().splitlines()), 1, p.stderr)
+                self.assertTrue(p.stderr.startswith("trackbound simulate: error:"), p.stderr)
                 self.assertFalse(os.path.exists(out))
                 self.assertFalse(os.path.exists(out + ".partial"))
 
