@@ -317,15 +317,10 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   // The K worst by ratio_certified over all rows (also those copied on a resume); ties by index.
   std::vector<std::uint64_t> worst_index;
   {
+    WorstRuns ranked(static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
     const std::vector<double> ratio = m.samples.ReadDataset("ratio_certified");
-    std::vector<std::pair<double, std::uint64_t>> ranked;
-    for (std::size_t i = 0; i < ratio.size(); ++i) {
-      if (std::isfinite(ratio[i])) ranked.emplace_back(ratio[i], i);
-    }
-    const std::size_t keep = std::min<std::size_t>(ranked.size(), static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
-    std::partial_sort(ranked.begin(), ranked.begin() + static_cast<std::ptrdiff_t>(keep), ranked.end(),
-                      [](const auto& a, const auto& b) { return a.first != b.first ? a.first > b.first : a.second < b.second; });
-    for (std::size_t k = 0; k < keep; ++k) worst_index.push_back(ranked[k].second);
+    for (std::size_t i = 0; i < ratio.size(); ++i) ranked.Add(ratio[i], i);
+    worst_index = ranked.Indices();
   }
   const h5::Group worst = m.file.CreateGroup("worst");
   const Design design = MakeDesign(spec);

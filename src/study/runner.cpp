@@ -11,6 +11,7 @@
 #include <chrono>
 
 #include "core/validate.hpp"
+#include "study/stats.hpp"
 
 // Debian's libtbb.so is not built with ThreadSanitizer, so TSan cannot see that parallel_for's join
 // orders the workers' writes of batch[i] before the caller reads them. Tell it explicitly.
@@ -107,8 +108,7 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
   const int threads = options.threads > 0 ? options.threads : tbb::info::default_concurrency();
   tbb::task_arena arena(threads);
   StudyOutcome out;
-  std::vector<std::pair<double, std::uint64_t>> worst;  // (ratio, index), at most keep_worst
-  const auto keep = static_cast<std::size_t>(std::max(spec.keep_worst, 0));
+  WorstRuns worst(static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
   std::vector<SampleResult> batch;
   for (std::uint64_t first = options.first; first < spec.samples; first += options.batch) {
     const std::uint64_t last = std::min<std::uint64_t>(spec.samples, first + options.batch);
@@ -125,16 +125,7 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
     });
     for (SampleResult& slot : batch) TRACKBOUND_TSAN_ACQUIRE(&slot);
     sink.Write(batch);
-    for (const SampleResult& r : batch) {
-      const double ratio = r.checks.ratio_certified;
-      if (!std::isfinite(ratio) || keep == 0) continue;
-      worst.emplace_back(ratio, r.index);
-      // Largest ratio first; equal ratios by index, so the choice is deterministic.
-      std::sort(worst.begin(), worst.end(), [](const auto& a, const auto& b) {
-        return a.first != b.first ? a.first > b.first : a.second < b.second;
-      });
-      if (worst.size() > keep) worst.pop_back();
-    }
+    for (const SampleResult& r : batch) worst.Add(r.checks.ratio_certified, r.index);
     out.done = last - options.first;
     out.next = last;
     if (options.progress) options.progress(last, spec.samples);
@@ -144,7 +135,7 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
     }
   }
   if (options.first >= spec.samples) out.next = spec.samples;
-  for (const auto& w : worst) out.worst.push_back(w.second);
+  out.worst = worst.Indices();
   out.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }

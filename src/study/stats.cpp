@@ -7,6 +7,24 @@
 
 namespace trackbound {
 
+void WorstRuns::Add(double ratio, std::uint64_t index) {
+  if (!std::isfinite(ratio) || k_ == 0) return;
+  const auto before = [](const std::pair<double, std::uint64_t>& a,
+                         const std::pair<double, std::uint64_t>& b) {
+    return a.first != b.first ? a.first > b.first : a.second < b.second;
+  };
+  const std::pair<double, std::uint64_t> item{ratio, index};
+  if (best_.size() == k_ && !before(item, best_.back())) return;
+  best_.insert(std::upper_bound(best_.begin(), best_.end(), item, before), item);
+  if (best_.size() > k_) best_.pop_back();
+}
+
+std::vector<std::uint64_t> WorstRuns::Indices() const {
+  std::vector<std::uint64_t> out;
+  for (const auto& b : best_) out.push_back(b.second);
+  return out;
+}
+
 double ClopperPearsonUpper(std::uint64_t failures, std::uint64_t trials, double confidence) {
   if (trials == 0) return 1.0;
   if (failures >= trials) return 1.0;

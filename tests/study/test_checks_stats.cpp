@@ -91,3 +91,15 @@ TEST_CASE("Quantiles interpolate like numpy's default", "[stats]") {
   CHECK(Quantile(v, 0.05) == Approx(1.15));
   CHECK(std::isnan(Quantile({std::nan("")}, 0.5)));
 }
+
+TEST_CASE("WorstRuns keeps the k largest ratios, ties by index", "[stats]") {
+  WorstRuns w(3);
+  for (auto [r, i] : std::vector<std::pair<double, std::uint64_t>>{
+           {0.5, 0}, {0.9, 1}, {std::nan(""), 2}, {0.9, 3}, {0.1, 4}, {0.7, 5}, {0.95, 6}}) {
+    w.Add(r, i);
+  }
+  CHECK(w.Indices() == std::vector<std::uint64_t>{6, 1, 3});
+  WorstRuns none(0);
+  none.Add(1.0, 0);
+  CHECK(none.Indices().empty());
+}
