@@ -10,6 +10,7 @@ PACKAGES=(
   libtbb-dev                                    # parallel study runner (oneTBB)
   libboost-dev librandom123-dev                 # Sobol points, quantiles, Clopper-Pearson; Philox streams
   libtomlplusplus-dev                           # study files
+  libnlopt-dev libnlopt-cxx-dev                 # tuning and worst-case search
   libhdf5-dev                                   # results files
   libcli11-dev nlohmann-json3-dev               # command line and JSON output
   catch2                                        # unit tests (Catch2 v2)
