@@ -53,8 +53,8 @@ const std::vector<SampleColumn>& SampleColumns() {
       {"theta_hat_final", "1", "theta_hat(T)", [](const SampleResult& r) { return r.summary.theta_hat_final; }},
       {"rhs_evals", "1", "right-hand-side evaluations", [](const SampleResult& r) { return static_cast<double>(r.summary.stats.rhs_evals); }},
       {"steps", "1", "accepted steps", [](const SampleResult& r) { return static_cast<double>(r.summary.stats.steps); }},
-      {"rerun", "0/1", "1 if re-simulated with BDF at 100x tighter tolerances (a violating class)", [](const SampleResult& r) { return Flag(r.rerun); }},
-      {"confirmed", "0/1", "1 if the rerun violates too", [](const SampleResult& r) { return Flag(r.confirmed); }},
+      {"rerun", "0/1", "1 if re-simulated with BDF at 100x tighter tolerances (a violation or a numerical failure)", [](const SampleResult& r) { return Flag(r.rerun); }},
+      {"confirmed", "0/1", "1 if the rerun violates too (violations) or fails too (numerical failures)", [](const SampleResult& r) { return Flag(r.confirmed); }},
       {"confirm_class", "code", "class of the rerun (NaN if none)", [](const SampleResult& r) { return r.rerun ? ClassCode(r.confirm_checks.cls) : kNaN; }},
       {"confirm_status", "code", "status of the rerun (NaN if none)", [](const SampleResult& r) { return r.rerun ? Code(r.confirm_summary.status.code) : kNaN; }},
       {"confirm_ratio_certified", "1", "ratio_certified of the rerun", [](const SampleResult& r) { return r.rerun ? r.confirm_checks.ratio_certified : kNaN; }},
@@ -397,6 +397,11 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   const std::uint64_t trials =
       at(RunClass::kHolds) + at(RunClass::kViolatesCertified) + at(RunClass::kViolatesEmpiricalOnly);
   s["conclusive_runs"] = trials;
+  const std::uint64_t failures = at(RunClass::kNumericalFailure);
+  const std::uint64_t failed_again = confirmed_count[static_cast<std::size_t>(RunClass::kNumericalFailure)];
+  s["numerical_failures"] = {{"count", failures},
+                             {"failed_again_at_100x_tighter", failed_again},
+                             {"completed_at_100x_tighter", failures - failed_again}};
   s["missing_rows"] = missing;
   const std::string excluded = " (excluded: " + std::to_string(at(RunClass::kNumericalFailure)) +
                                " numerical failures, " + std::to_string(at(RunClass::kAssumptionNotMet)) +
@@ -463,6 +468,12 @@ std::string FormatStudySummary(const nlohmann::json& s) {
   os << "  classes:";
   for (const auto& [k, v] : s["classes"].items()) os << "  " << k << " " << v;
   os << "\n";
+  if (s.contains("numerical_failures") && s["numerical_failures"]["count"].get<std::uint64_t>() > 0) {
+    const auto& nf = s["numerical_failures"];
+    os << "  numerical_failure: " << nf["count"] << " runs ended early; at 100x tighter tolerances "
+       << nf["completed_at_100x_tighter"] << " reached the end, " << nf["failed_again_at_100x_tighter"]
+       << " failed again\n";
+  }
   for (const auto& [k, v] : s["violations"].items()) {
     os << "  " << k << ": " << v["observed"] << " observed, " << v["confirmed"]
        << " confirmed at 100x tighter tolerances;\n    " << v["statement"].get<std::string>() << "\n";

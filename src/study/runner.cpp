@@ -63,8 +63,11 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
     options.envelope_points = spec.envelope_points;
     r.summary = Simulate(loop, bound, options, trace);
     r.checks = CheckRun(loop, r.summary, d0, assumptions);
+    // A violation is confirmed, and a numerical failure is told apart from a loss of tracking, by
+    // the same rerun: BDF at 100x tighter tolerances.
     if (r.checks.cls == RunClass::kViolatesCertified ||
-        r.checks.cls == RunClass::kViolatesEmpiricalOnly) {
+        r.checks.cls == RunClass::kViolatesEmpiricalOnly ||
+        r.checks.cls == RunClass::kNumericalFailure) {
       SimulationOptions tight = options;
       tight.integrator.method = Method::kBdf;
       tight.integrator.rtol /= 100.0;
@@ -73,8 +76,10 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
       r.rerun = true;
       r.confirm_summary = Simulate(loop, bound, tight);
       r.confirm_checks = CheckRun(loop, r.confirm_summary, d0, assumptions);
-      r.confirmed = r.confirm_checks.cls == RunClass::kViolatesCertified ||
-                    r.confirm_checks.cls == RunClass::kViolatesEmpiricalOnly;
+      r.confirmed = (r.checks.cls == RunClass::kNumericalFailure)
+                        ? r.confirm_checks.cls == RunClass::kNumericalFailure
+                        : (r.confirm_checks.cls == RunClass::kViolatesCertified ||
+                           r.confirm_checks.cls == RunClass::kViolatesEmpiricalOnly);
     }
   } catch (const InvalidInput& e) {
     Fail(r, SimStatusCode::kSolverFailure, RunClass::kAssumptionNotMet,

@@ -18,8 +18,10 @@ struct SampleResult {
   std::vector<double> values;  // uncertain parameters, in ParameterNames order
   RunSummary summary;
   RunChecks checks;
-  // A violating run is simulated again with BDF at 100x tighter tolerances (both are kept);
-  // confirmed means the rerun is in a violating class too.
+  // A violating or numerically failed run is simulated again with BDF at 100x tighter tolerances
+  // (both are kept); confirmed means the rerun is in a violating class too (for a violation) or
+  // fails too (for a numerical failure: otherwise it was a breakdown of the default tolerances,
+  // not of the loop).
   bool rerun = false;
   RunSummary confirm_summary;
   RunChecks confirm_checks;

@@ -115,6 +115,10 @@ TEST_CASE("Diverging, non-finite and ill-posed samples get a status and never st
   for (const SampleResult& r : failed.rows) {
     CHECK(r.summary.status.code == SimStatusCode::kMaxStepsExceeded);
     CHECK(r.checks.cls == RunClass::kNumericalFailure);
+    // Rerun at 100x tighter tolerances with the same starved budget: fails again, confirmed.
+    CHECK(r.rerun);
+    CHECK(r.confirm_checks.cls == RunClass::kNumericalFailure);
+    CHECK(r.confirmed);
   }
 
   // The printed sign of (21) as an injected unstable controller: the bound breaks before the
