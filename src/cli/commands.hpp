@@ -53,6 +53,14 @@ struct RunArgs {
   std::size_t batch = 512;  // samples per batch: the unit of progress, flushing and resume
 };
 int RunStudyCommand(const RunArgs& args);
+struct TuneArgs {
+  std::string study;
+  std::string output;  // default results/<study name>_tune.h5
+  int threads = 0;
+  bool json = false;
+  bool force = false;
+};
+int RunTuneCommand(const TuneArgs& args);
 int RunSummaryCommand(const std::string& file, bool json);
 int RunReplayCommand(const std::string& file, long long sample, const std::string& output, bool json,
                      bool force);

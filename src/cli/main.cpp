@@ -72,6 +72,14 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--batch", run.batch, "samples per batch (progress, flush and resume unit)")
       ->capture_default_str();
 
+  cli::TuneArgs tune_args;
+  CLI::App* tune_cmd = app.add_subcommand("tune", "tune sigma1, sigma2, l, gamma for the worst case (the study's [tune])");
+  tune_cmd->add_option("study", tune_args.study, "study file with a [tune] section")->required();
+  tune_cmd->add_option("-o,--output", tune_args.output, "HDF5 file (default results/<study name>_tune.h5)");
+  tune_cmd->add_option("--threads", tune_args.threads, "worker threads (0: all cores)")->capture_default_str();
+  tune_cmd->add_flag("--json", tune_args.json, "print the result as one JSON object");
+  tune_cmd->add_flag("--force", tune_args.force, "overwrite an existing output file");
+
   std::string summary_file;
   bool summary_json = false;
   CLI::App* summary_cmd = app.add_subcommand("summary", "print the summary of a study results file");
@@ -127,6 +135,7 @@ int main(int argc, char** argv) {
       return cli::RunSimulate(sim);
     }
     if (*run_cmd) return cli::RunStudyCommand(run);
+    if (*tune_cmd) return cli::RunTuneCommand(tune_args);
     if (*summary_cmd) return cli::RunSummaryCommand(summary_file, summary_json);
     if (*replay_cmd) return cli::RunReplayCommand(replay_file, replay_sample, replay_output, replay_json, replay_force);
     if (*hysteresis) return cli::RunHysteresis(hys);

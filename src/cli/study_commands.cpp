@@ -18,6 +18,7 @@
 #include "io/simulate_io.hpp"
 #include "io/study_file.hpp"
 #include "io/study_io.hpp"
+#include "io/tune_io.hpp"
 #include "study/runner.hpp"
 
 namespace trackbound::cli {
@@ -172,6 +173,58 @@ int RunStudyCommand(const RunArgs& args) {
     std::cout << io::FormatStudySummary(summary) << "  written " << output << std::endl;
   }
   return kExitOk;
+}
+
+int RunTuneCommand(const TuneArgs& args) {
+  StudySpec spec;
+  std::optional<TuneSpec> tune;
+  try {
+    spec = io::LoadStudyFile(args.study);
+    tune = io::ParseTune(spec, args.study);
+  } catch (const InvalidInput& e) {
+    return Bad("tune", e.what());
+  }
+  if (!tune) return Bad("tune", args.study + ": no [tune] section (design variables, bounds, objective, budget)");
+  if (args.threads < 0) return Bad("tune", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0");
+  const std::string output = args.output.empty() ? "results/" + spec.name + "_tune.h5" : args.output;
+  if (RefuseOverwrite("tune", output, args.force)) return kExitBadInput;
+  std::error_code ec;
+  const auto parent = std::filesystem::path(output).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  TuneOutcome outcome;
+  try {
+    outcome = Tune(spec, *tune, threads);
+    io::WriteTuneFile(output, spec, *tune, outcome);
+  } catch (const InvalidInput& e) {
+    return Bad("tune", e.what());
+  } catch (const h5::Error& e) {
+    std::fprintf(stderr, "trackbound tune: error: %s\n", e.what());
+    return kExitRunFailed;
+  }
+  nlohmann::json j = io::TuneJson(spec, *tune, outcome);
+  j["output"] = output;
+  if (args.json) {
+    std::cout << j.dump(2) << std::endl;
+  } else {
+    const auto& oos = j["out_of_sample"];
+    std::printf("tune %s: %s over %d scenarios, %s then %s, %zu evaluations (%s; %s)\n",
+                spec.name.c_str(), ToString(tune->metric).c_str(), tune->scenarios,
+                ToString(tune->optimizer.global).c_str(), j["local"].get<std::string>().c_str(),
+                outcome.optimization.history.size(), outcome.optimization.global_result.c_str(),
+                outcome.optimization.local_result.c_str());
+    std::printf("  tuned  sigma1 %.6g  sigma2 %.6g  l %.6g  gamma %.6g\n", j["tuned"]["sigma1"].get<double>(),
+                j["tuned"]["sigma2"].get<double>(), j["tuned"]["l"].get<double>(), j["tuned"]["gamma"].get<double>());
+    std::printf("  paper  sigma1 %.6g  sigma2 %.6g  l %.6g  gamma %.6g\n", j["paper"]["sigma1"].get<double>(),
+                j["paper"]["sigma2"].get<double>(), j["paper"]["l"].get<double>(), j["paper"]["gamma"].get<double>());
+    std::printf("  worst case in sample: tuned %.6g, paper %.6g\n", outcome.in_sample_worst, outcome.paper_in_sample_worst);
+    std::printf("  worst case on %llu fresh scenarios (seed %llu): tuned %s, paper %s, ratio %s\n",
+                static_cast<unsigned long long>(outcome.out_of_sample_count),
+                static_cast<unsigned long long>(tune->out_of_sample_seed), oos["tuned_worst"].dump().c_str(),
+                oos["paper_worst"].dump().c_str(), oos["ratio_tuned_to_paper"].dump().c_str());
+    std::printf("  written %s (%.1f s)\n", output.c_str(), outcome.wall_s);
+  }
+  return outcome.optimization.feasible ? kExitOk : kExitRunFailed;
 }
 
 int RunSummaryCommand(const std::string& file, bool json) {

@@ -2,7 +2,9 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <set>
+#include <type_traits>
 #include <sstream>
 #include <toml++/toml.h>
 
@@ -251,7 +253,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     throw InvalidInput(os.str());
   }
   r.CheckKeys(root, "", {"study", "plant", "actuator", "controller", "initial", "reference",
-                         "disturbance", "simulation"});
+                         "disturbance", "simulation", "tune"});
   StudySpec spec;
   spec.source_text = text;
   spec.name = std::filesystem::path(source_name).stem().string();
@@ -526,6 +528,126 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     const Controller controller(design_check.controller, n);  // (15): Hurwitz, P > 0
   } catch (const InvalidInput& e) {
     throw InvalidInput(source_name + ": " + e.what());
+  }
+  return spec;
+}
+
+std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& source_name) {
+  const Reader r(source_name);
+  toml::table root;
+  try {
+    root = toml::parse(study.source_text, source_name);
+  } catch (const toml::parse_error& e) {
+    throw InvalidInput(source_name + ": syntax error: " + std::string(e.description()));
+  }
+  const toml::table* t = r.Table(root, "tune");
+  if (t == nullptr) return std::nullopt;
+  r.CheckKeys(*t, "tune.", {"variables", "sigma1", "sigma2_gap", "l", "gamma", "objective", "effort",
+                            "effort_weight", "v_max", "scenarios", "out_of_sample_factor",
+                            "out_of_sample_seed", "algorithm", "local", "epigraph",
+                            "max_evaluations", "max_seconds", "seed"});
+  TuneSpec spec;
+  spec.out_of_sample_seed = study.seed + 1;
+  const toml::node* vars = t->get("variables");
+  if (vars == nullptr) r.Fail(t, "tune.variables", "missing (a list of sigma1, sigma2, l, gamma)");
+  const toml::array& va = r.Array(*vars, "tune.variables");
+  std::set<std::string> chosen;
+  for (std::size_t i = 0; i < va.size(); ++i) {
+    const std::string name = r.String(*va.get(i), "tune.variables[" + std::to_string(i) + "]");
+    if (name != "sigma1" && name != "sigma2" && name != "l" && name != "gamma") {
+      r.Fail(va.get(i), "tune.variables", "'" + name + "' is not one of sigma1, sigma2, l, gamma");
+    }
+    if (!chosen.insert(name).second) r.Fail(va.get(i), "tune.variables", "'" + name + "' listed twice");
+  }
+  if (chosen.empty()) r.Fail(vars, "tune.variables", "at least one of sigma1, sigma2, l, gamma");
+  const ControllerParams& base = study.base.controller;
+  for (const char* name : {"sigma1", "sigma2", "l", "gamma"}) {
+    if (!chosen.count(name)) continue;
+    const std::string key = std::string(name) == "sigma2" ? "sigma2_gap" : name;
+    const toml::node* b = t->get(key);
+    if (b == nullptr) r.Fail(t, "tune." + key, "missing: bounds [lo, hi] for the design variable " + std::string(name));
+    const std::vector<double> lh = r.Numbers(*b, "tune." + key);
+    if (lh.size() != 2 || !(lh[0] < lh[1]) || !(lh[0] > 0.0)) {
+      r.Fail(b, "tune." + key, "bounds [lo, hi] with 0 < lo < hi");
+    }
+    DesignVariable v{name, lh[0], lh[1], lh[1] / lh[0] >= 10.0};  // log scale over a decade or more
+    spec.variables.push_back(v);
+  }
+  if (chosen.count("sigma1") && !chosen.count("sigma2")) {
+    const double hi = spec.variables.front().hi;
+    if (!(hi < base.sigma2)) {
+      r.Fail(t->get("sigma1"), "tune.sigma1", "upper bound " + FormatValue(hi) + " must stay below the fixed sigma2 = " +
+                                                  FormatValue(base.sigma2) + " (or tune sigma2 too)");
+    }
+  }
+  if (const toml::node* v = t->get("objective")) {
+    const std::string o = r.String(*v, "tune.objective");
+    if (o == "max_error_after_transient") spec.metric = TuneMetric::kMaxErrorAfterTransient;
+    else if (o == "itae") spec.metric = TuneMetric::kItae;
+    else if (o == "rms") spec.metric = TuneMetric::kRms;
+    else r.Fail(v, "tune.objective", "'" + o + "' is not one of max_error_after_transient, itae, rms");
+  }
+  if (const toml::node* v = t->get("effort")) {
+    const std::string e = r.String(*v, "tune.effort");
+    if (e == "none") spec.effort = EffortMetric::kNone;
+    else if (e == "max_v") spec.effort = EffortMetric::kMaxV;
+    else if (e == "v2_integral") spec.effort = EffortMetric::kV2Integral;
+    else r.Fail(v, "tune.effort", "'" + e + "' is not one of none, max_v, v2_integral");
+  }
+  if (const toml::node* v = t->get("effort_weight")) {
+    spec.effort_weight = r.Number(*v, "tune.effort_weight");
+    if (!(spec.effort_weight >= 0.0)) r.Fail(v, "tune.effort_weight", "must be >= 0");
+  }
+  if (const toml::node* v = t->get("v_max")) {
+    spec.v_max = r.Number(*v, "tune.v_max");
+    if (!(*spec.v_max > 0.0)) r.Fail(v, "tune.v_max", "must be > 0");
+  }
+  const auto int_in = [&](const char* key, std::int64_t lo, std::int64_t hi, auto* out) {
+    if (const toml::node* v = t->get(key)) {
+      const std::int64_t x = r.Integer(*v, std::string("tune.") + key);
+      if (x < lo || x > hi) {
+        r.Fail(v, std::string("tune.") + key, "= " + std::to_string(x) + ". Violated constraint: " +
+                                                  std::to_string(lo) + " <= " + key + " <= " + std::to_string(hi));
+      }
+      *out = static_cast<std::remove_pointer_t<decltype(out)>>(x);
+    }
+  };
+  int_in("scenarios", 1, 100000, &spec.scenarios);
+  int_in("out_of_sample_factor", 10, 1000, &spec.out_of_sample_factor);
+  int_in("out_of_sample_seed", 0, std::numeric_limits<std::int64_t>::max(), &spec.out_of_sample_seed);
+  int_in("max_evaluations", 1, 1000000, &spec.optimizer.max_evaluations);
+  int_in("seed", 0, 0xffffffffLL, &spec.optimizer.seed);
+  if (spec.out_of_sample_seed == study.seed) {
+    r.Fail(t->get("out_of_sample_seed"), "tune.out_of_sample_seed", "must differ from study.seed (fresh scenarios)");
+  }
+  if (const toml::node* v = t->get("max_seconds")) {
+    spec.optimizer.max_seconds = r.Number(*v, "tune.max_seconds");
+    if (!(spec.optimizer.max_seconds >= 0.0)) r.Fail(v, "tune.max_seconds", "must be >= 0 (0: none)");
+  }
+  if (const toml::node* v = t->get("algorithm")) {
+    const std::string a = r.String(*v, "tune.algorithm");
+    const std::optional<Algorithm> alg = ParseAlgorithm(a);
+    if (!alg || (*alg != Algorithm::kDirectL && *alg != Algorithm::kCrs2 && *alg != Algorithm::kIsres)) {
+      r.Fail(v, "tune.algorithm", "'" + a + "' is not a global algorithm (direct_l, crs2, isres)");
+    }
+    spec.optimizer.global = *alg;
+  }
+  if (const toml::node* v = t->get("local")) {
+    const std::string a = r.String(*v, "tune.local");
+    if (a == "none") {
+      spec.optimizer.local.reset();
+    } else {
+      const std::optional<Algorithm> alg = ParseAlgorithm(a);
+      if (!alg || (*alg != Algorithm::kBobyqa && *alg != Algorithm::kCobyla && *alg != Algorithm::kSbplx)) {
+        r.Fail(v, "tune.local", "'" + a + "' is not one of bobyqa, cobyla, sbplx, none");
+      }
+      spec.optimizer.local = *alg;
+    }
+  }
+  if (const toml::node* v = t->get("epigraph")) spec.optimizer.epigraph = r.Bool(*v, "tune.epigraph");
+  if (spec.optimizer.epigraph &&
+      (!TakesConstraints(spec.optimizer.global) || (spec.optimizer.local && !TakesConstraints(*spec.optimizer.local)))) {
+    r.Fail(t, "tune.epigraph", "the epigraph form needs algorithm = \"isres\" and local = \"cobyla\" (or none)");
   }
   return spec;
 }

@@ -3,7 +3,10 @@
 
 #include <string>
 
+#include <optional>
+
 #include "study/study.hpp"
+#include "tune/tuner.hpp"
 
 namespace trackbound::io {
 
@@ -11,6 +14,10 @@ namespace trackbound::io {
 // constraint: ..." for every malformed, unknown, mistyped or out-of-range entry.
 StudySpec ParseStudy(const std::string& text, const std::string& source_name);
 StudySpec LoadStudyFile(const std::string& path);
+
+// The [tune] section of a study (design variables, objective, algorithm, budget); nullopt if the
+// file has none. Throws InvalidInput like ParseStudy.
+std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& source_name);
 
 // A stable 64-bit FNV-1a hash of the study text, as 16 hex digits (stored in results files).
 std::string StudyHash(const std::string& text);

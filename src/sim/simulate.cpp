@@ -77,14 +77,16 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
 
   const double sigma1 = loop.config().controller.sigma1;
   std::vector<double> ts, es;  // ‖e‖ on the grid, for the decay fit and the envelope
-  double prev_t = 0.0, prev_e = 0.0, int_te = 0.0, int_e2 = 0.0;
+  double prev_t = 0.0, prev_e = 0.0, prev_v = 0.0, int_te = 0.0, int_e2 = 0.0, int_v2 = 0.0;
   const auto observe = [&](double t, const double* z) {
     const LoopSignals sig = loop.Evaluate(t, z);
     if (!ts.empty()) {
       const double dt = t - prev_t;
       int_te += 0.5 * dt * (prev_t * prev_e + t * sig.e_norm);
       int_e2 += 0.5 * dt * (prev_e * prev_e + sig.e_norm * sig.e_norm);
+      int_v2 += 0.5 * dt * (prev_v * prev_v + sig.v * sig.v);
     }
+    prev_v = sig.v;
     prev_t = t;
     prev_e = sig.e_norm;
     ts.push_back(t);
@@ -152,6 +154,7 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
   sum.status = r.status;
   sum.stats = r.stats;
   sum.itae = int_te;
+  sum.v2_integral = int_v2;
   sum.rms = prev_t > 0.0 ? std::sqrt(int_e2 / prev_t) : 0.0;
   sum.decay_rate = DecayRate(ts, es, options.transient);
   for (std::size_t i : EnvelopeIndices(grid.size(), options.envelope_points)) {

@@ -51,6 +51,7 @@ struct RunSummary {
   double theta_hat_min = kNaN, theta_hat_max = kNaN;
   double itae = 0.0;            // ∫ t ‖e‖ dt (trapezoid on the output grid)
   double rms = 0.0;             // sqrt(∫ ‖e‖² dt / t_reached)
+  double v2_integral = 0.0;     // ∫ v² dt, control effort
   // Empirical decay rate of ‖e‖: minus the least-squares slope of log max_{τ≥t} ‖e(τ)‖ over
   // output times t ≥ transient (compare with σ1). NaN with fewer than 3 such points.
   double decay_rate = kNaN;

@@ -1,0 +1,183 @@
+#include "tune/tuner.hpp"
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "core/bounds.hpp"
+#include "core/validate.hpp"
+#include "study/runner.hpp"
+
+namespace trackbound {
+
+std::string ToString(TuneMetric m) {
+  switch (m) {
+    case TuneMetric::kMaxErrorAfterTransient: return "max_error_after_transient";
+    case TuneMetric::kItae: return "itae";
+    case TuneMetric::kRms: return "rms";
+  }
+  return "?";
+}
+
+std::string ToString(EffortMetric e) {
+  switch (e) {
+    case EffortMetric::kNone: return "none";
+    case EffortMetric::kMaxV: return "max_v";
+    case EffortMetric::kV2Integral: return "v2_integral";
+  }
+  return "?";
+}
+
+ControllerParams ApplyDesign(const ControllerParams& base, const TuneSpec& spec,
+                             const std::vector<double>& x) {
+  ControllerParams p = base;
+  double gap = base.sigma2 - base.sigma1;
+  bool gap_tuned = false;
+  for (std::size_t i = 0; i < spec.variables.size(); ++i) {
+    const std::string& n = spec.variables[i].name;
+    if (n == "sigma1") p.sigma1 = x[i];
+    else if (n == "sigma2") {
+      gap = x[i];
+      gap_tuned = true;
+    } else if (n == "l") p.l = x[i];
+    else if (n == "gamma") p.gamma = x[i];
+  }
+  // σ2 = σ1 + Δ with Δ > 0: σ2 > σ1 by construction. With σ2 fixed, the σ1 bounds stay below it.
+  p.sigma2 = gap_tuned ? p.sigma1 + gap : base.sigma2;
+  return p;
+}
+
+std::vector<double> BaseDesign(const ControllerParams& base, const TuneSpec& spec) {
+  std::vector<double> x;
+  for (const DesignVariable& v : spec.variables) {
+    if (v.name == "sigma1") x.push_back(base.sigma1);
+    else if (v.name == "sigma2") x.push_back(base.sigma2 - base.sigma1);
+    else if (v.name == "l") x.push_back(base.l);
+    else x.push_back(base.gamma);
+  }
+  return x;
+}
+
+ScenarioSet MakeScenarios(const StudySpec& study, std::uint64_t count, std::uint64_t seed) {
+  StudySpec s = study;
+  s.samples = count;
+  s.seed = seed;
+  const Design design = MakeDesign(s);
+  ScenarioSet set;
+  for (std::uint64_t i = 0; i < count; ++i) set.configs.push_back(SampleConfig(s, design, i, nullptr));
+  return set;
+}
+
+namespace {
+struct ScenarioValue {
+  double value = 0.0;
+  double v_abs_max = 0.0;
+  bool failed = false;
+  std::string message;
+};
+
+ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const ClosedLoopConfig& base,
+                          const ControllerParams& design) {
+  ScenarioValue out;
+  try {
+    ClosedLoopConfig c = base;
+    c.controller = design;
+    const ClosedLoop loop(c, /*enforce_assumptions=*/false);
+    const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+    RunSummary s = Simulate(loop, bound, study.simulation);
+    if (!s.status.ok()) {
+      // As in a study: a run that fails at the study's tolerances is retried at 100x tighter ones
+      // before it counts as a failure (a breakdown of the tolerances, not of the design).
+      SimulationOptions tight = study.simulation;
+      tight.integrator.rtol /= 100.0;
+      tight.integrator.atol /= 100.0;
+      s = Simulate(loop, bound, tight);
+    }
+    if (!s.status.ok()) {
+      out.failed = true;
+      out.message = ToString(s.status.code) + ": " + s.status.message;
+      return out;
+    }
+    switch (spec.metric) {
+      case TuneMetric::kMaxErrorAfterTransient: out.value = s.e_norm_max_after_transient; break;
+      case TuneMetric::kItae: out.value = s.itae; break;
+      case TuneMetric::kRms: out.value = s.rms; break;
+    }
+    if (spec.effort == EffortMetric::kMaxV) out.value += spec.effort_weight * s.v_abs_max;
+    if (spec.effort == EffortMetric::kV2Integral) out.value += spec.effort_weight * s.v2_integral;
+    out.v_abs_max = s.v_abs_max;
+    if (!std::isfinite(out.value)) {
+      out.failed = true;
+      out.message = "metric not finite";
+    }
+  } catch (const std::exception& e) {
+    out.failed = true;  // e.g. A + σ1 I + B k not Hurwitz for this σ1
+    out.message = e.what();
+  }
+  return out;
+}
+}  // namespace
+
+EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, const ScenarioSet& set,
+                                const std::vector<double>& x, int threads) {
+  const ControllerParams design = ApplyDesign(study.base.controller, spec, x);
+  std::vector<ScenarioValue> values(set.configs.size());
+  tbb::task_arena arena(threads > 0 ? threads : tbb::info::default_concurrency());
+  arena.execute([&] {
+    tbb::parallel_for(std::size_t{0}, set.configs.size(), [&](std::size_t i) {
+      ControllerParams p = design;
+      p.theta_hat0 = set.configs[i].controller.theta_hat0;  // a sampled θ̂(0) stays the scenario's
+      values[i] = RunScenario(study, spec, set.configs[i], p);
+    });
+  });
+  EvaluationResult r;
+  for (const ScenarioValue& v : values) {
+    if (v.failed) {
+      r.failed = true;
+      if (r.message.empty()) r.message = v.message;
+    }
+    r.values.push_back(v.value);
+    if (spec.v_max) r.constraints.push_back(v.v_abs_max - *spec.v_max);
+  }
+  return r;
+}
+
+TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads) {
+  const auto start = std::chrono::steady_clock::now();
+  TuneOutcome out;
+  const ScenarioSet in_sample = MakeScenarios(study, static_cast<std::uint64_t>(spec.scenarios), study.seed);
+  out.optimization = MinimizeMax(
+      spec.variables,
+      [&](const std::vector<double>& x) { return EvaluateDesign(study, spec, in_sample, x, threads); },
+      spec.optimizer);
+  out.paper_x = BaseDesign(study.base.controller, spec);
+  const auto worst = [&](const ScenarioSet& set, const std::vector<double>& x, bool* failed,
+                         std::string* message) {
+    const EvaluationResult r = EvaluateDesign(study, spec, set, x, threads);
+    *failed = r.failed;
+    *message = r.message;
+    return r.values.empty() ? kNaN : *std::max_element(r.values.begin(), r.values.end());
+  };
+  bool ignored = false;
+  std::string ignored_message;
+  out.in_sample_worst = out.optimization.best_objective;
+  out.paper_in_sample_worst = worst(in_sample, out.paper_x, &ignored, &ignored_message);
+  out.out_of_sample_count = static_cast<std::uint64_t>(spec.scenarios) * static_cast<std::uint64_t>(spec.out_of_sample_factor);
+  const ScenarioSet fresh = MakeScenarios(study, out.out_of_sample_count, spec.out_of_sample_seed);
+  if (out.optimization.feasible) {
+    out.tuned_out_of_sample_worst = worst(fresh, out.optimization.best_x, &out.tuned_out_of_sample_failed,
+                                          &out.tuned_out_of_sample_message);
+  } else {
+    out.tuned_out_of_sample_failed = true;
+    out.tuned_out_of_sample_worst = kNaN;
+  }
+  out.paper_out_of_sample_worst = worst(fresh, out.paper_x, &out.paper_out_of_sample_failed,
+                                        &out.paper_out_of_sample_message);
+  out.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+}  // namespace trackbound

@@ -1,0 +1,64 @@
+#pragma once
+// Tuning σ1, σ2, l and γ for the worst case over a fixed scenario set (common random numbers),
+// and the out-of-sample check of the tuned design against the paper's.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "study/study.hpp"
+#include "tune/optimizer.hpp"
+
+namespace trackbound {
+
+enum class TuneMetric { kMaxErrorAfterTransient, kItae, kRms };
+enum class EffortMetric { kNone, kMaxV, kV2Integral };
+
+struct TuneSpec {
+  // Design variables, in this order when present: sigma1, sigma2 (searched as the gap
+  // Δ = σ2 − σ1 > 0, so σ2 > σ1 holds for every candidate), l, gamma.
+  std::vector<DesignVariable> variables;
+  TuneMetric metric = TuneMetric::kMaxErrorAfterTransient;
+  EffortMetric effort = EffortMetric::kNone;
+  double effort_weight = 0.0;        // J = metric + effort_weight · effort
+  std::optional<double> v_max;       // hard limit max |v| ≤ v_max on every scenario
+  int scenarios = 32;                // N, drawn once from the study (its design and seed)
+  int out_of_sample_factor = 10;     // the fresh set has factor · N scenarios
+  std::uint64_t out_of_sample_seed = 0;
+  OptimizerOptions optimizer;
+};
+
+std::string ToString(TuneMetric m);
+std::string ToString(EffortMetric e);
+
+// The controller of `base` with the design x (order of spec.variables) applied.
+ControllerParams ApplyDesign(const ControllerParams& base, const TuneSpec& spec, const std::vector<double>& x);
+// The paper's design (the study's own constants) in the order of spec.variables.
+std::vector<double> BaseDesign(const ControllerParams& base, const TuneSpec& spec);
+
+struct ScenarioSet {
+  std::vector<ClosedLoopConfig> configs;
+};
+ScenarioSet MakeScenarios(const StudySpec& study, std::uint64_t count, std::uint64_t seed);
+
+// J_i for every scenario (and the v_max constraints); a scenario whose simulation fails, or a
+// design whose (15) has no solution, fails the whole evaluation. Parallel over scenarios.
+EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, const ScenarioSet& set,
+                                const std::vector<double>& x, int threads);
+
+struct TuneOutcome {
+  OptimizationResult optimization;
+  std::vector<double> paper_x;
+  double in_sample_worst = 0.0;       // tuned design, tuning scenarios
+  double paper_in_sample_worst = 0.0;
+  double tuned_out_of_sample_worst = 0.0;
+  double paper_out_of_sample_worst = 0.0;
+  bool tuned_out_of_sample_failed = false, paper_out_of_sample_failed = false;
+  std::string tuned_out_of_sample_message, paper_out_of_sample_message;  // first failure, if any
+  std::uint64_t out_of_sample_count = 0;
+  double wall_s = 0.0;
+};
+
+TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads);
+
+}  // namespace trackbound

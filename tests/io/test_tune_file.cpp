@@ -1,0 +1,65 @@
+// The [tune] section: parsed from the shipped tuning study, invalid sections rejected clearly,
+// and sigma2 > sigma1 for every candidate by construction.
+
+#include <catch2/catch.hpp>
+
+#include "core/validate.hpp"
+#include "io/study_file.hpp"
+
+using namespace trackbound;
+using Catch::Matchers::Contains;
+
+namespace {
+const std::string kBase = "[study]\nsamples = 4\nseed = 3\n[plant]\nexample = 2\n";
+std::optional<TuneSpec> Tune(const std::string& tune) {
+  const StudySpec s = io::ParseStudy(kBase + tune, "t.toml");
+  return io::ParseTune(s, "t.toml");
+}
+}  // namespace
+
+TEST_CASE("The shipped Example 2 tuning study parses", "[tune_file]") {
+  const StudySpec s = io::LoadStudyFile(std::string(TRACKBOUND_STUDIES_DIR) + "/example2_tune.toml");
+  const std::optional<TuneSpec> t = io::ParseTune(s, "example2_tune.toml");
+  REQUIRE(t.has_value());
+  REQUIRE(t->variables.size() == 4);
+  CHECK(t->variables[2].name == "l");
+  CHECK(t->variables[2].log_scale);  // [1, 1000] spans decades
+  CHECK(t->out_of_sample_factor >= 10);
+  CHECK(t->out_of_sample_seed != s.seed);
+  CHECK(t->v_max.has_value());
+}
+
+TEST_CASE("sigma2 > sigma1 for every candidate (sigma2 = sigma1 + gap)", "[tune_file]") {
+  const std::optional<TuneSpec> t =
+      Tune("[tune]\nvariables = [\"sigma1\", \"sigma2\"]\nsigma1 = [0.005, 0.2]\nsigma2_gap = [0.001, 0.5]\n");
+  REQUIRE(t.has_value());
+  const ControllerParams base = io::ParseStudy(kBase, "t.toml").base.controller;
+  for (double s1 : {0.005, 0.1, 0.2}) {
+    for (double gap : {0.001, 0.3, 0.5}) {
+      const ControllerParams p = ApplyDesign(base, *t, {s1, gap});
+      CHECK(p.sigma2 > p.sigma1);
+      CHECK(p.sigma2 == Approx(s1 + gap));
+    }
+  }
+  const std::vector<double> paper = BaseDesign(base, *t);
+  CHECK(paper[0] == 0.01);
+  CHECK(paper[1] == Approx(0.09).epsilon(1e-12));  // the paper's sigma2 - sigma1
+}
+
+TEST_CASE("Invalid [tune] sections are rejected with key and constraint", "[tune_file]") {
+  CHECK_FALSE(Tune("").has_value());
+  REQUIRE_THROWS_WITH(Tune("[tune]\nsigma1 = [0.01, 0.05]\n"), Contains("tune.variables") && Contains("missing"));
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"k\"]\n"), Contains("'k' is not one of"));
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"l\"]\n"), Contains("tune.l") && Contains("missing"));
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"l\"]\nl = [10, 1]\n"), Contains("0 < lo < hi"));
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"sigma1\"]\nsigma1 = [0.01, 0.2]\n"),
+                      Contains("below the fixed sigma2"));
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\nalgorithm = \"bobyqa\"\n"),
+                      Contains("not a global algorithm"));
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\nepigraph = true\n"),
+                      Contains("epigraph"));
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\nout_of_sample_factor = 2\n"),
+                      Contains("out_of_sample_factor"));
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\nbudget = 3\n"),
+                      Contains("tune.budget") && Contains("unknown key"));
+}
