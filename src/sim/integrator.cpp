@@ -49,6 +49,9 @@ void IntegratorOptions::Validate() const {
   if (rtol < 1e-14) ThrowViolation("integrator.rtol", rtol, "rtol >= 1e-14 (double precision)");
   if (!(atol > 0.0) || !std::isfinite(atol)) ThrowViolation("integrator.atol", atol, "atol > 0");
   if (max_steps < 1) ThrowViolation("integrator.max_steps", max_steps, "max_steps >= 1");
+  if (max_error_test_failures < 1) {
+    ThrowViolation("integrator.max_error_test_failures", max_error_test_failures, ">= 1");
+  }
   if (!(max_step >= 0.0) || !std::isfinite(max_step)) {
     ThrowViolation("integrator.max_step", max_step, "max_step >= 0 (0: no limit)");
   }
@@ -148,6 +151,7 @@ class CvodeStepper : public Stepper {
     if (o.max_step > 0.0) CVodeSetMaxStep(mem_, o.max_step);
     if (o.initial_step > 0.0) CVodeSetInitStep(mem_, o.initial_step);
     CVodeSetMaxHnilWarns(mem_, -1);
+    CVodeSetMaxErrTestFails(mem_, o.max_error_test_failures);
   }
   ~CvodeStepper() override { CVodeFree(&mem_); }
   int Advance(double t_out, double* t_ret) override {
@@ -191,6 +195,7 @@ class ErkStepper : public Stepper {
     if (o.max_step > 0.0) ERKStepSetMaxStep(mem_, o.max_step);
     if (o.initial_step > 0.0) ERKStepSetInitStep(mem_, o.initial_step);
     ERKStepSetMaxHnilWarns(mem_, -1);
+    ERKStepSetMaxErrTestFails(mem_, o.max_error_test_failures);
   }
   ~ErkStepper() override { ERKStepFree(&mem_); }
   int Advance(double t_out, double* t_ret) override {

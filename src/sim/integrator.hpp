@@ -28,6 +28,11 @@ struct IntegratorOptions {
   long max_steps = 2'000'000; // total step budget over the whole run, ≥ 1
   double max_step = 0.0;      // largest step size (s); 0 means no limit
   double initial_step = 0.0;  // first step size (s); 0 lets the solver choose
+  // Error-test failures allowed in one step before the solver gives up. CVODE's default of 7
+  // ended 27 of 10 000 Example 1 study runs with step_size_underflow near the hysteresis
+  // reversals late in the horizon; with 20 the one examined (sample 1423) reaches the end, and
+  // runs that never fail are unchanged bit for bit.
+  int max_error_test_failures = 20;
   // The smallest step is 1e-12 max(1, |t_end|): below it t + h is within a few ulps of t. A step
   // that fails there ends the run with kStepSizeUnderflow (or kNonFiniteState if the right-hand
   // side was not finite), instead of creeping toward a singularity forever.

@@ -422,6 +422,43 @@ class BadInputTest(unittest.TestCase):
         self.assertEqual(p.returncode, 2)
 
 
+class TuneTest(unittest.TestCase):
+    def test_tune_is_deterministic_across_threads_and_keeps_sigma2_above_sigma1(self):
+        with open(os.path.join(STUDIES, "quick.toml")) as f:
+            text = f.read()
+        text += """
+[tune]
+variables = ["sigma1", "sigma2", "gamma"]
+sigma1 = [0.005, 0.05]
+sigma2_gap = [0.001, 0.3]
+gamma = [0.5, 20]
+scenarios = 3
+max_evaluations = 10
+"""
+        study = os.path.join(WORK, "tune_small.toml")
+        with open(study, "w") as f:
+            f.write(text)
+        results = []
+        for threads in ("1", "2"):
+            out = os.path.join(WORK, f"tune_t{threads}.h5")
+            p = run("tune", study, "-o", out, "--threads", threads, "--json")
+            self.assertIn(p.returncode, (0, 1), p.stderr)
+            j = json.loads(p.stdout)
+            for key in ("tuned", "paper", "out_of_sample", "global_result", "evaluations"):
+                self.assertIn(key, j)
+            self.assertEqual(j["out_of_sample"]["scenarios"], 30)
+            results.append(j["tuned"])
+            with h5py.File(out, "r") as f:
+                self.assertEqual(f.attrs["format"], "trackbound/tune")
+                h = f["history"]
+                self.assertTrue(np.all(h["candidate_sigma2"][:] > h["candidate_sigma1"][:]))
+                self.assertEqual(len(h["objective"]), j["evaluations"])
+        self.assertEqual(results[0], results[1])
+        p = run("tune", os.path.join(STUDIES, "quick.toml"))
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("no [tune] section", p.stderr)
+
+
 class PlotTest(unittest.TestCase):
     def test_figures_1_to_9(self):
         for example in ("1", "2"):
