@@ -88,16 +88,24 @@ void WriteParametersGroup(const h5::Group& g, const ClosedLoop& loop) {
   g.SetAttribute("x0", std::vector<double>(c.x0.data(), c.x0.data() + c.x0.size()));
 }
 
-namespace {
-
-void RenameInto(const std::string& tmp, const std::string& path) {
+void WriteAtomically(const std::string& path, const std::function<void(h5::File&)>& fill) {
+  const std::string tmp = path + ".partial";
   std::error_code ec;
+  try {
+    h5::File file = h5::File::Create(tmp);
+    fill(file);
+  } catch (...) {
+    std::filesystem::remove(tmp, ec);
+    throw;
+  }
   std::filesystem::rename(tmp, path, ec);
   if (ec) {
     std::filesystem::remove(tmp, ec);
     throw h5::Error("cannot move results into '" + path + "'");
   }
 }
+
+namespace {
 
 }  // namespace
 
@@ -131,9 +139,7 @@ nlohmann::json SummaryJson(const RunSummary& s, const TheoremBound& bound) {
 void WriteSimulationFile(const std::string& path, const ClosedLoop& loop,
                          const TheoremBound& bound, const SimulationOptions& options,
                          const RunSummary& summary, const Trace& trace) {
-  const std::string tmp = path + ".partial";
-  try {
-    h5::File file = h5::File::Create(tmp);
+  WriteAtomically(path, [&](h5::File& file) {
     WriteProvenance(file, "trackbound/simulate");
     file.SetAttribute("horizon", options.horizon);
     file.SetAttribute("output_dt", options.output_dt);
@@ -147,12 +153,7 @@ void WriteSimulationFile(const std::string& path, const ClosedLoop& loop,
     WriteTheoremGroup(file.CreateGroup("theorem"), loop, bound);
     WriteSummaryAttributes(file.CreateGroup("summary"), SummaryJson(summary, bound));
     WriteTracesGroup(file.CreateGroup("traces"), trace);
-  } catch (...) {
-    std::error_code ec;
-    std::filesystem::remove(tmp, ec);
-    throw;
-  }
-  RenameInto(tmp, path);
+  });
 }
 
 void WriteTheoremGroup(const h5::Group& th, const ClosedLoop& loop, const TheoremBound& bound) {
@@ -203,9 +204,7 @@ void WriteTracesGroup(const h5::Group& tg, const Trace& trace) {
 }
 
 void WriteHysteresisFile(const std::string& path, const HysteresisTrace& tr) {
-  const std::string tmp = path + ".partial";
-  try {
-    h5::File file = h5::File::Create(tmp);
+  WriteAtomically(path, [&](h5::File& file) {
     WriteProvenance(file, "trackbound/hysteresis");
     file.SetAttribute("alpha", tr.params.alpha);
     file.SetAttribute("c", tr.params.c);
@@ -217,12 +216,7 @@ void WriteHysteresisFile(const std::string& path, const HysteresisTrace& tr) {
     g.WriteDataset("t", tr.t, "s", "time");
     g.WriteDataset("v", tr.v, "v", "hysteresis input v = amplitude sin(omega t)");
     g.WriteDataset("u", tr.u, "u", "hysteresis output u of (2)");
-  } catch (...) {
-    std::error_code ec;
-    std::filesystem::remove(tmp, ec);
-    throw;
-  }
-  RenameInto(tmp, path);
+  });
 }
 
 }  // namespace trackbound::io

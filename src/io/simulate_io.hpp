@@ -2,6 +2,7 @@
 // Results of `trackbound simulate` and `trackbound hysteresis`: HDF5 files and JSON summaries.
 
 #include <nlohmann/json.hpp>
+#include <functional>
 #include <string>
 
 #include "core/bounds.hpp"
@@ -23,6 +24,9 @@ void WriteTheoremGroup(const h5::Group& g, const ClosedLoop& loop, const Theorem
 void WriteSummaryAttributes(const h5::Group& g, const nlohmann::json& summary);
 void WriteTracesGroup(const h5::Group& g, const Trace& trace);
 void WriteProvenance(const h5::Group& file, const std::string& format);
+// Creates path + ".partial", lets fill write it, closes it and renames it to path; on any error
+// the partial file is removed and the exception rethrown. No half-written file has the final name.
+void WriteAtomically(const std::string& path, const std::function<void(h5::File&)>& fill);
 
 // Writes the full traces, the theorem's constants and the summary. Written to path + ".partial"
 // and renamed on success, so no half-written file carries the final name.

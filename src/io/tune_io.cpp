@@ -54,9 +54,7 @@ nlohmann::json TuneJson(const StudySpec& study, const TuneSpec& spec, const Tune
 
 void WriteTuneFile(const std::string& path, const StudySpec& study, const TuneSpec& spec,
                    const TuneOutcome& o) {
-  const std::string tmp = path + ".partial";
-  try {
-    h5::File f = h5::File::Create(tmp);
+  WriteAtomically(path, [&](h5::File& f) {
     WriteProvenance(f, "trackbound/tune");
     f.SetAttribute("study_name", study.name);
     f.SetAttribute("study_text", study.source_text);
@@ -89,12 +87,7 @@ void WriteTuneFile(const std::string& path, const StudySpec& study, const TuneSp
     h.WriteDataset("phase", phase, "0/1", "0 global search, 1 local polish");
     h.WriteDataset("candidate_sigma1", sigma1, "1/s", "sigma1 of the candidate");
     h.WriteDataset("candidate_sigma2", sigma2, "1/s", "sigma2 of the candidate (always > sigma1)");
-  } catch (...) {
-    std::error_code ec;
-    std::filesystem::remove(tmp, ec);
-    throw;
-  }
-  std::filesystem::rename(tmp, path);
+  });
 }
 
 }  // namespace trackbound::io
