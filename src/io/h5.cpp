@@ -239,30 +239,6 @@ Object Group::OpenDataset(const std::string& name, std::size_t cache_bytes) cons
   return Object(Check(ds, "open dataset " + name));
 }
 
-std::vector<double> Group::ReadColumns(const std::string& name, std::size_t first_col,
-                                       std::size_t ncols, std::size_t* rows) const {
-  const Object ds = OpenDataset(name, 0);  // column blocks are read once: no cache
-  const hid_t file_space = H5Dget_space(ds.id());
-  hsize_t dims[2] = {0, 0};
-  if (H5Sget_simple_extent_ndims(file_space) != 2) {
-    H5Sclose(file_space);
-    throw Error("HDF5: dataset " + name + " is not 2-D");
-  }
-  H5Sget_simple_extent_dims(file_space, dims, nullptr);
-  const hsize_t start[2] = {0, first_col};
-  const hsize_t count[2] = {dims[0], ncols};
-  std::vector<double> out(static_cast<std::size_t>(dims[0] * ncols));
-  H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, count, nullptr);
-  const hid_t mem_space = H5Screate_simple(2, count, nullptr);
-  const herr_t st =
-      H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, out.data());
-  H5Sclose(mem_space);
-  H5Sclose(file_space);
-  CheckStatus(st, "read columns of " + name);
-  if (rows != nullptr) *rows = static_cast<std::size_t>(dims[0]);
-  return out;
-}
-
 std::vector<double> Group::ReadRows(const std::string& name, std::size_t first,
                                     std::size_t count) const {
   const Object ds = OpenDataset(name);

@@ -63,9 +63,6 @@ class Group : public Object {
                        std::size_t cache_bytes = 32 << 10) const;
   // Writes rows [first, first + data.size()/width) of a dataset made by CreateDataset.
   static void WriteRows(const Object& dataset, std::size_t first, const std::vector<double>& data);
-  // Reads columns [first_col, first_col + ncols) of all rows of a 2-D dataset, row-major.
-  std::vector<double> ReadColumns(const std::string& name, std::size_t first_col,
-                                  std::size_t ncols, std::size_t* rows) const;
   Object OpenDataset(const std::string& name, std::size_t cache_bytes = 1 << 20) const;
   // Reads rows [first, first + count) of a 1-D or 2-D dataset, row-major.
   std::vector<double> ReadRows(const std::string& name, std::size_t first, std::size_t count) const;

@@ -19,6 +19,15 @@ void SimulationOptions::Validate() const {
   integrator.Validate();
 }
 
+SimulationOptions ConfirmationOptions(const SimulationOptions& options) {
+  SimulationOptions tight = options;
+  tight.integrator.method = Method::kBdf;
+  tight.integrator.rtol /= 100.0;
+  tight.integrator.atol /= 100.0;
+  tight.envelope_points = 0;
+  return tight;
+}
+
 std::vector<double> OutputGrid(double horizon, double dt) {
   const auto steps = static_cast<long>(std::ceil(horizon / dt - 1e-9));
   std::vector<double> grid;

@@ -67,6 +67,10 @@ struct RunSummary {
 RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
                     const SimulationOptions& options, Trace* trace = nullptr);
 
+// The settings of a confirmation run: BDF at 100x tighter rtol and atol, no envelope. A study
+// reruns violations and numerical failures with them; the tuner retries failed scenarios.
+SimulationOptions ConfirmationOptions(const SimulationOptions& options);
+
 // The output grid 0, dt, 2 dt, …, horizon (the last point is the horizon exactly).
 std::vector<double> OutputGrid(double horizon, double dt);
 // The indices of `points` output times spread evenly over a grid of `grid_size` times.

@@ -68,13 +68,8 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
     if (r.checks.cls == RunClass::kViolatesCertified ||
         r.checks.cls == RunClass::kViolatesEmpiricalOnly ||
         r.checks.cls == RunClass::kNumericalFailure) {
-      SimulationOptions tight = options;
-      tight.integrator.method = Method::kBdf;
-      tight.integrator.rtol /= 100.0;
-      tight.integrator.atol /= 100.0;
-      tight.envelope_points = 0;
       r.rerun = true;
-      r.confirm_summary = Simulate(loop, bound, tight);
+      r.confirm_summary = Simulate(loop, bound, ConfirmationOptions(options));
       r.confirm_checks = CheckRun(loop, r.confirm_summary, d0, assumptions);
       r.confirmed = (r.checks.cls == RunClass::kNumericalFailure)
                         ? r.confirm_checks.cls == RunClass::kNumericalFailure

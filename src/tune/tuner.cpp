@@ -89,12 +89,9 @@ ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const Cl
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
     RunSummary s = Simulate(loop, bound, study.simulation);
     if (!s.status.ok()) {
-      // As in a study: a run that fails at the study's tolerances is retried at 100x tighter ones
-      // before it counts as a failure (a breakdown of the tolerances, not of the design).
-      SimulationOptions tight = study.simulation;
-      tight.integrator.rtol /= 100.0;
-      tight.integrator.atol /= 100.0;
-      s = Simulate(loop, bound, tight);
+      // As in a study: a run that fails at the study's tolerances is retried with the
+      // confirmation settings before it counts as a failure (a breakdown of the tolerances).
+      s = Simulate(loop, bound, ConfirmationOptions(study.simulation));
     }
     if (!s.status.ok()) {
       out.failed = true;
