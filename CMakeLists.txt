@@ -64,6 +64,7 @@ add_subdirectory(src/core)
 add_subdirectory(src/sim)
 add_subdirectory(src/study)
 add_subdirectory(src/tune)
+add_subdirectory(src/falsify)
 add_subdirectory(src/io)
 add_subdirectory(src/cli)
 

@@ -164,12 +164,12 @@ class Reader {
 };
 
 // Adds q as a parameter (uncertain) or applies it to the base config (fixed).
-void Add(StudySpec& spec, const std::string& name, const Uncertain& q,
+void Add(StudySpec& spec, const std::string& name, const std::string& key, const Uncertain& q,
          std::function<void(ClosedLoopConfig&, double)> apply) {
   if (IsFixed(q)) {
     apply(spec.base, std::get<double>(q));
   } else {
-    spec.parameters.push_back(UncertainParameter{name, q, std::move(apply)});
+    spec.parameters.push_back(UncertainParameter{name, q, std::move(apply), key});
   }
 }
 
@@ -222,19 +222,19 @@ void ParseSinusoids(const Reader& r, StudySpec& spec, const toml::node& n, const
       return reference ? c.reference.terms[i] : c.plant.disturbance.terms[i];
     };
     if (const toml::node* v = t->get("amplitude")) {
-      Add(spec, prefix + "_amplitude_" + idx, r.GetUncertain(*v, k + ".amplitude"),
+      Add(spec, prefix + "_amplitude_" + idx, k + ".amplitude", r.GetUncertain(*v, k + ".amplitude"),
           [term](ClosedLoopConfig& c, double x) { term(c).amplitude = x; });
     } else {
       r.Fail(a.get(i), k + ".amplitude", "missing");
     }
     if (const toml::node* v = t->get("omega")) {
-      Add(spec, prefix + "_omega_" + idx, r.GetUncertain(*v, k + ".omega"),
+      Add(spec, prefix + "_omega_" + idx, k + ".omega", r.GetUncertain(*v, k + ".omega"),
           [term](ClosedLoopConfig& c, double x) { term(c).omega = x; });
     } else {
       r.Fail(a.get(i), k + ".omega", "missing");
     }
     if (const toml::node* v = t->get("phase")) {
-      Add(spec, prefix + "_phase_" + idx, r.GetUncertain(*v, k + ".phase"),
+      Add(spec, prefix + "_phase_" + idx, k + ".phase", r.GetUncertain(*v, k + ".phase"),
           [term](ClosedLoopConfig& c, double x) { term(c).phase = x; });
     }
   }
@@ -338,12 +338,12 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     const toml::array& a = r.Array(*v, "plant.a");
     if (a.size() != nr) r.Fail(v, "plant.a", "has " + std::to_string(a.size()) + " entries; one per regressor, r = " + std::to_string(nr));
     for (std::size_t i = 0; i < a.size(); ++i) {
-      Add(spec, "a" + std::to_string(i + 1), r.GetUncertain(*a.get(i), "plant.a[" + std::to_string(i) + "]"),
+      Add(spec, "a" + std::to_string(i + 1), "plant.a[" + std::to_string(i) + "]", r.GetUncertain(*a.get(i), "plant.a[" + std::to_string(i) + "]"),
           [i](ClosedLoopConfig& c, double x) { c.plant.a[i] = x; });
     }
   }
   if (const toml::node* v = pl->get("b")) {
-    Add(spec, "b", r.GetUncertain(*v, "plant.b"), [](ClosedLoopConfig& c, double x) { c.plant.b = x; });
+    Add(spec, "b", "plant.b", r.GetUncertain(*v, "plant.b"), [](ClosedLoopConfig& c, double x) { c.plant.b = x; });
   }
 
   // [actuator]
@@ -373,7 +373,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       if (key == "m") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.m = x; };
       if (key == "b_r") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.b_r = x; };
       if (key == "b_l") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.b_l = x; };
-      Add(spec, key, q, apply);
+      Add(spec, key, "actuator." + key, q, apply);
     }
   }
 
@@ -407,7 +407,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     }
     if (const toml::node* v = ct->get("h_i")) p.h_i = r.Numbers(*v, "controller.h_i");
     if (const toml::node* v = ct->get("theta_hat0")) {
-      Add(spec, "theta_hat0", r.GetUncertain(*v, "controller.theta_hat0"),
+      Add(spec, "theta_hat0", "controller.theta_hat0", r.GetUncertain(*v, "controller.theta_hat0"),
           [](ClosedLoopConfig& c, double x) { c.controller.theta_hat0 = x; });
     }
   }
@@ -419,7 +419,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       const toml::array& a = r.Array(*v, "initial.x0");
       if (static_cast<int>(a.size()) != n) r.Fail(v, "initial.x0", "has " + std::to_string(a.size()) + " entries; n = " + std::to_string(n));
       for (std::size_t i = 0; i < a.size(); ++i) {
-        Add(spec, "x0_" + std::to_string(i + 1), r.GetUncertain(*a.get(i), "initial.x0[" + std::to_string(i) + "]"),
+        Add(spec, "x0_" + std::to_string(i + 1), "initial.x0[" + std::to_string(i) + "]", r.GetUncertain(*a.get(i), "initial.x0[" + std::to_string(i) + "]"),
             [i](ClosedLoopConfig& c, double x) { c.x0[static_cast<Eigen::Index>(i)] = x; });
       }
     }
@@ -429,7 +429,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   if (const toml::table* rf = r.Table(root, "reference")) {
     r.CheckKeys(*rf, "reference.", {"offset", "terms", "amplitude", "omega", "phase"});
     if (const toml::node* v = rf->get("offset")) {
-      Add(spec, "reference_offset", r.GetUncertain(*v, "reference.offset"),
+      Add(spec, "reference_offset", "reference.offset", r.GetUncertain(*v, "reference.offset"),
           [](ClosedLoopConfig& c, double x) { c.reference.offset = x; });
     }
     if (const toml::node* v = rf->get("terms")) {
@@ -465,10 +465,10 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       r.CheckKeys(*ds, "disturbance.", {"kind", "amplitude", "time"});
       const toml::node* a = ds->get("amplitude");
       if (a == nullptr) r.Fail(ds, "disturbance.amplitude", "missing");
-      Add(spec, "step_amplitude", r.GetUncertain(*a, "disturbance.amplitude"),
+      Add(spec, "step_amplitude", "disturbance.amplitude", r.GetUncertain(*a, "disturbance.amplitude"),
           [](ClosedLoopConfig& c, double x) { c.plant.disturbance.step_amplitude = x; });
       if (const toml::node* t = ds->get("time")) {
-        Add(spec, "step_time", r.GetUncertain(*t, "disturbance.time"),
+        Add(spec, "step_time", "disturbance.time", r.GetUncertain(*t, "disturbance.time"),
             [](ClosedLoopConfig& c, double x) { c.plant.disturbance.step_time = x; });
       }
     } else if (kind == "noise") {
@@ -545,7 +545,7 @@ std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& sou
   r.CheckKeys(*t, "tune.", {"variables", "sigma1", "sigma2_gap", "l", "gamma", "objective", "effort",
                             "effort_weight", "v_max", "scenarios", "out_of_sample_factor",
                             "out_of_sample_seed", "algorithm", "local", "epigraph",
-                            "max_evaluations", "max_seconds", "seed"});
+                            "max_evaluations", "max_seconds", "seed", "scenario_max_steps"});
   TuneSpec spec;
   spec.out_of_sample_seed = study.seed + 1;
   const toml::node* vars = t->get("variables");
@@ -617,6 +617,7 @@ std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& sou
   int_in("out_of_sample_seed", 0, std::numeric_limits<std::int64_t>::max(), &spec.out_of_sample_seed);
   int_in("max_evaluations", 1, 1000000, &spec.optimizer.max_evaluations);
   int_in("seed", 0, 0xffffffffLL, &spec.optimizer.seed);
+  int_in("scenario_max_steps", 1, 1000000000, &spec.scenario_max_steps);
   if (spec.out_of_sample_seed == study.seed) {
     r.Fail(t->get("out_of_sample_seed"), "tune.out_of_sample_seed", "must differ from study.seed (fresh scenarios)");
   }

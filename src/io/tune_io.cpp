@@ -68,7 +68,8 @@ void WriteTuneFile(const std::string& path, const StudySpec& study, const TuneSp
       const std::string name = spec.variables[v].name == "sigma2" ? "sigma2_gap" : spec.variables[v].name;
       h.WriteDataset(name, col, "", "design variable " + name + " of each evaluation (sigma2_gap = sigma2 - sigma1)");
     }
-    std::vector<double> objective, constraint, feasible, phase, sigma1, sigma2, index;
+    std::vector<double> objective, constraint, feasible, phase, sigma1, sigma2, index, seconds;
+    nlohmann::json failures = nlohmann::json::array();
     for (std::size_t i = 0; i < hist.size(); ++i) {
       const EvaluationRecord& e = hist[i];
       const ControllerParams p = ApplyDesign(study.base.controller, spec, e.x);
@@ -79,6 +80,8 @@ void WriteTuneFile(const std::string& path, const StudySpec& study, const TuneSp
       phase.push_back(e.phase == "global" ? 0.0 : 1.0);
       sigma1.push_back(p.sigma1);
       sigma2.push_back(p.sigma2);
+      seconds.push_back(e.seconds);
+      if (!e.failure.empty()) failures.push_back({{"evaluation", i}, {"message", e.failure}});
     }
     h.WriteDataset("evaluation", index, "1", "evaluation number");
     h.WriteDataset("objective", objective, "", "worst case over the scenarios of the objective (inf: failed)");
@@ -87,6 +90,8 @@ void WriteTuneFile(const std::string& path, const StudySpec& study, const TuneSp
     h.WriteDataset("phase", phase, "0/1", "0 global search, 1 local polish");
     h.WriteDataset("candidate_sigma1", sigma1, "1/s", "sigma1 of the candidate");
     h.WriteDataset("candidate_sigma2", sigma2, "1/s", "sigma2 of the candidate (always > sigma1)");
+    h.WriteDataset("seconds", seconds, "s", "wall time of the evaluation (the one column that is not reproducible)");
+    h.SetAttribute("failures_json", failures.dump());
   });
 }
 

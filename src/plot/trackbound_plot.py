@@ -13,6 +13,11 @@ A "trackbound/study" file (Monte Carlo study) gives three figures, written
 as <stem>_<what>.png: the envelope of ||e(t)|| across the runs with the
 bound (34) (envelope), histograms of max_t ||e||/B(t) (ratio_hist), and
 ratio_certified against every uncertain parameter (ratio_vs_params).
+A "trackbound/tune" file gives <stem>_convergence.png: the worst-case
+objective of every evaluation and the best feasible value so far against the
+evaluation number (failed candidates marked at the top), with the paper's
+design and the tuned design's out-of-sample worst case as reference lines,
+and the design variables of every evaluation below it.
 Exit status: 0 on success, 2 when FILE.h5 is not a trackbound result.
 """
 
@@ -827,12 +832,93 @@ def plot_study_file(h5, h5_path):
     return paths
 
 
+# ---------------------------------------------------------------- tuning
+
+
+def fig_tune_convergence(h5):
+    """Objective and best-so-far against the evaluation; the design variables below."""
+    summary = json.loads(text(h5.attrs["summary_json"]))
+    hist = h5["history"]
+    n = hist["objective"].shape[0]
+    k = np.arange(1, n + 1)
+    objective = np.asarray(hist["objective"][:], dtype=float)
+    feasible = np.asarray(hist["feasible"][:], dtype=float) > 0.5
+    phase = np.asarray(hist["phase"][:], dtype=float)
+    finite = np.isfinite(objective)
+    best = np.full(n, np.nan)
+    running = math.inf
+    for i in range(n):
+        if feasible[i] and objective[i] < running:
+            running = objective[i]
+        best[i] = running if math.isfinite(running) else np.nan
+    names = [v for v in ("sigma1", "sigma2_gap", "l", "gamma") if v in hist]
+    fig, axes = plt.subplots(2, 1, figsize=(FIGSIZE[0] * 1.45, FIGSIZE[1] * 1.5), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 2]})
+    ax = axes[0]
+    ok = feasible & finite
+    limit = finite & ~feasible
+    ax.plot(k[ok & (phase == 0)], objective[ok & (phase == 0)], "o", ms=3.5, color="tab:blue",
+            alpha=0.6, label="evaluation, global search")
+    ax.plot(k[ok & (phase == 1)], objective[ok & (phase == 1)], "s", ms=3.5, color="tab:green",
+            alpha=0.7, label="evaluation, local polish")
+    if limit.any():
+        ax.plot(k[limit], objective[limit], "x", ms=5, color="tab:orange",
+                label="breaks a hard limit (infeasible)")
+    ax.step(k, best, where="post", color="black", lw=1.6, label="best feasible so far")
+    paper = summary.get("in_sample_worst", {}).get("paper")
+    if paper is not None:
+        ax.axhline(paper, color="tab:red", ls="--", lw=1.2, label=f"paper's design, in sample ({paper:.4g})")
+    oos = summary.get("out_of_sample", {})
+    if oos.get("paper_worst") is not None:
+        ax.axhline(oos["paper_worst"], color="tab:red", ls=":", lw=1.4,
+                   label=f"paper's design, {oos.get('scenarios')} fresh scenarios ({oos['paper_worst']:.4g})")
+    if oos.get("tuned_worst") is not None:
+        ax.axhline(oos["tuned_worst"], color="tab:purple", ls=":", lw=1.4,
+                   label=f"tuned design, {oos.get('scenarios')} fresh scenarios ({oos['tuned_worst']:.4g})")
+    shown = objective[finite]
+    positive_values = shown[shown > 0]
+    if positive_values.size and positive_values.max() / positive_values.min() > 30:
+        ax.set_yscale("log")
+    failed = ~finite
+    if failed.any():
+        low, high = ax.get_ylim()
+        ax.plot(k[failed], np.full(failed.sum(), high), "v", ms=6, color="tab:red", clip_on=False,
+                label=f"a scenario failed ({failed.sum()} candidates, infeasible)")
+        ax.set_ylim(low, high)
+    ax.set_ylabel(f"worst case of {summary.get('objective', 'objective')}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax2 = axes[1]
+    for name in names:
+        values = np.asarray(hist[name][:], dtype=float)
+        lo, hi = np.nanmin(values), np.nanmax(values)
+        scaled = (values - lo) / (hi - lo) if hi > lo else np.zeros_like(values)
+        ax2.plot(k, scaled, ".-", ms=3, lw=0.6, label=f"{name} [{lo:.3g}, {hi:.3g}]")
+    ax2.set_ylabel("design variable,\nscaled to its range in the history")
+    ax2.set_xlabel("evaluation")
+    ax2.grid(True, alpha=0.3)
+    ax2.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle(f"{summary.get('study', '')}: tuning with {summary.get('algorithm')}"
+                 f" + {summary.get('local')}, {n} evaluations x {summary.get('scenarios')} scenarios",
+                 fontsize="medium")
+    return fig
+
+
+def plot_tune_file(h5, h5_path):
+    """The convergence figure of a tuning run."""
+    if "history" not in h5 or "objective" not in h5["history"] or "summary_json" not in h5.attrs:
+        raise NotOurs("trackbound/tune file without history/objective or summary_json")
+    stem, _ = os.path.splitext(h5_path)
+    return [save(fig_tune_convergence(h5), f"{stem}_convergence.png")]
+
+
 # ---------------------------------------------------------------- main
 
 PLOTTERS = {
     "trackbound/hysteresis": plot_hysteresis_file,
     "trackbound/simulate": plot_simulate_file,
     "trackbound/study": plot_study_file,
+    "trackbound/tune": plot_tune_file,
 }
 
 

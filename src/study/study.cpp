@@ -1,6 +1,8 @@
 #include "study/study.hpp"
 
 #include <cmath>
+#include <stdexcept>
+#include <string>
 
 namespace trackbound {
 
@@ -16,13 +18,16 @@ void AddNoise(const StudySpec& spec, std::uint64_t sample, double rms, ClosedLoo
   }
 }
 
+// u: the design's uniform point (nullptr: medians); direct: the values themselves instead.
 ClosedLoopConfig Build(const StudySpec& spec, std::uint64_t sample, const double* u,
-                       std::vector<double>* values) {
+                       std::vector<double>* values, const double* direct = nullptr) {
   ClosedLoopConfig c = spec.base;
   if (values != nullptr) values->clear();
   int d = 0;
   for (const UncertainParameter& p : spec.parameters) {
-    const double v = u == nullptr ? Median(p.distribution) : InverseCdf(p.distribution, u[d]);
+    const double v = direct != nullptr ? direct[d]
+                     : u == nullptr    ? Median(p.distribution)
+                                       : InverseCdf(p.distribution, u[d]);
     ++d;
     p.apply(c, v);
     if (values != nullptr) values->push_back(v);
@@ -32,7 +37,7 @@ ClosedLoopConfig Build(const StudySpec& spec, std::uint64_t sample, const double
     if (IsFixed(spec.noise.rms)) {
       rms = std::get<double>(spec.noise.rms);
     } else {
-      rms = u == nullptr ? Median(spec.noise.rms) : InverseCdf(spec.noise.rms, u[d]);
+      rms = direct != nullptr ? direct[d] : u == nullptr ? Median(spec.noise.rms) : InverseCdf(spec.noise.rms, u[d]);
       if (values != nullptr) values->push_back(rms);
     }
     AddNoise(spec, sample, rms, c);
@@ -50,6 +55,15 @@ ClosedLoopConfig SampleConfig(const StudySpec& spec, const Design& design, std::
 
 ClosedLoopConfig NominalConfig(const StudySpec& spec, std::vector<double>* values) {
   return Build(spec, 0, nullptr, values);
+}
+
+ClosedLoopConfig ConfigAt(const StudySpec& spec, const std::vector<double>& values,
+                          std::uint64_t noise_sample) {
+  if (values.size() != static_cast<std::size_t>(spec.dims())) {
+    throw std::invalid_argument("ConfigAt: " + std::to_string(values.size()) + " values for " +
+                                std::to_string(spec.dims()) + " uncertain parameters");
+  }
+  return Build(spec, noise_sample, nullptr, nullptr, values.data());
 }
 
 std::vector<std::string> ParameterNames(const StudySpec& spec) {

@@ -20,6 +20,7 @@ struct UncertainParameter {
   std::string name;  // dataset name, e.g. "a2", "c", "x0_1", "reference_amplitude_1"
   Uncertain distribution;
   std::function<void(ClosedLoopConfig&, double)> apply;  // writes the value into a config
+  std::string key;   // where the study file gives it, e.g. "plant.a[1]", "actuator.c"
 };
 
 // Band-limited noise d(t) = Σ_{k=1..M} A sin(ω_k t + φ_k), ω_k = bandwidth (k − ½)/M,
@@ -53,6 +54,10 @@ ClosedLoopConfig SampleConfig(const StudySpec& spec, const Design& design, std::
                               std::vector<double>* values);
 // The nominal point: fixed values and each distribution's median (noise phases of sample 0).
 ClosedLoopConfig NominalConfig(const StudySpec& spec, std::vector<double>* values);
+// The loop at given values of the uncertain parameters (order of ParameterNames; noise phases
+// of sample `noise_sample`): the point a worst-case search evaluates.
+ClosedLoopConfig ConfigAt(const StudySpec& spec, const std::vector<double>& values,
+                          std::uint64_t noise_sample = 0);
 // Names of the per-sample parameter datasets, in the order of `values`.
 std::vector<std::string> ParameterNames(const StudySpec& spec);
 

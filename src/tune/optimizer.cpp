@@ -74,9 +74,11 @@ struct Search {
     const std::size_t n = variables->size();
     if (last_z.size() == n && std::equal(last_z.begin(), last_z.end(), z)) return last;
     const std::vector<double> x = ToUser(z);
+    const auto start = std::chrono::steady_clock::now();
     last = (*problem)(x);
     last_z.assign(z, z + n);
     EvaluationRecord rec;
+    rec.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     rec.x = x;
     rec.phase = phase;
     const bool shape_ok = !last.values.empty() &&
@@ -87,6 +89,7 @@ struct Search {
     for (double g : last.constraints) finite = finite && std::isfinite(g);
     if (!finite) last.failed = true;
     if (last.failed) {
+      rec.failure = last.message.empty() ? "non-finite or mis-shaped values" : last.message;
       rec.objective = std::numeric_limits<double>::infinity();
       rec.max_constraint = std::numeric_limits<double>::infinity();
       rec.feasible = false;
@@ -103,6 +106,10 @@ struct Search {
       result->best_x = x;
     }
     result->history.push_back(std::move(rec));
+    if (last.stop) {
+      result->stopped = true;
+      if (opt != nullptr) nlopt_force_stop(opt);
+    }
     return last;
   }
 };
@@ -176,17 +183,31 @@ OptimizationResult MinimizeMax(const std::vector<DesignVariable>& variables,
   s.problem = &problem;
   s.result = &result;
   const std::size_t n = variables.size();
+  if (!options.start.empty() && options.start.size() != n) {
+    ThrowViolation("optimizer start", static_cast<long>(options.start.size()), "one value per variable");
+  }
   std::vector<double> lo(n), hi(n), z(n);
   for (std::size_t i = 0; i < n; ++i) {
     const DesignVariable& v = variables[i];
     lo[i] = v.log_scale ? std::log(v.lo) : v.lo;
     hi[i] = v.log_scale ? std::log(v.hi) : v.hi;
     z[i] = 0.5 * (lo[i] + hi[i]);
+    if (!options.start.empty()) {
+      const double x = options.start[i];
+      const double zi = v.log_scale ? (x > 0.0 ? std::log(x) : lo[i]) : x;
+      z[i] = std::isfinite(zi) ? std::clamp(zi, lo[i], hi[i]) : 0.5 * (lo[i] + hi[i]);
+    }
   }
-  // The centre of the box fixes the number of scenario values and constraints.
+
+  // The first point (the centre of the box, or options.start) fixes the number of scenario
+  // values and constraints.
   s.phase = "global";
   const EvaluationResult first = s.Evaluate(z.data());
   if (s.error) std::rethrow_exception(s.error);
+  if (result.stopped) {
+    result.global_result = "NLOPT_FORCED_STOP";
+    return result;
+  }
   s.num_values = first.values.size();
   s.num_constraints = first.constraints.size();
   if (s.num_values == 0) ThrowViolation("tune objective", 0, "at least one scenario value");
@@ -234,7 +255,7 @@ OptimizationResult MinimizeMax(const std::vector<DesignVariable>& variables,
     return nlopt_result_to_string(code);
   };
   result.global_result = run_phase(options.global, global_budget, "global", z);
-  if (options.local && local_budget > 0) {
+  if (options.local && local_budget > 0 && !result.stopped) {
     std::vector<double> start(n);
     if (result.feasible) {
       for (std::size_t i = 0; i < n; ++i) {

@@ -39,6 +39,9 @@ struct OptimizerOptions {
   double xtol_rel = 1e-4;       // relative step tolerance of the local phase
   unsigned seed = 1;            // NLopt's random seed (CRS2, ISRES): same seed, same search
   bool epigraph = false;        // minimax in epigraph form (needs TakesConstraints algorithms)
+  // Where the global phase starts (user units, inside the bounds); empty: the centre of the box.
+  // The first evaluation is always this point.
+  std::vector<double> start;
 };
 
 // One evaluation of the problem at x (user units): the scenario values J_i(x) whose maximum is
@@ -49,6 +52,7 @@ struct EvaluationResult {
   std::vector<double> constraints;  // g_j(x) ≤ 0
   bool failed = false;
   std::string message;
+  bool stop = false;  // end the whole search after this evaluation (e.g. a confirmed counterexample)
 };
 using MinimaxProblem = std::function<EvaluationResult(const std::vector<double>& x)>;
 
@@ -58,6 +62,8 @@ struct EvaluationRecord {
   double max_constraint = 0.0;
   bool feasible = true;
   std::string phase;       // "global" or "local"
+  double seconds = 0.0;    // wall time of the evaluation (informational: not reproducible)
+  std::string failure;     // why the evaluation failed ("" if it did not)
 };
 
 struct OptimizationResult {
@@ -66,6 +72,7 @@ struct OptimizationResult {
   bool feasible = false;        // best_x satisfies every constraint and did not fail
   std::string global_result;    // NLopt's result code as text, e.g. "NLOPT_MAXEVAL_REACHED"
   std::string local_result;     // "" if no polish ran
+  bool stopped = false;         // an evaluation asked the search to stop
   std::vector<EvaluationRecord> history;
 };
 

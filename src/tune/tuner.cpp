@@ -87,11 +87,13 @@ ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const Cl
     c.controller = design;
     const ClosedLoop loop(c, /*enforce_assumptions=*/false);
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
-    RunSummary s = Simulate(loop, bound, study.simulation);
-    if (!s.status.ok()) {
+    SimulationOptions options = study.simulation;
+    if (spec.scenario_max_steps > 0) options.integrator.max_steps = spec.scenario_max_steps;
+    RunSummary s = Simulate(loop, bound, options);
+    if (!s.status.ok() && s.status.code != SimStatusCode::kMaxStepsExceeded) {
       // As in a study: a run that fails at the study's tolerances is retried with the
       // confirmation settings before it counts as a failure (a breakdown of the tolerances).
-      s = Simulate(loop, bound, ConfirmationOptions(study.simulation));
+      s = Simulate(loop, bound, ConfirmationOptions(options));
     }
     if (!s.status.ok()) {
       out.failed = true;
@@ -151,9 +153,13 @@ TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads) {
       [&](const std::vector<double>& x) { return EvaluateDesign(study, spec, in_sample, x, threads); },
       spec.optimizer);
   out.paper_x = BaseDesign(study.base.controller, spec);
+  // The out-of-sample check gives both designs the study's own step budget: the tuning budget
+  // scenario_max_steps is a cost limit of the search, not a property of the designs.
+  TuneSpec unlimited = spec;
+  unlimited.scenario_max_steps = 0;
   const auto worst = [&](const ScenarioSet& set, const std::vector<double>& x, bool* failed,
-                         std::string* message) {
-    const EvaluationResult r = EvaluateDesign(study, spec, set, x, threads);
+                         std::string* message, const TuneSpec& with) {
+    const EvaluationResult r = EvaluateDesign(study, with, set, x, threads);
     *failed = r.failed;
     *message = r.message;
     return r.values.empty() ? kNaN : *std::max_element(r.values.begin(), r.values.end());
@@ -161,18 +167,18 @@ TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads) {
   bool ignored = false;
   std::string ignored_message;
   out.in_sample_worst = out.optimization.best_objective;
-  out.paper_in_sample_worst = worst(in_sample, out.paper_x, &ignored, &ignored_message);
+  out.paper_in_sample_worst = worst(in_sample, out.paper_x, &ignored, &ignored_message, spec);
   out.out_of_sample_count = static_cast<std::uint64_t>(spec.scenarios) * static_cast<std::uint64_t>(spec.out_of_sample_factor);
   const ScenarioSet fresh = MakeScenarios(study, out.out_of_sample_count, spec.out_of_sample_seed);
   if (out.optimization.feasible) {
     out.tuned_out_of_sample_worst = worst(fresh, out.optimization.best_x, &out.tuned_out_of_sample_failed,
-                                          &out.tuned_out_of_sample_message);
+                                          &out.tuned_out_of_sample_message, unlimited);
   } else {
     out.tuned_out_of_sample_failed = true;
     out.tuned_out_of_sample_worst = kNaN;
   }
   out.paper_out_of_sample_worst = worst(fresh, out.paper_x, &out.paper_out_of_sample_failed,
-                                        &out.paper_out_of_sample_message);
+                                        &out.paper_out_of_sample_message, unlimited);
   out.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }

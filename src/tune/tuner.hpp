@@ -25,6 +25,11 @@ struct TuneSpec {
   int scenarios = 32;                // N, drawn once from the study (its design and seed)
   int out_of_sample_factor = 10;     // the fresh set has factor · N scenarios
   std::uint64_t out_of_sample_seed = 0;
+  // Step budget of each scenario's simulation (0: the study's [simulation] max_steps). A candidate
+  // whose loop needs more steps than this on any scenario is infeasible: a budget in steps, not
+  // seconds, keeps the search identical for every thread count and machine. A scenario that runs
+  // out of it is not retried at tighter tolerances (which would need more steps still).
+  long scenario_max_steps = 0;
   OptimizerOptions optimizer;
 };
 

@@ -453,7 +453,18 @@ max_evaluations = 10
                 h = f["history"]
                 self.assertTrue(np.all(h["candidate_sigma2"][:] > h["candidate_sigma1"][:]))
                 self.assertEqual(len(h["objective"]), j["evaluations"])
+                self.assertEqual(len(h["seconds"]), j["evaluations"])
+                self.assertTrue(np.all(h["seconds"][:] >= 0.0))
+                failures = json.loads(h.attrs["failures_json"])
+                infeasible = np.flatnonzero(~np.isfinite(h["objective"][:]))
+                self.assertEqual(sorted(x["evaluation"] for x in failures), list(infeasible))
         self.assertEqual(results[0], results[1])
+        # The convergence figure of the tuning run.
+        p = run("plot", os.path.join(WORK, "tune_t1.h5"))
+        self.assertEqual(p.returncode, 0, p.stderr)
+        png = os.path.join(WORK, "tune_t1_convergence.png")
+        self.assertIn(png, p.stdout)
+        self.assertGreater(os.path.getsize(png), 10000)
         p = run("tune", os.path.join(STUDIES, "quick.toml"))
         self.assertEqual(p.returncode, 2)
         self.assertIn("no [tune] section", p.stderr)

@@ -63,3 +63,22 @@ TEST_CASE("Invalid [tune] sections are rejected with key and constraint", "[tune
   REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\nbudget = 3\n"),
                       Contains("tune.budget") && Contains("unknown key"));
 }
+
+TEST_CASE("A scenario over its step budget makes the candidate infeasible, and is not retried", "[tune_file]") {
+  const StudySpec s = io::ParseStudy(kBase + "[simulation]\nhorizon = 2\n[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\n"
+                                             "scenarios = 2\nscenario_max_steps = 20\n", "t.toml");
+  const std::optional<TuneSpec> t = io::ParseTune(s, "t.toml");
+  REQUIRE(t.has_value());
+  CHECK(t->scenario_max_steps == 20);
+  const ScenarioSet set = MakeScenarios(s, 2, s.seed);
+  const EvaluationResult starved = EvaluateDesign(s, *t, set, {4.0}, 1);
+  CHECK(starved.failed);
+  CHECK_THAT(starved.message, Contains("max_steps_exceeded"));
+  TuneSpec unlimited = *t;
+  unlimited.scenario_max_steps = 0;  // the study's own budget: every scenario completes
+  const EvaluationResult ok = EvaluateDesign(s, unlimited, set, {4.0}, 1);
+  CHECK_FALSE(ok.failed);
+  REQUIRE(ok.values.size() == 2);
+  REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\nscenario_max_steps = 0\n"),
+                      Contains("scenario_max_steps") && Contains("1 <= scenario_max_steps"));
+}

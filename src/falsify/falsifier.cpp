@@ -1,0 +1,317 @@
+#include "falsify/falsifier.hpp"
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "core/validate.hpp"
+#include "study/design.hpp"
+#include "study/runner.hpp"
+#include "study/stats.hpp"
+
+namespace trackbound {
+
+namespace {
+constexpr std::uint32_t kStreamFalsifyRandom = 4;  // after the study's own streams (design.hpp)
+
+struct MeasureName {
+  Measure m;
+  const char* name;
+};
+constexpr MeasureName kMeasures[] = {
+    {Measure::kRatioCertified, "ratio_certified"},
+    {Measure::kRatioPrinted, "ratio_printed"},
+    {Measure::kRatioCorrected, "ratio_corrected"},
+    {Measure::kThetaTildeRatio, "theta_tilde_ratio"},
+    {Measure::kVRatio, "v_ratio"},
+    {Measure::kENormMaxAfterTransient, "e_norm_max_after_transient"},
+    {Measure::kENormFinal, "e_norm_final"},
+    {Measure::kItae, "itae"},
+    {Measure::kRms, "rms"},
+    {Measure::kVAbsMax, "v_abs_max"},
+    {Measure::kUAbsMax, "u_abs_max"},
+};
+
+double Raw(Measure m, const RunSummary& s, const RunChecks& c) {
+  switch (m) {
+    case Measure::kRatioCertified: return c.ratio_certified;
+    case Measure::kRatioPrinted: return c.ratio_empirical;
+    case Measure::kRatioCorrected: return c.ratio_corrected;
+    case Measure::kThetaTildeRatio: return c.theta_tilde_ratio;
+    case Measure::kVRatio: return c.v_ratio;
+    case Measure::kENormMaxAfterTransient: return s.e_norm_max_after_transient;
+    case Measure::kENormFinal: return s.e_norm_final;
+    case Measure::kItae: return s.itae;
+    case Measure::kRms: return s.rms;
+    case Measure::kVAbsMax: return s.v_abs_max;
+    case Measure::kUAbsMax: return s.u_abs_max;
+  }
+  return kNaN;
+}
+
+// The searched value: bound ratios against bound_scale · B; NaN (nothing simulated) counts as 0.
+double Value(const FalsifySpec& spec, const RunSummary& s, const RunChecks& c) {
+  double v = Raw(spec.measure, s, c);
+  if (IsBoundRatio(spec.measure)) v /= spec.bound_scale;
+  return std::isfinite(v) ? v : 0.0;
+}
+}  // namespace
+
+std::optional<Measure> ParseMeasure(const std::string& name) {
+  for (const MeasureName& m : kMeasures) {
+    if (name == m.name) return m.m;
+  }
+  return std::nullopt;
+}
+
+std::string ToString(Measure m) {
+  for (const MeasureName& x : kMeasures) {
+    if (x.m == m) return x.name;
+  }
+  return "?";
+}
+
+bool IsBoundRatio(Measure m) {
+  return m == Measure::kRatioCertified || m == Measure::kRatioPrinted || m == Measure::kRatioCorrected ||
+         m == Measure::kThetaTildeRatio || m == Measure::kVRatio;
+}
+
+SearchBox MakeSearchBox(const StudySpec& study, double tail) {
+  if (!(tail > 0.0 && tail < 0.5)) ThrowViolation("falsify.tail", tail, "0 < tail < 0.5");
+  SearchBox box;
+  const auto add = [&](const std::string& name, const Uncertain& q) {
+    const auto [lo, hi] = SearchRange(q, tail);
+    if (!(lo < hi)) ThrowViolation(name, Describe(q), "a range lo < hi to search");
+    box.names.push_back(name);
+    box.variables.push_back(DesignVariable{name, lo, hi, std::holds_alternative<LogUniform>(q)});
+  };
+  for (const UncertainParameter& p : study.parameters) add(p.name, p.distribution);
+  if (study.noise.components > 0 && !IsFixed(study.noise.rms)) add("noise_rms", study.noise.rms);
+  if (box.names.empty()) {
+    ThrowViolation("study", "no uncertain parameter", "at least one distribution to search over");
+  }
+  return box;
+}
+
+FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
+                                const std::vector<double>& x, long* confirmation_simulations) {
+  FalsifyEvaluation e;
+  e.x = x;
+  StudySpec s = study;
+  s.envelope_points = 0;
+  const auto run = [&](const StudySpec& with) {
+    ClosedLoopConfig config;
+    try {
+      config = ConfigAt(with, x);
+    } catch (const std::exception& err) {
+      SampleResult r;
+      r.checks.cls = RunClass::kAssumptionNotMet;
+      r.checks.assumptions = err.what();
+      return r;
+    }
+    return RunLoop(with, config, 0, x);
+  };
+  const SampleResult r = run(s);
+  e.ratio_certified = r.checks.ratio_certified;
+  e.ratio_printed = r.checks.ratio_empirical;
+  e.ratio_corrected = r.checks.ratio_corrected;
+  e.cls = r.checks.cls;
+  e.measure = Value(spec, r.summary, r.checks);
+  if (r.rerun) ++*confirmation_simulations;
+  e.candidate = e.cls != RunClass::kAssumptionNotMet && e.measure > spec.threshold;
+  if (e.candidate) {
+    // Confirmed only if the measure stays above the threshold at 100x tighter tolerances (the
+    // study's own rerun when it made one, else one made here).
+    if (r.rerun) {
+      e.confirm_measure = Value(spec, r.confirm_summary, r.confirm_checks);
+    } else {
+      StudySpec tight = s;
+      tight.simulation = ConfirmationOptions(s.simulation);
+      const SampleResult c = run(tight);
+      ++*confirmation_simulations;
+      if (c.rerun) ++*confirmation_simulations;
+      e.confirm_measure = Value(spec, c.summary, c.checks);
+    }
+    e.confirmed = e.confirm_measure > spec.threshold;
+  }
+  return e;
+}
+
+namespace {
+
+void Finish(FalsifyRun& run) {
+  run.simulations = static_cast<long>(run.history.size());
+  run.best = 0;
+  for (std::size_t i = 0; i < run.history.size(); ++i) {
+    if (!run.simulations_to_falsify && run.history[i].confirmed) run.simulations_to_falsify = static_cast<long>(i) + 1;
+    // The best: a confirmed counterexample before any unconfirmed value, then the largest measure.
+    const FalsifyEvaluation& e = run.history[i];
+    const FalsifyEvaluation& b = run.history[run.best];
+    if ((e.confirmed && !b.confirmed) || (e.confirmed == b.confirmed && e.measure > b.measure)) run.best = i;
+  }
+}
+
+FalsifyRun SearchRun(const StudySpec& study, const FalsifySpec& spec, const SearchBox& box,
+                     const std::vector<std::vector<double>>& warm_starts, int repeat) {
+  FalsifyRun run;
+  run.repeat = repeat;
+  run.seed = spec.optimizer.seed + static_cast<unsigned>(repeat);
+  const auto stop_now = [&](const FalsifyEvaluation& e) {
+    return static_cast<long>(run.history.size()) >= spec.budget ||
+           (spec.stop_at_falsification && e.confirmed);
+  };
+  // Warm start: the given points first, then the global phase from the best of them.
+  std::optional<FalsifyEvaluation> start;
+  for (const std::vector<double>& w : warm_starts) {
+    FalsifyEvaluation e = EvaluatePoint(study, spec, w, &run.confirmation_simulations);
+    e.phase = "warm";
+    run.history.push_back(e);
+    if (!start || e.measure > start->measure) start = e;
+    if (stop_now(e)) {
+      Finish(run);
+      return run;
+    }
+  }
+  OptimizerOptions o = spec.optimizer;
+  o.seed = run.seed;
+  o.max_evaluations = spec.budget - static_cast<long>(run.history.size());
+  o.epigraph = false;
+  if (start) o.start = start->x;
+  bool reuse_start = start.has_value();  // its first evaluation is the warm start's best point
+  const MinimaxProblem problem = [&](const std::vector<double>& x) {
+    EvaluationResult r;
+    FalsifyEvaluation e;
+    if (reuse_start && start && x == start->x) {
+      e = *start;  // already simulated and counted; the optimizer's first point
+      reuse_start = false;
+      r.values = {-e.measure};
+      r.stop = stop_now(e);
+      return r;
+    }
+    reuse_start = false;
+    e = EvaluatePoint(study, spec, x, &run.confirmation_simulations);
+    e.phase = "search";
+    run.history.push_back(e);
+    r.values = {-e.measure};  // maximise the measure
+    r.stop = stop_now(e);
+    return r;
+  };
+  const OptimizationResult opt = MinimizeMax(box.variables, problem, o);
+  run.global_result = opt.global_result;
+  run.local_result = opt.local_result;
+  // Label the search's simulations with the optimizer's phases (one record per problem call; a
+  // reused warm start is the first record and has no simulation of its own).
+  std::size_t record = start ? 1 : 0;
+  for (FalsifyEvaluation& e : run.history) {
+    if (e.phase != "search") continue;
+    e.phase = record < opt.history.size() ? opt.history[record].phase : "global";
+    ++record;
+  }
+  Finish(run);
+  return run;
+}
+
+FalsifyRun RandomRun(const StudySpec& study, const FalsifySpec& spec, const SearchBox& box, int repeat) {
+  FalsifyRun run;
+  run.repeat = repeat;
+  run.seed = spec.optimizer.seed + static_cast<unsigned>(repeat);
+  const std::size_t d = box.variables.size();
+  for (long k = 0; k < spec.budget; ++k) {
+    std::vector<double> x(d);
+    for (std::size_t j = 0; j < d; ++j) {
+      const DesignVariable& v = box.variables[j];
+      const double u = StreamUniform(study.seed ^ (0x9e3779b97f4a7c15ULL * (run.seed + 1ULL)),
+                                     static_cast<std::uint64_t>(k), kStreamFalsifyRandom, j);
+      x[j] = v.log_scale ? std::exp(std::log(v.lo) + u * (std::log(v.hi) - std::log(v.lo)))
+                         : v.lo + u * (v.hi - v.lo);
+    }
+    FalsifyEvaluation e = EvaluatePoint(study, spec, x, &run.confirmation_simulations);
+    e.phase = "random";
+    run.history.push_back(e);
+    if (spec.stop_at_falsification && e.confirmed) break;
+  }
+  Finish(run);
+  return run;
+}
+
+}  // namespace
+
+MethodStats Summarise(const std::vector<FalsifyRun>& runs) {
+  MethodStats m;
+  m.runs = static_cast<int>(runs.size());
+  std::vector<double> sims;
+  for (const FalsifyRun& r : runs) {
+    if (r.simulations_to_falsify) sims.push_back(static_cast<double>(*r.simulations_to_falsify));
+    if (!r.history.empty()) {
+      const double b = r.history[r.best].measure;
+      if (!(b <= m.best_measure)) m.best_measure = b;  // NaN start
+    }
+  }
+  m.falsified = static_cast<int>(sims.size());
+  m.rate = m.runs > 0 ? static_cast<double>(m.falsified) / m.runs : 0.0;
+  if (!sims.empty()) {
+    double sum = 0.0;
+    for (double s : sims) sum += s;
+    m.mean_simulations = sum / static_cast<double>(sims.size());
+    m.median_simulations = Quantile(sims, 0.5);
+  }
+  return m;
+}
+
+FalsifyOutcome Falsify(const StudySpec& study, const FalsifySpec& spec,
+                       const std::vector<std::vector<double>>& warm_starts, int threads) {
+  const auto start = std::chrono::steady_clock::now();
+  if (spec.budget < 1) ThrowViolation("falsify.budget", spec.budget, ">= 1 simulation");
+  if (spec.repeat < 1) ThrowViolation("falsify.repeat", static_cast<long>(spec.repeat), ">= 1");
+  if (!(spec.bound_scale > 0.0)) ThrowViolation("falsify.bound_scale", spec.bound_scale, "> 0");
+  if (!std::isfinite(spec.threshold)) ThrowViolation("falsify.threshold", spec.threshold, "finite");
+  FalsifyOutcome out;
+  out.box = MakeSearchBox(study, spec.tail);
+  for (const std::vector<double>& w : warm_starts) {
+    if (w.size() != out.box.names.size()) {
+      ThrowViolation("warm start", static_cast<long>(w.size()), std::to_string(out.box.names.size()) + " parameter values");
+    }
+  }
+  const int R = spec.repeat;
+  out.search.resize(static_cast<std::size_t>(R));
+  if (spec.random_baseline) out.random.resize(static_cast<std::size_t>(R));
+  const int tasks = spec.random_baseline ? 2 * R : R;
+  // One run per task, each serial (NLopt's random state is thread-local and nothing inside a run
+  // is parallel), so every run is the same for any thread count.
+  tbb::task_arena arena(threads > 0 ? threads : tbb::info::default_concurrency());
+  arena.execute([&] {
+    tbb::parallel_for(0, tasks, [&](int t) {
+      if (t < R) {
+        out.search[static_cast<std::size_t>(t)] = SearchRun(study, spec, out.box, warm_starts, t);
+      } else {
+        out.random[static_cast<std::size_t>(t - R)] = RandomRun(study, spec, out.box, t - R);
+      }
+    }, tbb::simple_partitioner{});
+  });
+  out.search_stats = Summarise(out.search);
+  if (spec.random_baseline) out.random_stats = Summarise(out.random);
+  bool have = false;
+  const auto consider = [&](const std::vector<FalsifyRun>& runs, const char* method) {
+    for (const FalsifyRun& r : runs) {
+      if (r.history.empty()) continue;
+      const FalsifyEvaluation& e = r.history[r.best];
+      // A confirmed counterexample beats any unconfirmed value.
+      const bool better = !have || (e.confirmed && !out.best.confirmed) ||
+                          (e.confirmed == out.best.confirmed && e.measure > out.best.measure);
+      if (better) {
+        out.best = e;
+        out.best_method = method;
+        have = true;
+      }
+    }
+  };
+  consider(out.search, "search");
+  consider(out.random, "random");
+  out.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+}  // namespace trackbound

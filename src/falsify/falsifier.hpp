@@ -1,0 +1,110 @@
+#pragma once
+// Falsification: search the study's uncertainty box for the worst case of a robustness measure
+// (by default the certified ratio max_t ‖e(t)‖/B(t) of (34)) instead of only sampling it, and
+// compare with plain random sampling at the same simulation budget (ARCH-COMP style report).
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "study/checks.hpp"
+#include "study/study.hpp"
+#include "tune/optimizer.hpp"
+
+namespace trackbound {
+
+// The box a search explores: for each uncertain parameter (ParameterNames order) the support of
+// its distribution, or the [tail, 1 − tail] quantile range of an unbounded one (SearchRange).
+// Log-uniform parameters are searched (and sampled by the random baseline) in log scale.
+struct SearchBox {
+  std::vector<std::string> names;
+  std::vector<DesignVariable> variables;  // bounds in the parameters' own units
+};
+// Throws InvalidInput if the study has no uncertain parameter or a range is empty.
+SearchBox MakeSearchBox(const StudySpec& study, double tail = 1e-3);
+
+// Robustness measures. The three bound ratios use (34) with:
+//   certified  θ from the certified d0 of NOTES.md §4, the constant ρl/(σ2 − σ1) as printed;
+//   printed    θ from d0 as (18) defines it (the sup over the simulated run), constant as printed;
+//   corrected  θ from the certified d0, constant R̄ ρl/(σ2 − σ1) (NOTES.md §3).
+// theta_tilde_ratio and v_ratio are the ratios of (35) and (36); the rest are run metrics.
+enum class Measure {
+  kRatioCertified, kRatioPrinted, kRatioCorrected, kThetaTildeRatio, kVRatio,
+  kENormMaxAfterTransient, kENormFinal, kItae, kRms, kVAbsMax, kUAbsMax,
+};
+std::optional<Measure> ParseMeasure(const std::string& name);
+std::string ToString(Measure m);
+bool IsBoundRatio(Measure m);  // a falsifying value is > 1 (the bound broken)
+
+struct FalsifySpec {
+  Measure measure = Measure::kRatioCertified;
+  // A point falsifies when measure > threshold: 1 for the bound ratios (the bound is broken);
+  // required for run metrics (e.g. a limit on max ‖e‖ after the transient).
+  double threshold = 1.0;
+  // Scales every bound: a ratio is ‖e‖ / (bound_scale · B). Below 1 it plants a violation, to
+  // check that the search finds what is there.
+  double bound_scale = 1.0;
+  double tail = 1e-3;          // quantile range of unbounded distributions
+  long budget = 200;           // simulations per repeat (the first confirmed counterexample stops it)
+  int repeat = 1;              // R independent searches (seeds seed, seed + 1, ...)
+  bool random_baseline = true; // uniform random sampling in the box at the same budget
+  bool stop_at_falsification = true;
+  OptimizerOptions optimizer;  // global (default CRS2, seeded) then local polish; max_evaluations = budget
+};
+
+struct FalsifyEvaluation {
+  std::vector<double> x;       // parameter values, SearchBox order
+  double measure = 0.0;        // the searched value (bound ratios already divided by bound_scale)
+  double ratio_certified = kNaN, ratio_printed = kNaN, ratio_corrected = kNaN;  // unscaled
+  RunClass cls = RunClass::kHolds;
+  bool candidate = false;      // measure > threshold with Theorem 1's assumptions met
+  bool confirmed = false;      // and again > threshold with BDF at 100x tighter tolerances
+  double confirm_measure = kNaN;
+  std::string phase;           // "warm", "global", "local" or "random"
+};
+
+struct FalsifyRun {
+  int repeat = 0;
+  unsigned seed = 0;
+  std::vector<FalsifyEvaluation> history;  // in simulation order
+  long simulations = 0;                    // = history.size()
+  long confirmation_simulations = 0;       // reruns at tighter tolerances (not in the budget)
+  std::optional<long> simulations_to_falsify;  // 1-based simulation of the first counterexample
+  std::size_t best = 0;                    // index of the largest measure in history
+  std::string global_result, local_result; // NLopt's result codes (search only)
+};
+
+struct MethodStats {
+  int runs = 0, falsified = 0;
+  double rate = 0.0;                  // falsified / runs
+  double mean_simulations = kNaN;     // over the falsified runs
+  double median_simulations = kNaN;
+  double best_measure = kNaN;         // largest over all runs
+};
+
+struct FalsifyOutcome {
+  SearchBox box;
+  std::vector<FalsifyRun> search, random;
+  MethodStats search_stats, random_stats;
+  // The largest measure seen by either method (the search preferred on ties), and whether it
+  // is a confirmed counterexample.
+  FalsifyEvaluation best;
+  std::string best_method;  // "search" or "random"
+  double wall_s = 0.0;
+};
+
+// Evaluates one point of the box (one simulation, plus a confirmation rerun when it falsifies).
+FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
+                                const std::vector<double>& x, long* confirmation_simulations);
+
+// Runs spec.repeat searches (and as many random baselines), in parallel over the runs on
+// `threads` threads. warm_starts: parameter points (SearchBox order) evaluated first by every
+// search, which then starts its global phase from the best of them. Deterministic for any
+// thread count.
+FalsifyOutcome Falsify(const StudySpec& study, const FalsifySpec& spec,
+                       const std::vector<std::vector<double>>& warm_starts, int threads);
+
+MethodStats Summarise(const std::vector<FalsifyRun>& runs);
+
+}  // namespace trackbound
