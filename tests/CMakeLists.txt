@@ -20,7 +20,8 @@ trackbound_test(test_study trackbound_study
   study/test_distributions.cpp study/test_design.cpp study/test_checks_stats.cpp
   study/test_runner.cpp)
 trackbound_test(test_tune trackbound_tune tune/test_optimizer.cpp)
-trackbound_test(test_io trackbound_io io/test_h5.cpp io/test_study_file.cpp io/test_tune_file.cpp)
+trackbound_test(test_io trackbound_io io/test_h5.cpp io/test_study_file.cpp io/test_tune_file.cpp
+  io/test_falsify.cpp)
 target_link_libraries(test_io PRIVATE HDF5::HDF5)
 
 # End-to-end tests of the executable (JSON keys, exit codes, HDF5 read by h5py, plots).

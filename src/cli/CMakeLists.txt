@@ -1,5 +1,5 @@
 # The one executable: flags and subcommands live here and nowhere else.
-add_executable(trackbound main.cpp commands.cpp study_commands.cpp)
+add_executable(trackbound main.cpp commands.cpp study_commands.cpp falsify_command.cpp)
 target_link_libraries(trackbound PRIVATE trackbound_io CLI11::CLI11 trackbound_warnings)
 target_compile_definitions(trackbound PRIVATE
   TRACKBOUND_PLOT_SCRIPT="${PROJECT_SOURCE_DIR}/src/plot/trackbound_plot.py"

@@ -61,6 +61,20 @@ struct TuneArgs {
   bool force = false;
 };
 int RunTuneCommand(const TuneArgs& args);
+struct FalsifyArgs {
+  std::string study;
+  std::string from;     // a Monte Carlo results file of this study: warm start from its worst samples
+  int warm = 5;         // how many of them
+  std::string output;   // default results/<study name>_falsify.h5
+  int threads = 0;
+  bool json = false;
+  bool force = false;
+  // Overrides of the [falsify] section (0 / "": keep it).
+  int repeat = 0;
+  long budget = 0;
+  std::string measure;
+};
+int RunFalsifyCommand(const FalsifyArgs& args);
 int RunSummaryCommand(const std::string& file, bool json);
 int RunReplayCommand(const std::string& file, long long sample, const std::string& output, bool json,
                      bool force);

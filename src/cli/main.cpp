@@ -80,6 +80,19 @@ int main(int argc, char** argv) {
   tune_cmd->add_flag("--json", tune_args.json, "print the result as one JSON object");
   tune_cmd->add_flag("--force", tune_args.force, "overwrite an existing output file");
 
+  cli::FalsifyArgs fal;
+  CLI::App* falsify_cmd = app.add_subcommand("falsify", "search the study's uncertainty box for the worst case of a bound (its [falsify])");
+  falsify_cmd->add_option("study", fal.study, "study file: its distributions define the box")->required();
+  falsify_cmd->add_option("--from", fal.from, "results of a Monte Carlo run of this study: start from its worst samples");
+  falsify_cmd->add_option("--warm", fal.warm, "how many of the worst samples --from gives")->capture_default_str();
+  falsify_cmd->add_option("-o,--output", fal.output, "HDF5 file (default results/<study name>_falsify.h5)");
+  falsify_cmd->add_option("--threads", fal.threads, "worker threads (0: all cores); runs are parallel, each serial")->capture_default_str();
+  falsify_cmd->add_option("--repeat", fal.repeat, "independent searches (seeds seed, seed+1, ...), overrides [falsify] repeat");
+  falsify_cmd->add_option("--budget", fal.budget, "simulations per search, overrides [falsify] budget");
+  falsify_cmd->add_option("--measure", fal.measure, "ratio_certified (default), ratio_printed, ratio_corrected, ...");
+  falsify_cmd->add_flag("--json", fal.json, "print the result as one JSON object");
+  falsify_cmd->add_flag("--force", fal.force, "overwrite existing output files");
+
   std::string summary_file;
   bool summary_json = false;
   CLI::App* summary_cmd = app.add_subcommand("summary", "print the summary of a study results file");
@@ -136,6 +149,7 @@ int main(int argc, char** argv) {
     }
     if (*run_cmd) return cli::RunStudyCommand(run);
     if (*tune_cmd) return cli::RunTuneCommand(tune_args);
+    if (*falsify_cmd) return cli::RunFalsifyCommand(fal);
     if (*summary_cmd) return cli::RunSummaryCommand(summary_file, summary_json);
     if (*replay_cmd) return cli::RunReplayCommand(replay_file, replay_sample, replay_output, replay_json, replay_force);
     if (*hysteresis) return cli::RunHysteresis(hys);

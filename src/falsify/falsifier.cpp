@@ -154,6 +154,15 @@ void Finish(FalsifyRun& run) {
   }
 }
 
+// The optimizer hands back its start point through log/exp for log-scale variables.
+bool SamePoint(const std::vector<double>& a, const std::vector<double>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (!(std::abs(a[i] - b[i]) <= 1e-12 * std::max(std::abs(a[i]), std::abs(b[i])))) return false;
+  }
+  return true;
+}
+
 FalsifyRun SearchRun(const StudySpec& study, const FalsifySpec& spec, const SearchBox& box,
                      const std::vector<std::vector<double>>& warm_starts, int repeat) {
   FalsifyRun run;
@@ -175,40 +184,62 @@ FalsifyRun SearchRun(const StudySpec& study, const FalsifySpec& spec, const Sear
       return run;
     }
   }
-  OptimizerOptions o = spec.optimizer;
-  o.seed = run.seed;
-  o.max_evaluations = spec.budget - static_cast<long>(run.history.size());
-  o.epigraph = false;
-  if (start) o.start = start->x;
-  bool reuse_start = start.has_value();  // its first evaluation is the warm start's best point
-  const MinimaxProblem problem = [&](const std::vector<double>& x) {
-    EvaluationResult r;
-    FalsifyEvaluation e;
-    if (reuse_start && start && x == start->x) {
-      e = *start;  // already simulated and counted; the optimizer's first point
+  // Rounds of global search + local polish until the budget is spent or a counterexample stops
+  // the search: a polish that converges early (XTOL_REACHED) leaves budget for a restart, which
+  // starts from the best point so far with the next seed.
+  bool reuse_start = start.has_value();  // a round's first evaluation is its start point
+  for (int round = 0; static_cast<long>(run.history.size()) < spec.budget; ++round) {
+    OptimizerOptions o = spec.optimizer;
+    // Seeds of repeat r: seed + r, then + R, + 2R, ... in later rounds (never another repeat's).
+    o.seed = run.seed + static_cast<unsigned>(round * std::max(spec.repeat, 1));
+    o.max_evaluations = spec.budget - static_cast<long>(run.history.size()) + (reuse_start ? 1 : 0);
+    o.epigraph = false;
+    if (start) o.start = start->x;
+    const std::size_t first_record = run.history.size();
+    const bool reused = reuse_start;
+    bool stop = false;
+    const MinimaxProblem problem = [&](const std::vector<double>& x) {
+      EvaluationResult r;
+      if (reuse_start && start && SamePoint(x, start->x)) {
+        reuse_start = false;  // already simulated and counted
+        r.values = {-start->measure};
+        return r;
+      }
       reuse_start = false;
-      r.values = {-e.measure};
-      r.stop = stop_now(e);
+      FalsifyEvaluation e = EvaluatePoint(study, spec, x, &run.confirmation_simulations);
+      e.phase = "search";
+      run.history.push_back(e);
+      r.values = {-e.measure};  // maximise the measure
+      stop = stop_now(e);
+      r.stop = stop;
       return r;
+    };
+    const OptimizationResult opt = MinimizeMax(box.variables, problem, o);
+    run.global_result += (round ? "; " : "") + opt.global_result;
+    run.local_result += (round ? "; " : "") + opt.local_result;
+    // Label this round's simulations with the optimizer's phases (one record per problem call;
+    // a reused start point is the round's first record and has no simulation of its own).
+    std::size_t record = reused ? 1 : 0;
+    for (std::size_t i = first_record; i < run.history.size(); ++i) {
+      run.history[i].phase = record < opt.history.size() ? opt.history[record].phase : "global";
+      ++record;
     }
-    reuse_start = false;
-    e = EvaluatePoint(study, spec, x, &run.confirmation_simulations);
-    e.phase = "search";
-    run.history.push_back(e);
-    r.values = {-e.measure};  // maximise the measure
-    r.stop = stop_now(e);
-    return r;
-  };
-  const OptimizationResult opt = MinimizeMax(box.variables, problem, o);
-  run.global_result = opt.global_result;
-  run.local_result = opt.local_result;
-  // Label the search's simulations with the optimizer's phases (one record per problem call; a
-  // reused warm start is the first record and has no simulation of its own).
-  std::size_t record = start ? 1 : 0;
-  for (FalsifyEvaluation& e : run.history) {
-    if (e.phase != "search") continue;
-    e.phase = record < opt.history.size() ? opt.history[record].phase : "global";
-    ++record;
+    if (stop) break;
+    if (run.history.size() == first_record) {
+      // The round only re-evaluated its start point (a budget too small for a population):
+      // one last round from the centre of the box, which always simulates.
+      if (!start) break;
+      start.reset();
+      reuse_start = false;
+      continue;
+    }
+    // The next round starts from the best point so far.
+    std::size_t best = 0;
+    for (std::size_t i = 0; i < run.history.size(); ++i) {
+      if (run.history[i].measure > run.history[best].measure) best = i;
+    }
+    start = run.history[best];
+    reuse_start = true;
   }
   Finish(run);
   return run;

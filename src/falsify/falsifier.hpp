@@ -37,6 +37,16 @@ std::optional<Measure> ParseMeasure(const std::string& name);
 std::string ToString(Measure m);
 bool IsBoundRatio(Measure m);  // a falsifying value is > 1 (the bound broken)
 
+// CRS2 (seeded, so repeats differ) then Sbplx with 60% of the budget: on the planted problem of
+// docs/falsification.md this found the violation in 20 of 20 repeats, 0.3 in 19.
+inline OptimizerOptions DefaultFalsifyOptimizer() {
+  OptimizerOptions o;
+  o.global = Algorithm::kCrs2;
+  o.local = Algorithm::kSbplx;
+  o.local_share = 0.6;
+  return o;
+}
+
 struct FalsifySpec {
   Measure measure = Measure::kRatioCertified;
   // A point falsifies when measure > threshold: 1 for the bound ratios (the bound is broken);
@@ -46,11 +56,11 @@ struct FalsifySpec {
   // check that the search finds what is there.
   double bound_scale = 1.0;
   double tail = 1e-3;          // quantile range of unbounded distributions
-  long budget = 200;           // simulations per repeat (the first confirmed counterexample stops it)
+  long budget = 1000;          // simulations per repeat (the first confirmed counterexample stops it)
   int repeat = 1;              // R independent searches (seeds seed, seed + 1, ...)
   bool random_baseline = true; // uniform random sampling in the box at the same budget
   bool stop_at_falsification = true;
-  OptimizerOptions optimizer;  // global (default CRS2, seeded) then local polish; max_evaluations = budget
+  OptimizerOptions optimizer = DefaultFalsifyOptimizer();  // max_evaluations is set from budget
 };
 
 struct FalsifyEvaluation {

@@ -4,9 +4,10 @@ add_library(trackbound_io
   simulate_io.cpp
   study_file.cpp
   study_io.cpp
-  tune_io.cpp)
+  tune_io.cpp
+  falsify_io.cpp)
 target_link_libraries(trackbound_io
-  PUBLIC trackbound_tune nlohmann_json::nlohmann_json
+  PUBLIC trackbound_tune trackbound_falsify nlohmann_json::nlohmann_json
   PRIVATE HDF5::HDF5 tomlplusplus::tomlplusplus trackbound_warnings)
 target_compile_definitions(trackbound_io PRIVATE
   TRACKBOUND_VERSION="${PROJECT_VERSION}" TRACKBOUND_GIT_REVISION="${TRACKBOUND_GIT_REVISION}")

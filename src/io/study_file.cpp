@@ -253,7 +253,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     throw InvalidInput(os.str());
   }
   r.CheckKeys(root, "", {"study", "plant", "actuator", "controller", "initial", "reference",
-                         "disturbance", "simulation", "tune"});
+                         "disturbance", "simulation", "tune", "falsify"});
   StudySpec spec;
   spec.source_text = text;
   spec.name = std::filesystem::path(source_name).stem().string();
@@ -649,6 +649,92 @@ std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& sou
   if (spec.optimizer.epigraph &&
       (!TakesConstraints(spec.optimizer.global) || (spec.optimizer.local && !TakesConstraints(*spec.optimizer.local)))) {
     r.Fail(t, "tune.epigraph", "the epigraph form needs algorithm = \"isres\" and local = \"cobyla\" (or none)");
+  }
+  return spec;
+}
+
+FalsifySpec ParseFalsify(const StudySpec& study, const std::string& source_name) {
+  const Reader r(source_name);
+  toml::table root;
+  try {
+    root = toml::parse(study.source_text, source_name);
+  } catch (const toml::parse_error& e) {
+    throw InvalidInput(source_name + ": syntax error: " + std::string(e.description()));
+  }
+  FalsifySpec spec;
+  const toml::table* t = r.Table(root, "falsify");
+  if (t == nullptr) return spec;
+  r.CheckKeys(*t, "falsify.", {"measure", "threshold", "bound_scale", "tail", "budget", "repeat",
+                               "random_baseline", "stop_at_falsification", "algorithm", "local",
+                               "local_share", "seed"});
+  if (const toml::node* v = t->get("measure")) {
+    const std::string m = r.String(*v, "falsify.measure");
+    const std::optional<Measure> measure = ParseMeasure(m);
+    if (!measure) {
+      r.Fail(v, "falsify.measure", "'" + m + "' is not one of ratio_certified, ratio_printed, ratio_corrected, "
+                                   "theta_tilde_ratio, v_ratio, e_norm_max_after_transient, e_norm_final, "
+                                   "itae, rms, v_abs_max, u_abs_max");
+    }
+    spec.measure = *measure;
+  }
+  if (const toml::node* v = t->get("threshold")) {
+    spec.threshold = r.Number(*v, "falsify.threshold");
+    if (!std::isfinite(spec.threshold)) r.Fail(v, "falsify.threshold", "must be finite");
+  } else if (!IsBoundRatio(spec.measure)) {
+    r.Fail(t, "falsify.threshold", "missing: a run metric such as " + ToString(spec.measure) +
+                                       " needs the threshold above which a run falsifies");
+  }
+  if (const toml::node* v = t->get("bound_scale")) {
+    spec.bound_scale = r.Number(*v, "falsify.bound_scale");
+    if (!(spec.bound_scale > 0.0)) r.Fail(v, "falsify.bound_scale", "must be > 0 (1: the bounds as they are)");
+    if (!IsBoundRatio(spec.measure)) r.Fail(v, "falsify.bound_scale", "applies only to the bound ratios");
+  }
+  if (const toml::node* v = t->get("tail")) {
+    spec.tail = r.Number(*v, "falsify.tail");
+    if (!(spec.tail > 0.0 && spec.tail < 0.5)) r.Fail(v, "falsify.tail", "must be in (0, 0.5): the [tail, 1 - tail] quantile range of unbounded distributions");
+  }
+  const auto int_in = [&](const char* key, std::int64_t lo, std::int64_t hi, auto* out) {
+    if (const toml::node* v = t->get(key)) {
+      const std::int64_t x = r.Integer(*v, std::string("falsify.") + key);
+      if (x < lo || x > hi) {
+        r.Fail(v, std::string("falsify.") + key, "= " + std::to_string(x) + ". Violated constraint: " +
+                                                     std::to_string(lo) + " <= " + key + " <= " + std::to_string(hi));
+      }
+      *out = static_cast<std::remove_pointer_t<decltype(out)>>(x);
+    }
+  };
+  int_in("budget", 1, 10000000, &spec.budget);
+  int_in("repeat", 1, 10000, &spec.repeat);
+  int_in("seed", 0, 0xffffffffLL, &spec.optimizer.seed);
+  if (const toml::node* v = t->get("random_baseline")) spec.random_baseline = r.Bool(*v, "falsify.random_baseline");
+  if (const toml::node* v = t->get("stop_at_falsification")) {
+    spec.stop_at_falsification = r.Bool(*v, "falsify.stop_at_falsification");
+  }
+  if (const toml::node* v = t->get("algorithm")) {
+    const std::string a = r.String(*v, "falsify.algorithm");
+    const std::optional<Algorithm> alg = ParseAlgorithm(a);
+    if (!alg || (*alg != Algorithm::kDirectL && *alg != Algorithm::kCrs2 && *alg != Algorithm::kIsres)) {
+      r.Fail(v, "falsify.algorithm", "'" + a + "' is not a global algorithm (crs2, direct_l, isres)");
+    }
+    spec.optimizer.global = *alg;
+  }
+  if (const toml::node* v = t->get("local")) {
+    const std::string a = r.String(*v, "falsify.local");
+    if (a == "none") {
+      spec.optimizer.local.reset();
+    } else {
+      const std::optional<Algorithm> alg = ParseAlgorithm(a);
+      if (!alg || (*alg != Algorithm::kBobyqa && *alg != Algorithm::kCobyla && *alg != Algorithm::kSbplx)) {
+        r.Fail(v, "falsify.local", "'" + a + "' is not one of sbplx, bobyqa, cobyla, none");
+      }
+      spec.optimizer.local = *alg;
+    }
+  }
+  if (const toml::node* v = t->get("local_share")) {
+    spec.optimizer.local_share = r.Number(*v, "falsify.local_share");
+    if (!(spec.optimizer.local_share >= 0.0 && spec.optimizer.local_share < 1.0)) {
+      r.Fail(v, "falsify.local_share", "must be in [0, 1): the share of the budget for the local polish");
+    }
   }
   return spec;
 }

@@ -6,6 +6,7 @@
 #include <optional>
 
 #include "study/study.hpp"
+#include "falsify/falsifier.hpp"
 #include "tune/tuner.hpp"
 
 namespace trackbound::io {
@@ -18,6 +19,10 @@ StudySpec LoadStudyFile(const std::string& path);
 // The [tune] section of a study (design variables, objective, algorithm, budget); nullopt if the
 // file has none. Throws InvalidInput like ParseStudy.
 std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& source_name);
+
+// The [falsify] section (measure, threshold, budget, repeats, algorithms); the defaults when the
+// file has none. Throws InvalidInput like ParseStudy.
+FalsifySpec ParseFalsify(const StudySpec& study, const std::string& source_name);
 
 // A stable 64-bit FNV-1a hash of the study text, as 16 hex digits (stored in results files).
 std::string StudyHash(const std::string& text);

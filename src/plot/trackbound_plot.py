@@ -18,6 +18,10 @@ objective of every evaluation and the best feasible value so far against the
 evaluation number (failed candidates marked at the top), with the paper's
 design and the tuned design's out-of-sample worst case as reference lines,
 and the design variables of every evaluation below it.
+A "trackbound/falsify" file gives <stem>_falsification.png: the best measure
+so far against the number of simulations for every repeat of the search and
+of random sampling at the same budget, with the threshold and each run's first
+confirmed counterexample marked.
 Exit status: 0 on success, 2 when FILE.h5 is not a trackbound result.
 """
 
@@ -912,6 +916,68 @@ def plot_tune_file(h5, h5_path):
     return [save(fig_tune_convergence(h5), f"{stem}_convergence.png")]
 
 
+# ---------------------------------------------------------------- falsification
+
+
+def fig_falsification(h5):
+    """Best-so-far against simulations, search and random sampling side by side."""
+    summary = json.loads(text(h5.attrs["summary_json"]))
+    fig, ax = plt.subplots(figsize=(FIGSIZE[0] * 1.2, FIGSIZE[1]))
+    styles = {"search": ("tab:blue", "search"), "random": ("tab:orange", "random sampling")}
+    for method in ("search", "random"):
+        if method not in h5:
+            continue
+        g = h5[method]
+        colour, label = styles[method]
+        repeat = np.asarray(g["repeat"][:])
+        sim = np.asarray(g["simulation"][:])
+        best = np.asarray(g["best_so_far"][:])
+        confirmed = np.asarray(g["confirmed"][:]) > 0.5
+        stats = summary.get(method, {})
+        first = True
+        for r in np.unique(repeat):
+            sel = repeat == r
+            lab = None
+            if first:
+                lab = (f"{label}: falsified {stats.get('falsified', 0)}/{stats.get('runs', 0)} runs")
+                if stats.get("median_simulations_to_falsify") is not None:
+                    lab += f", median {stats['median_simulations_to_falsify']:g} simulations"
+            ax.step(sim[sel], best[sel], where="post", color=colour, lw=1.2, alpha=0.75, label=lab)
+            hit = np.flatnonzero(confirmed[sel])
+            if hit.size:
+                i = hit[0]
+                ax.plot(sim[sel][i], best[sel][i], "*", ms=11, color=colour, mec="black", mew=0.6,
+                        label="first confirmed counterexample" if first and method == "search" else None)
+            first = False
+    threshold = summary.get("threshold", 1.0)
+    scale = summary.get("bound_scale", 1.0)
+    what = summary.get("measure", "measure")
+    tlabel = f"threshold {threshold:g}"
+    if scale != 1.0:
+        tlabel += f" (bound scaled by {scale:g}: a planted violation)"
+    ax.axhline(threshold, color="tab:red", ls="--", lw=1.2, label=tlabel)
+    ax.set_xscale("log")
+    ax.set_xlabel("simulations")
+    ylabel = f"best {what} so far"
+    if scale != 1.0:
+        ylabel = f"best {what} / {scale:g} so far"
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small", loc="lower right")
+    fig.suptitle(f"{summary.get('study', '')}: falsification with {summary.get('algorithm')} + "
+                 f"{summary.get('local')} against random sampling, budget {summary.get('budget')} "
+                 f"simulations per run", fontsize="medium")
+    return fig
+
+
+def plot_falsify_file(h5, h5_path):
+    """The best-so-far figure of a falsification run."""
+    if "search" not in h5 or "summary_json" not in h5.attrs:
+        raise NotOurs("trackbound/falsify file without /search or summary_json")
+    stem, _ = os.path.splitext(h5_path)
+    return [save(fig_falsification(h5), f"{stem}_falsification.png")]
+
+
 # ---------------------------------------------------------------- main
 
 PLOTTERS = {
@@ -919,6 +985,7 @@ PLOTTERS = {
     "trackbound/simulate": plot_simulate_file,
     "trackbound/study": plot_study_file,
     "trackbound/tune": plot_tune_file,
+    "trackbound/falsify": plot_falsify_file,
 }
 
 

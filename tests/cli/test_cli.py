@@ -470,6 +470,83 @@ max_evaluations = 10
         self.assertIn("no [tune] section", p.stderr)
 
 
+class FalsifyTest(unittest.TestCase):
+    def test_planted_violation_is_found_confirmed_and_reproduced(self):
+        out = os.path.join(WORK, "planted.h5")
+        p = run("falsify", os.path.join(STUDIES, "falsify_planted.toml"), "-o", out, "--repeat", "3",
+                "--json")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        j = json.loads(p.stdout)
+        self.assertEqual(j["search"]["falsified"], 3)
+        self.assertEqual(j["search"]["falsification_rate"], 1.0)
+        self.assertTrue(j["counterexample_confirmed"])
+        for key in ("random", "box", "best", "simulations", "confirmation_simulations"):
+            self.assertIn(key, j)
+        self.assertEqual(len(j["box"]), 12)
+        # The counterexample file: a study of fixed values that simulate and run reproduce.
+        ce = j["counterexample_file"]
+        self.assertTrue(os.path.isfile(ce))
+        p2, sim = simulate_json(ce, "--no-output")
+        self.assertEqual(p2.returncode, 0, p2.stderr)
+        self.assertEqual(sim["bound_ratio_max"], j["best"]["ratio_certified"])
+        self.assertGreater(sim["bound_ratio_max"] / 0.38, 1.0)
+        with h5py.File(out, "r") as f:
+            self.assertEqual(f.attrs["format"], "trackbound/falsify")
+            s = f["search"]
+            self.assertEqual(len(s["measure"]), sum(r["simulations"] for r in j["search"]["per_run"]))
+            self.assertTrue(np.all(np.diff(s["best_so_far"][:][s["repeat"][:] == 0]) >= 0))
+            self.assertIn("random", f)
+        p = run("plot", out)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertTrue(os.path.isfile(os.path.join(WORK, "planted_falsification.png")))
+        # Never overwritten without --force.
+        p = run("falsify", os.path.join(STUDIES, "falsify_planted.toml"), "-o", out)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("--force", p.stderr)
+
+    def test_warm_start_from_a_study_and_bad_input(self):
+        quick = os.path.join(STUDIES, "quick.toml")
+        mc = os.path.join(WORK, "quick_for_falsify.h5")
+        self.assertEqual(run("run", quick, "-o", mc, "-q").returncode, 0)
+        out = os.path.join(WORK, "quick_falsify.h5")
+        p = run("falsify", quick, "--from", mc, "--warm", "3", "--budget", "12", "--json", "-o", out)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        j = json.loads(p.stdout)
+        self.assertEqual(j["warm_starts"], 3)
+        self.assertFalse(j["counterexample_confirmed"])
+        self.assertIsNone(j["counterexample_file"])
+        with h5py.File(out, "r") as f, h5py.File(mc, "r") as m:
+            s = f["search"]
+            self.assertEqual(list(s["phase"][:3]), [0, 0, 0])  # warm starts first
+            self.assertEqual(len(s["phase"]), 12)
+            worst = np.argsort(-m["samples"]["ratio_certified"][:], kind="stable")[:3]
+            self.assertTrue(np.allclose(s["b"][:3], m["samples"]["b"][:][worst], rtol=0, atol=0))
+        # Bad input: exit 2, one line naming the problem, nothing written.
+        other = os.path.join(WORK, "planted_mc.h5")
+        bad = [
+            (["--from", os.path.join(WORK, "nothing.h5")], "no such file"),
+            (["--from", os.path.join(WORK, "planted.toml.h5")], "no such file"),
+            (["--measure", "speed"], "--measure 'speed' is not one of"),
+            (["--budget", "-3"], "--budget"),
+        ]
+        for args, message in bad:
+            with self.subTest(args=args):
+                target = os.path.join(WORK, "never.h5")
+                p = run("falsify", quick, "-o", target, *args)
+                self.assertEqual(p.returncode, 2, p.stdout)
+                self.assertIn(message, p.stderr)
+                self.assertEqual(len(p.stderr.strip().splitlines()), 1)
+                self.assertFalse(os.path.exists(target))
+        planted = os.path.join(STUDIES, "falsify_planted.toml")
+        p = run("falsify", planted, "--from", mc, "-o", os.path.join(WORK, "never.h5"))
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("are not the study's", p.stderr)
+        p = run("falsify", os.path.join(STUDIES, "quick.toml"), "--from", quick, "-o", other)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("not an HDF5 file", p.stderr)
+        self.assertFalse(os.path.exists(other))
+
+
 class PlotTest(unittest.TestCase):
     def test_figures_1_to_9(self):
         for example in ("1", "2"):

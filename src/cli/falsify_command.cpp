@@ -1,0 +1,139 @@
+// `trackbound falsify`: search the study's uncertainty box for the worst case.
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <thread>
+
+#include "cli/commands.hpp"
+#include "core/validate.hpp"
+#include "io/falsify_io.hpp"
+#include "io/h5.hpp"
+#include "io/study_file.hpp"
+
+namespace trackbound::cli {
+
+namespace {
+int Bad(const std::string& message) {
+  std::fprintf(stderr, "trackbound falsify: error: %s\n", message.c_str());
+  return kExitBadInput;
+}
+
+std::string Describe(const nlohmann::json& method) {
+  char line[256];
+  const auto num = [](const nlohmann::json& v) { return v.is_null() ? std::string("-") : FormatValue(v.get<double>()); };
+  std::snprintf(line, sizeof line, "falsified %d of %d runs (rate %s), simulations to falsify: mean %s, median %s; best %s",
+                method["falsified"].get<int>(), method["runs"].get<int>(),
+                FormatValue(method["falsification_rate"].get<double>()).c_str(),
+                num(method["mean_simulations_to_falsify"]).c_str(), num(method["median_simulations_to_falsify"]).c_str(),
+                num(method["best_measure"]).c_str());
+  return line;
+}
+}  // namespace
+
+int RunFalsifyCommand(const FalsifyArgs& args) {
+  StudySpec spec;
+  FalsifySpec falsify;
+  std::vector<std::vector<double>> warm;
+  try {
+    spec = io::LoadStudyFile(args.study);
+    falsify = io::ParseFalsify(spec, args.study);
+    if (!args.measure.empty()) {
+      const std::optional<Measure> m = ParseMeasure(args.measure);
+      if (!m) throw InvalidInput("--measure '" + args.measure + "' is not one of ratio_certified, ratio_printed, ratio_corrected, theta_tilde_ratio, v_ratio, e_norm_max_after_transient, e_norm_final, itae, rms, v_abs_max, u_abs_max");
+      if (!IsBoundRatio(*m) && IsBoundRatio(falsify.measure)) {
+        throw InvalidInput("--measure " + args.measure + " needs a threshold: set [falsify] threshold in the study");
+      }
+      falsify.measure = *m;
+    }
+    if (args.repeat < 0) ThrowViolation("--repeat", static_cast<long>(args.repeat), ">= 1");
+    if (args.budget < 0) ThrowViolation("--budget", args.budget, ">= 1");
+    if (args.warm < 1) ThrowViolation("--warm", static_cast<long>(args.warm), ">= 1");
+    if (args.threads < 0) ThrowViolation("--threads", static_cast<long>(args.threads), ">= 0");
+    if (args.repeat > 0) falsify.repeat = args.repeat;
+    if (args.budget > 0) falsify.budget = args.budget;
+    MakeSearchBox(spec, falsify.tail);  // rejects a study with nothing to search before any work
+    if (!args.from.empty()) {
+      const char* column = falsify.measure == Measure::kRatioPrinted ? "ratio_empirical" : "ratio_certified";
+      warm = io::ReadWarmStarts(args.from, spec, column, args.warm);
+    }
+  } catch (const InvalidInput& e) {
+    return Bad(e.what());
+  } catch (const h5::Error& e) {
+    return Bad(e.what());
+  }
+  const std::string output = args.output.empty() ? "results/" + spec.name + "_falsify.h5" : args.output;
+  const std::string stem = (std::filesystem::path(output).parent_path() /
+                            std::filesystem::path(output).stem()).string();
+  const std::string counterexample = stem + "_counterexample.toml";
+  if (RefuseOverwrite("falsify", output, args.force)) return kExitBadInput;
+  if (RefuseOverwrite("falsify", counterexample, args.force)) return kExitBadInput;
+  std::error_code ec;
+  const auto parent = std::filesystem::path(output).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  FalsifyOutcome outcome;
+  nlohmann::json j;
+  try {
+    outcome = Falsify(spec, falsify, warm, threads);
+    j = io::FalsifyJson(spec, falsify, outcome);
+    j["warm_starts"] = warm.size();
+    j["counterexample_file"] = nullptr;
+    if (outcome.best.confirmed) {
+      const std::string note = "Counterexample: " + ToString(falsify.measure) + " = " + FormatValue(outcome.best.measure) +
+                               " > " + FormatValue(falsify.threshold) +
+                               (falsify.bound_scale != 1.0 ? " against bound_scale " + FormatValue(falsify.bound_scale) + " x B" : "") +
+                               ", confirmed at 100x tighter tolerances (" + FormatValue(outcome.best.confirm_measure) +
+                               "); ratio_certified = " + FormatValue(outcome.best.ratio_certified) + ".";
+      io::WriteTextAtomically(counterexample, io::CounterexampleToml(spec, outcome.box, outcome.best, note));
+      j["counterexample_file"] = counterexample;
+    } else if (std::filesystem::exists(counterexample, ec)) {
+      std::filesystem::remove(counterexample, ec);  // --force: a stale one would contradict this run
+    }
+    io::WriteFalsifyFile(output, spec, falsify, outcome, j);
+  } catch (const InvalidInput& e) {
+    return Bad(e.what());
+  } catch (const h5::Error& e) {
+    std::fprintf(stderr, "trackbound falsify: error: %s\n", e.what());
+    return kExitRunFailed;
+  }
+  j["output"] = output;
+  if (args.json) {
+    std::cout << j.dump(2) << std::endl;
+    return kExitOk;
+  }
+  std::printf("falsify %s: maximise %s over a %zu-parameter box, %s then %s, budget %ld simulations x %d repeat(s)\n",
+              spec.name.c_str(), ToString(falsify.measure).c_str(), outcome.box.names.size(),
+              ToString(falsify.optimizer.global).c_str(), j["local"].get<std::string>().c_str(), falsify.budget,
+              falsify.repeat);
+  std::printf("  threshold %s%s; %zu warm start(s)\n", FormatValue(falsify.threshold).c_str(),
+              falsify.bound_scale != 1.0 ? (", bounds scaled by " + FormatValue(falsify.bound_scale)).c_str() : "",
+              warm.size());
+  std::printf("  search: %s\n", Describe(j["search"]).c_str());
+  if (j.contains("random")) std::printf("  random: %s\n", Describe(j["random"]).c_str());
+  const FalsifyEvaluation& b = outcome.best;
+  std::printf("  best (%s): %s = %s; ratio_certified %s, ratio_printed %s, ratio_corrected %s; %s\n",
+              outcome.best_method.c_str(), ToString(falsify.measure).c_str(), FormatValue(b.measure).c_str(),
+              FormatValue(b.ratio_certified).c_str(), FormatValue(b.ratio_printed).c_str(),
+              FormatValue(b.ratio_corrected).c_str(), ToString(b.cls).c_str());
+  std::string params;
+  for (std::size_t i = 0; i < outcome.box.names.size(); ++i) {
+    params += (i ? " " : "") + outcome.box.names[i] + "=" + FormatValue(b.x[i]);
+  }
+  std::printf("    at %s\n", params.c_str());
+  if (b.confirmed) {
+    std::printf("  COUNTEREXAMPLE confirmed at 100x tighter tolerances (%s): written %s\n",
+                FormatValue(b.confirm_measure).c_str(), counterexample.c_str());
+  } else if (b.candidate) {
+    std::printf("  the best point exceeds the threshold but NOT at 100x tighter tolerances (%s): not a counterexample\n",
+                FormatValue(b.confirm_measure).c_str());
+  } else {
+    std::printf("  no counterexample: no simulated point exceeds the threshold\n");
+  }
+  std::printf("  %ld simulations (+%ld confirmation reruns), written %s (%.1f s)\n", j["simulations"].get<long>(),
+              j["confirmation_simulations"].get<long>(), output.c_str(), outcome.wall_s);
+  return kExitOk;
+}
+
+}  // namespace trackbound::cli
