@@ -67,8 +67,10 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   const std::string stem = (std::filesystem::path(output).parent_path() /
                             std::filesystem::path(output).stem()).string();
   const std::string counterexample = stem + "_counterexample.toml";
+  const std::string worst_file = stem + "_worst.toml";
   if (RefuseOverwrite("falsify", output, args.force)) return kExitBadInput;
   if (RefuseOverwrite("falsify", counterexample, args.force)) return kExitBadInput;
+  if (RefuseOverwrite("falsify", worst_file, args.force)) return kExitBadInput;
   std::error_code ec;
   const auto parent = std::filesystem::path(output).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent, ec);
@@ -80,18 +82,33 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
     j = io::FalsifyJson(spec, falsify, outcome);
     j["warm_starts"] = warm.size();
     j["counterexample_file"] = nullptr;
+    // The worst point found, whatever it is, as a study file of fixed values to look at it again.
+    const std::string worst_note =
+        std::string(outcome.best.confirmed ? "The confirmed counterexample" : "Not a counterexample") +
+        ": the largest " + ToString(falsify.measure) + " found, " + FormatValue(outcome.best.measure) +
+        " (threshold " + FormatValue(falsify.threshold) + "); ratio_certified = " +
+        FormatValue(outcome.best.ratio_certified) + ", ratio_printed = " + FormatValue(outcome.best.ratio_printed) +
+        ", ratio_corrected = " + FormatValue(outcome.best.ratio_corrected) + ".";
+    const std::string worst_text = io::CounterexampleToml(spec, outcome.box, outcome.best, worst_note);
+    j["worst_file"] = worst_file;
+    std::string counter_text;
     if (outcome.best.confirmed) {
       const std::string note = "Counterexample: " + ToString(falsify.measure) + " = " + FormatValue(outcome.best.measure) +
                                " > " + FormatValue(falsify.threshold) +
                                (falsify.bound_scale != 1.0 ? " against bound_scale " + FormatValue(falsify.bound_scale) + " x B" : "") +
                                ", confirmed at 100x tighter tolerances (" + FormatValue(outcome.best.confirm_measure) +
                                "); ratio_certified = " + FormatValue(outcome.best.ratio_certified) + ".";
-      io::WriteTextAtomically(counterexample, io::CounterexampleToml(spec, outcome.box, outcome.best, note));
+      counter_text = io::CounterexampleToml(spec, outcome.box, outcome.best, note);
       j["counterexample_file"] = counterexample;
+    }
+    // The results file first; the study files only once it is complete.
+    io::WriteFalsifyFile(output, spec, falsify, outcome, j);
+    io::WriteTextAtomically(worst_file, worst_text);
+    if (!counter_text.empty()) {
+      io::WriteTextAtomically(counterexample, counter_text);
     } else if (std::filesystem::exists(counterexample, ec)) {
       std::filesystem::remove(counterexample, ec);  // --force: a stale one would contradict this run
     }
-    io::WriteFalsifyFile(output, spec, falsify, outcome, j);
   } catch (const InvalidInput& e) {
     return Bad(e.what());
   } catch (const h5::Error& e) {
@@ -131,6 +148,7 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   } else {
     std::printf("  no counterexample: no simulated point exceeds the threshold\n");
   }
+  std::printf("  the worst point as a study file: %s (trackbound simulate %s)\n", worst_file.c_str(), worst_file.c_str());
   std::printf("  %ld simulations (+%ld confirmation reruns), written %s (%.1f s)\n", j["simulations"].get<long>(),
               j["confirmation_simulations"].get<long>(), output.c_str(), outcome.wall_s);
   return kExitOk;

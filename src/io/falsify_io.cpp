@@ -227,7 +227,8 @@ std::string CounterexampleToml(const StudySpec& study, const SearchBox& box, con
   std::ostringstream os;
   os << "# " << note << "\n";
   os << "# Written by trackbound falsify from study '" << study.name << "' (study hash "
-     << StudyHash(study.source_text) << "): every uncertain quantity fixed at the point found.\n";
+     << StudyHash(study.source_text) << "): every uncertain quantity fixed at the point found\n"
+     << "# (its comments are not kept; the original is stored in the falsify results file).\n";
   os << "# Reproduce it with:  trackbound simulate THIS_FILE --json   (or: trackbound run THIS_FILE)\n\n";
   os << toml::toml_formatter(root) << "\n";
   // The file must reproduce the point exactly: read it back and compare every value.

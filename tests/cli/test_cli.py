@@ -515,6 +515,10 @@ class FalsifyTest(unittest.TestCase):
         self.assertEqual(j["warm_starts"], 3)
         self.assertFalse(j["counterexample_confirmed"])
         self.assertIsNone(j["counterexample_file"])
+        # The worst point is always written as a study file that reproduces it.
+        self.assertEqual(j["worst_file"], os.path.join(WORK, "quick_falsify_worst.toml"))
+        _, sim = simulate_json(j["worst_file"], "--no-output")
+        self.assertEqual(sim["bound_ratio_max"], j["best"]["ratio_certified"])
         with h5py.File(out, "r") as f, h5py.File(mc, "r") as m:
             s = f["search"]
             self.assertEqual(list(s["phase"][:3]), [0, 0, 0])  # warm starts first
@@ -537,6 +541,7 @@ class FalsifyTest(unittest.TestCase):
                 self.assertIn(message, p.stderr)
                 self.assertEqual(len(p.stderr.strip().splitlines()), 1)
                 self.assertFalse(os.path.exists(target))
+                self.assertFalse(os.path.exists(os.path.join(WORK, "never_worst.toml")))
         planted = os.path.join(STUDIES, "falsify_planted.toml")
         p = run("falsify", planted, "--from", mc, "-o", os.path.join(WORK, "never.h5"))
         self.assertEqual(p.returncode, 2)
