@@ -12,6 +12,7 @@ PACKAGES=(
   libtomlplusplus-dev                           # study files
   libnlopt-dev libnlopt-cxx-dev                 # tuning and worst-case search
   libhdf5-dev                                   # results files
+  libopenmpi-dev openmpi-bin                    # optional MPI distribution (mpirun -np N trackbound run)
   libcli11-dev nlohmann-json3-dev               # command line and JSON output
   catch2                                        # unit tests (Catch2 v2)
   clang libclang-rt-14-dev                      # libFuzzer target of the study-file parser

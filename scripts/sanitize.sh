@@ -3,6 +3,9 @@
 #   1. the whole test suite built with AddressSanitizer + UndefinedBehaviorSanitizer (GCC);
 #   2. the parallel runner's tests built with ThreadSanitizer;
 #   3. the study-file parser under libFuzzer (clang) for FUZZ_SECONDS (default 60) from a seed corpus.
+# These builds leave MPI out (-DTRACKBOUND_MPI=OFF, which also checks that the build without it
+# works): OpenMPI's own allocations would drown LeakSanitizer. The MPI test runs in the Release
+# build of scripts/test.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs=$(nproc)
@@ -10,21 +13,21 @@ fuzz_seconds=${FUZZ_SECONDS:-60}
 
 echo "== AddressSanitizer + UndefinedBehaviorSanitizer: whole test suite"
 cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
-  -DTRACKBOUND_SANITIZE=address,undefined -DTRACKBOUND_BUILD_BENCH=OFF > /dev/null
+  -DTRACKBOUND_SANITIZE=address,undefined -DTRACKBOUND_BUILD_BENCH=OFF -DTRACKBOUND_MPI=OFF > /dev/null
 cmake --build build-asan
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-asan --output-on-failure -j "$jobs"
 
 echo "== ThreadSanitizer: the parallel runner"
 cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
-  -DTRACKBOUND_SANITIZE=thread -DTRACKBOUND_BUILD_BENCH=OFF > /dev/null
+  -DTRACKBOUND_SANITIZE=thread -DTRACKBOUND_BUILD_BENCH=OFF -DTRACKBOUND_MPI=OFF > /dev/null
 cmake --build build-tsan --target test_study
 TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/tsan.supp" \
   build-tsan/tests/test_study "[runner]"
 
 echo "== libFuzzer: study-file parser for ${fuzz_seconds} s"
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
-  -DTRACKBOUND_FUZZ=ON -DTRACKBOUND_BUILD_TESTS=OFF -DTRACKBOUND_BUILD_BENCH=OFF > /dev/null
+  -DTRACKBOUND_FUZZ=ON -DTRACKBOUND_BUILD_TESTS=OFF -DTRACKBOUND_BUILD_BENCH=OFF -DTRACKBOUND_MPI=OFF > /dev/null
 cmake --build build-fuzz --target fuzz_study_file
 mkdir -p build-fuzz/corpus
 ASAN_OPTIONS=detect_leaks=1 build-fuzz/fuzz_study_file -max_total_time="$fuzz_seconds" \

@@ -29,3 +29,11 @@ add_test(NAME "cli: end to end"
   COMMAND ${TRACKBOUND_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.py
           $<TARGET_FILE:trackbound> ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
 target_compile_definitions(test_io PRIVATE TRACKBOUND_STUDIES_DIR="${PROJECT_SOURCE_DIR}/studies")
+
+# MPI: 2 ranks on localhost against one process (only when built with MPI and mpirun is found).
+if(TRACKBOUND_WITH_MPI AND TRACKBOUND_MPIEXEC)
+  add_test(NAME "mpi: 2 ranks equal 1 process"
+    COMMAND ${TRACKBOUND_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_mpi.py
+            $<TARGET_FILE:trackbound> ${TRACKBOUND_MPIEXEC} ${CMAKE_CURRENT_BINARY_DIR}/mpi_work)
+  set_tests_properties("mpi: 2 ranks equal 1 process" PROPERTIES RUN_SERIAL TRUE)
+endif()

@@ -58,6 +58,12 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
 
 }  // namespace
 
+namespace {
+Distributor* g_distributor = nullptr;
+}  // namespace
+void SetDistributor(Distributor* d) { g_distributor = d; }
+Distributor* Dist() { return g_distributor; }
+
 bool RefuseOverwrite(const std::string& command, const std::string& path, bool force) {
   std::error_code ec;
   if (force || !std::filesystem::exists(path, ec)) return false;

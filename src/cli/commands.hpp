@@ -4,6 +4,7 @@
 #include <string>
 
 #include "sim/integrator.hpp"
+#include "study/distribute.hpp"
 
 namespace trackbound::cli {
 
@@ -14,6 +15,12 @@ inline constexpr int kExitRunFailed = 1;
 inline constexpr int kExitBadInput = 2;
 inline constexpr int kExitInternal = 3;
 inline constexpr int kExitInterrupted = 130;  // SIGINT: stopped cleanly, resumable
+
+// The processes of an MPI job (null: one process, the default). Set once by main().
+void SetDistributor(Distributor* d);
+Distributor* Dist();
+inline bool Root() { return Dist() == nullptr || Dist()->root(); }
+inline bool Distributed() { return Dist() != nullptr && Dist()->size() > 1; }
 
 struct SimulateArgs {
   std::string study;  // if set, the study's nominal point instead of --example

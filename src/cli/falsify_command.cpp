@@ -68,17 +68,25 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
                             std::filesystem::path(output).stem()).string();
   const std::string counterexample = stem + "_counterexample.toml";
   const std::string worst_file = stem + "_worst.toml";
-  if (RefuseOverwrite("falsify", output, args.force)) return kExitBadInput;
-  if (RefuseOverwrite("falsify", counterexample, args.force)) return kExitBadInput;
-  if (RefuseOverwrite("falsify", worst_file, args.force)) return kExitBadInput;
   std::error_code ec;
-  const auto parent = std::filesystem::path(output).parent_path();
-  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  // Under MPI, rank 0 alone checks and writes the outputs; the runs are shared out.
+  if (Root()) {
+    const bool refuse = RefuseOverwrite("falsify", output, args.force) ||
+                        RefuseOverwrite("falsify", counterexample, args.force) ||
+                        RefuseOverwrite("falsify", worst_file, args.force);
+    if (Distributed()) Dist()->Broadcast(refuse ? kExitBadInput : kExitOk);
+    if (refuse) return kExitBadInput;
+    const auto parent = std::filesystem::path(output).parent_path();
+    if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  } else if (const auto go = static_cast<int>(Dist()->Broadcast(0)); go != 0) {
+    return go;
+  }
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   FalsifyOutcome outcome;
   nlohmann::json j;
   try {
-    outcome = Falsify(spec, falsify, warm, threads);
+    outcome = Falsify(spec, falsify, warm, threads, Dist());
+    if (!Root()) return kExitOk;
     j = io::FalsifyJson(spec, falsify, outcome);
     j["warm_starts"] = warm.size();
     j["counterexample_file"] = nullptr;

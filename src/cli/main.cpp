@@ -5,10 +5,40 @@
 #include <cstdlib>
 #include <exception>
 
+#include <optional>
+
 #include "cli/commands.hpp"
 #include "io/simulate_io.hpp"
+#ifdef TRACKBOUND_HAVE_MPI
+#include "mpi/mpi_distributor.hpp"
+#endif
+
+namespace {
+int Main(int argc, char** argv);
+}  // namespace
 
 int main(int argc, char** argv) {
+#ifdef TRACKBOUND_HAVE_MPI
+  // Under mpirun/srun every rank runs this program; only there is MPI initialised.
+  if (trackbound::mpi::LaunchedByMpi()) {
+    trackbound::mpi::Session session(&argc, &argv);
+    trackbound::mpi::MpiDistributor distributor(session);
+    trackbound::cli::SetDistributor(&distributor);
+    if (session.rank() != 0) {
+      // Rank 0 reports; the others work silently (a failure on them aborts the job).
+      if (std::freopen("/dev/null", "w", stdout) == nullptr) session.Abort(trackbound::cli::kExitInternal);
+      if (std::freopen("/dev/null", "w", stderr) == nullptr) session.Abort(trackbound::cli::kExitInternal);
+    }
+    const int code = Main(argc, argv);
+    trackbound::cli::SetDistributor(nullptr);
+    return code;
+  }
+#endif
+  return Main(argc, argv);
+}
+
+namespace {
+int Main(int argc, char** argv) {
   using namespace trackbound;
   CLI::App app{"trackbound: simulate and check the adaptive tracking controller (21)-(22)"};
   app.require_subcommand(1);
@@ -136,6 +166,11 @@ int main(int argc, char** argv) {
     return code == 0 ? cli::kExitOk : cli::kExitBadInput;
   }
 
+  if (cli::Distributed() && !(*run_cmd || *tune_cmd || *falsify_cmd)) {
+    std::fprintf(stderr, "trackbound %s: error: runs in one process; under mpirun only run, tune and falsify are distributed\n",
+                 app.get_subcommands().front()->get_name().c_str());
+    return cli::kExitBadInput;
+  }
   try {
     if (*simulate) {
       sim.horizon_set = o_horizon->count() > 0;
@@ -156,7 +191,9 @@ int main(int argc, char** argv) {
     if (*plot) return cli::RunPlot(plot_file, plot_script, plot_python);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "trackbound: internal error: %s\n", e.what());
+    if (cli::Distributed()) cli::Dist()->Abort(cli::kExitInternal);  // the other ranks may be waiting
     return cli::kExitInternal;
   }
   return cli::kExitInternal;
 }
+}  // namespace

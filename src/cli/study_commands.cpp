@@ -72,17 +72,52 @@ bool EndsWith(const std::string& s, const std::string& suffix) {
 
 }  // namespace
 
+namespace {
+// Under MPI, rank 0 alone checks the output paths and opens (or resumes) the results file; it then
+// tells the other ranks whether to go on (0) or which exit code to return, and from which sample.
+int Announce(int code) {
+  if (Distributed()) Dist()->Broadcast(static_cast<std::uint64_t>(code));
+  return code;
+}
+
+class NullSink : public StudySink {
+ public:
+  void Write(std::span<const SampleResult>) override {}
+};
+
+// The part of `run` on ranks 1..N-1: simulate their share of every batch, write nothing.
+int FollowStudy(const StudySpec& spec, const RunArgs& args, int threads) {
+  const auto go = static_cast<int>(Dist()->Broadcast(0));
+  if (go != 0) return go;
+  RunnerOptions options;
+  options.threads = threads;
+  options.batch = args.batch;
+  options.first = Dist()->Broadcast(0);
+  options.stop = &g_stop;
+  options.distributor = Dist();
+  struct sigaction sa {};
+  sa.sa_handler = OnSigint;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  NullSink sink;
+  const StudyOutcome outcome = RunStudy(spec, options, sink);
+  return outcome.interrupted ? kExitInterrupted : kExitOk;
+}
+}  // namespace
+
 int RunStudyCommand(const RunArgs& args) {
   StudySpec spec;
   try {
     spec = io::LoadStudyFile(args.study);
   } catch (const InvalidInput& e) {
-    return Bad("run", e.what());
+    return Bad("run", e.what());  // every rank reads the same file: no need to announce
   }
   if (args.threads < 0) return Bad("run", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0 (0: all cores)");
   if (args.batch < 1 || args.batch > 1000000) {
     return Bad("run", "--batch = " + std::to_string(args.batch) + ". Violated constraint: 1 <= batch <= 1000000");
   }
+  const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (!Root()) return FollowStudy(spec, args, threads);
   std::error_code ec;
   std::string output = args.output.empty() ? "results/" + spec.name + ".h5" : args.output;
   std::string resume_from;
@@ -95,23 +130,23 @@ int RunStudyCommand(const RunArgs& args) {
     resume_from = std::filesystem::exists(partial + ".resume", ec) ? partial + ".resume" : partial;
     if (!std::filesystem::exists(resume_from, ec)) {
       if (std::filesystem::exists(final_name, ec)) {
-        return Bad("run", "--resume " + given + ": nothing to resume, '" + final_name + "' is complete");
+        return Announce(Bad("run", "--resume " + given + ": nothing to resume, '" + final_name + "' is complete"));
       }
-      return Bad("run", "--resume " + given + ": '" + partial + "' not found (no interrupted run there)");
+      return Announce(Bad("run", "--resume " + given + ": '" + partial + "' not found (no interrupted run there)"));
     }
-    if (output != final_name && RefuseOverwrite("run", output, args.force)) return kExitBadInput;
+    if (output != final_name && RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
   } else {
-    if (RefuseOverwrite("run", output, args.force)) return kExitBadInput;
+    if (RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
     if (!args.force && std::filesystem::exists(output + ".partial", ec)) {
-      return Bad("run", "'" + output + ".partial' holds an interrupted run; continue it with --resume " +
-                            output + ", or start over with --force");
+      return Announce(Bad("run", "'" + output + ".partial' holds an interrupted run; continue it with --resume " +
+                                     output + ", or start over with --force"));
     }
   }
   const auto parent = std::filesystem::path(output).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent, ec);
-  const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   nlohmann::json summary;
   std::string partial_path = output + ".partial";
+  bool announced = false;
   try {
     std::string source;
     if (!resume_from.empty()) {
@@ -126,7 +161,7 @@ int RunStudyCommand(const RunArgs& args) {
       // Nothing changes: drop the fresh file, put the interrupted one back where it was.
       std::filesystem::remove(output + ".partial", ec);
       if (!source.empty() && source != resume_from) std::filesystem::rename(source, resume_from, ec);
-      return Bad("run", e.what());
+      return Announce(Bad("run", e.what()));
     }
     if (!source.empty()) std::filesystem::remove(source, ec);
     Progress progress(spec.samples);
@@ -135,12 +170,19 @@ int RunStudyCommand(const RunArgs& args) {
     options.batch = args.batch;
     options.first = writer->first_missing();
     options.stop = &g_stop;
+    options.distributor = Dist();
     options.progress = [&](std::uint64_t done, std::uint64_t) {
       if (!args.quiet) progress.Update(done);
     };
+    Announce(kExitOk);
+    if (Distributed()) Dist()->Broadcast(options.first);
+    announced = true;
     if (!resume_from.empty() && !args.quiet) {
       std::fprintf(stderr, "resuming: %llu of %llu samples were finished\n",
                    static_cast<unsigned long long>(options.first), static_cast<unsigned long long>(spec.samples));
+    }
+    if (Distributed() && !args.quiet) {
+      std::fprintf(stderr, "MPI: %d ranks x %d threads; rank 0 writes\n", Dist()->size(), threads);
     }
     struct sigaction sa {};
     sa.sa_handler = OnSigint;
@@ -161,12 +203,15 @@ int RunStudyCommand(const RunArgs& args) {
     summary = writer->Finish(outcome);
   } catch (const h5::Error& e) {
     std::fprintf(stderr, "trackbound run: error: %s\n", e.what());
-    return kExitRunFailed;
+    if (announced && Distributed()) Dist()->Abort(kExitRunFailed);  // the others wait for the next batch
+    return Announce(kExitRunFailed);
   } catch (const std::filesystem::filesystem_error& e) {
     std::fprintf(stderr, "trackbound run: error: %s\n", e.what());
-    return kExitRunFailed;
+    if (announced && Distributed()) Dist()->Abort(kExitRunFailed);
+    return Announce(kExitRunFailed);
   }
   summary["output"] = output;
+  if (Distributed()) summary["mpi_ranks"] = Dist()->size();
   if (args.json) {
     std::cout << summary.dump(2) << std::endl;
   } else {
@@ -187,20 +232,27 @@ int RunTuneCommand(const TuneArgs& args) {
   if (!tune) return Bad("tune", args.study + ": no [tune] section (design variables, bounds, objective, budget)");
   if (args.threads < 0) return Bad("tune", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0");
   const std::string output = args.output.empty() ? "results/" + spec.name + "_tune.h5" : args.output;
-  if (RefuseOverwrite("tune", output, args.force)) return kExitBadInput;
-  std::error_code ec;
-  const auto parent = std::filesystem::path(output).parent_path();
-  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  // Under MPI, rank 0 alone checks and writes the output; every rank runs the same search.
+  if (Root()) {
+    if (RefuseOverwrite("tune", output, args.force)) return Announce(kExitBadInput);
+    std::error_code ec;
+    const auto parent = std::filesystem::path(output).parent_path();
+    if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+    Announce(kExitOk);
+  } else if (const auto go = static_cast<int>(Dist()->Broadcast(0)); go != 0) {
+    return go;
+  }
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   TuneOutcome outcome;
   try {
-    outcome = Tune(spec, *tune, threads);
+    outcome = Tune(spec, *tune, threads, Dist());
+    if (!Root()) return outcome.optimization.feasible ? kExitOk : kExitRunFailed;
     io::WriteTuneFile(output, spec, *tune, outcome);
   } catch (const InvalidInput& e) {
-    return Bad("tune", e.what());
+    return Bad("tune", e.what());  // raised on every rank alike (e.g. max_seconds under MPI)
   } catch (const h5::Error& e) {
     std::fprintf(stderr, "trackbound tune: error: %s\n", e.what());
-    return kExitRunFailed;
+    return kExitRunFailed;  // rank 0 writes after the last collective call: the others have ended
   }
   nlohmann::json j = io::TuneJson(spec, *tune, outcome);
   j["output"] = output;

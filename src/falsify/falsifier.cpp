@@ -292,8 +292,60 @@ MethodStats Summarise(const std::vector<FalsifyRun>& runs) {
   return m;
 }
 
+namespace {
+std::string PackRun(const FalsifyRun& r) {
+  Packer p;
+  p.Put(r.repeat);
+  p.Put(r.seed);
+  p.Put(r.simulations);
+  p.Put(r.confirmation_simulations);
+  p.Put(r.simulations_to_falsify.has_value());
+  p.Put(r.simulations_to_falsify.value_or(0));
+  p.Put(r.best);
+  p.PutString(r.global_result);
+  p.PutString(r.local_result);
+  p.Put<std::uint64_t>(r.history.size());
+  for (const FalsifyEvaluation& e : r.history) {
+    p.PutDoubles(e.x);
+    for (double v : {e.measure, e.ratio_certified, e.ratio_printed, e.ratio_corrected, e.confirm_measure}) p.Put(v);
+    p.Put(static_cast<int>(e.cls));
+    p.Put(e.candidate);
+    p.Put(e.confirmed);
+    p.PutString(e.phase);
+  }
+  return std::move(p.bytes());
+}
+
+FalsifyRun UnpackRun(const std::string& bytes) {
+  Unpacker u(bytes);
+  FalsifyRun r;
+  r.repeat = u.Get<int>();
+  r.seed = u.Get<unsigned>();
+  r.simulations = u.Get<long>();
+  r.confirmation_simulations = u.Get<long>();
+  const bool falsified = u.Get<bool>();
+  const long to_falsify = u.Get<long>();
+  if (falsified) r.simulations_to_falsify = to_falsify;
+  r.best = u.Get<std::size_t>();
+  r.global_result = u.GetString();
+  r.local_result = u.GetString();
+  r.history.resize(static_cast<std::size_t>(u.Get<std::uint64_t>()));
+  for (FalsifyEvaluation& e : r.history) {
+    e.x = u.GetDoubles();
+    for (double* v : {&e.measure, &e.ratio_certified, &e.ratio_printed, &e.ratio_corrected, &e.confirm_measure}) {
+      *v = u.Get<double>();
+    }
+    e.cls = static_cast<RunClass>(u.Get<int>());
+    e.candidate = u.Get<bool>();
+    e.confirmed = u.Get<bool>();
+    e.phase = u.GetString();
+  }
+  return r;
+}
+}  // namespace
+
 FalsifyOutcome Falsify(const StudySpec& study, const FalsifySpec& spec,
-                       const std::vector<std::vector<double>>& warm_starts, int threads) {
+                       const std::vector<std::vector<double>>& warm_starts, int threads, Distributor* dist) {
   const auto start = std::chrono::steady_clock::now();
   if (spec.budget < 1) ThrowViolation("falsify.budget", spec.budget, ">= 1 simulation");
   if (spec.repeat < 1) ThrowViolation("falsify.repeat", static_cast<long>(spec.repeat), ">= 1");
@@ -312,16 +364,29 @@ FalsifyOutcome Falsify(const StudySpec& study, const FalsifySpec& spec,
   const int tasks = spec.random_baseline ? 2 * R : R;
   // One run per task, each serial (NLopt's random state is thread-local and nothing inside a run
   // is parallel), so every run is the same for any thread count.
+  std::vector<int> mine;
+  for (int t = 0; t < tasks; ++t) {
+    if (dist == nullptr || dist->Mine(static_cast<std::size_t>(t))) mine.push_back(t);
+  }
+  const auto slot = [&](int t) -> FalsifyRun& {
+    return t < R ? out.search[static_cast<std::size_t>(t)] : out.random[static_cast<std::size_t>(t - R)];
+  };
   tbb::task_arena arena(threads > 0 ? threads : tbb::info::default_concurrency());
   arena.execute([&] {
-    tbb::parallel_for(0, tasks, [&](int t) {
-      if (t < R) {
-        out.search[static_cast<std::size_t>(t)] = SearchRun(study, spec, out.box, warm_starts, t);
-      } else {
-        out.random[static_cast<std::size_t>(t - R)] = RandomRun(study, spec, out.box, t - R);
-      }
+    tbb::parallel_for(std::size_t{0}, mine.size(), [&](std::size_t k) {
+      const int t = mine[k];
+      slot(t) = t < R ? SearchRun(study, spec, out.box, warm_starts, t) : RandomRun(study, spec, out.box, t - R);
     }, tbb::simple_partitioner{});
   });
+  if (dist != nullptr && dist->size() > 1) {
+    std::vector<std::string> packed(static_cast<std::size_t>(tasks));
+    for (int t : mine) packed[static_cast<std::size_t>(t)] = PackRun(slot(t));
+    dist->Exchange(packed, /*to_all=*/false);
+    if (!dist->root()) return out;  // rank 0 reports
+    for (int t = 0; t < tasks; ++t) {
+      if (!dist->Mine(static_cast<std::size_t>(t))) slot(t) = UnpackRun(packed[static_cast<std::size_t>(t)]);
+    }
+  }
   out.search_stats = Summarise(out.search);
   if (spec.random_baseline) out.random_stats = Summarise(out.random);
   bool have = false;

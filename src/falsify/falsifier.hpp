@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "study/checks.hpp"
+#include "study/distribute.hpp"
 #include "study/study.hpp"
 #include "tune/optimizer.hpp"
 
@@ -111,9 +112,11 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
 // Runs spec.repeat searches (and as many random baselines), in parallel over the runs on
 // `threads` threads. warm_starts: parameter points (SearchBox order) evaluated first by every
 // search, which then starts its global phase from the best of them. Deterministic for any
-// thread count.
+// thread count. With a Distributor, run t (searches first, then the random baselines) runs on
+// rank t % size and the outcome is complete on rank 0 only.
 FalsifyOutcome Falsify(const StudySpec& study, const FalsifySpec& spec,
-                       const std::vector<std::vector<double>>& warm_starts, int threads);
+                       const std::vector<std::vector<double>>& warm_starts, int threads,
+                       Distributor* dist = nullptr);
 
 MethodStats Summarise(const std::vector<FalsifyRun>& runs);
 

@@ -2,6 +2,7 @@
 add_library(trackbound_study
   checks.cpp
   design.cpp
+  distribute.cpp
   distribution.cpp
   runner.cpp
   stats.cpp

@@ -48,6 +48,100 @@ void Fail(SampleResult& r, SimStatusCode code, RunClass cls, const std::string& 
 }
 }  // namespace
 
+namespace {
+void PutSummary(Packer& p, const RunSummary& s) {
+  p.Put(static_cast<int>(s.status.code));
+  p.Put(s.status.t_reached);
+  p.PutString(s.status.message);
+  p.Put(s.stats.rhs_evals);
+  p.Put(s.stats.steps);
+  p.Put(s.stats.jacobian_evals);
+  p.Put(s.stats.error_test_failures);
+  p.Put(s.stats.nonlinear_failures);
+  p.Put(s.stats.wall_s);
+  for (double v : {s.e_norm_final, s.e_norm_max_after_transient, s.theta_hat_final, s.v_abs_max, s.u_abs_max,
+                   s.bound_ratio_max, s.bound_ratio_argmax_t, s.theta_tilde_ratio_max, s.v_bound_ratio_max,
+                   s.d0_empirical, s.e_scaled_max, s.e_scaled_argmax_t, s.a_max, s.theta_hat_min, s.theta_hat_max,
+                   s.itae, s.rms, s.v2_integral, s.decay_rate, s.t_switching}) {
+    p.Put(v);
+  }
+  p.PutDoubles(s.envelope);
+}
+
+RunSummary GetSummary(Unpacker& u) {
+  RunSummary s;
+  s.status.code = static_cast<SimStatusCode>(u.Get<int>());
+  s.status.t_reached = u.Get<double>();
+  s.status.message = u.GetString();
+  s.stats.rhs_evals = u.Get<long>();
+  s.stats.steps = u.Get<long>();
+  s.stats.jacobian_evals = u.Get<long>();
+  s.stats.error_test_failures = u.Get<long>();
+  s.stats.nonlinear_failures = u.Get<long>();
+  s.stats.wall_s = u.Get<double>();
+  for (double* v : {&s.e_norm_final, &s.e_norm_max_after_transient, &s.theta_hat_final, &s.v_abs_max, &s.u_abs_max,
+                    &s.bound_ratio_max, &s.bound_ratio_argmax_t, &s.theta_tilde_ratio_max, &s.v_bound_ratio_max,
+                    &s.d0_empirical, &s.e_scaled_max, &s.e_scaled_argmax_t, &s.a_max, &s.theta_hat_min,
+                    &s.theta_hat_max, &s.itae, &s.rms, &s.v2_integral, &s.decay_rate, &s.t_switching}) {
+    *v = u.Get<double>();
+  }
+  s.envelope = u.GetDoubles();
+  return s;
+}
+
+void PutChecks(Packer& p, const RunChecks& c) {
+  p.PutString(c.assumptions);
+  for (double v : {c.d0_certified, c.d0_empirical, c.r_bar, c.ratio_certified, c.ratio_empirical,
+                   c.ratio_corrected, c.bound0_certified, c.theta_tilde_ratio, c.v_ratio}) {
+    p.Put(v);
+  }
+  p.Put(c.corrected_holds);
+  p.Put(static_cast<int>(c.cls));
+}
+
+RunChecks GetChecks(Unpacker& u) {
+  RunChecks c;
+  c.assumptions = u.GetString();
+  for (double* v : {&c.d0_certified, &c.d0_empirical, &c.r_bar, &c.ratio_certified, &c.ratio_empirical,
+                    &c.ratio_corrected, &c.bound0_certified, &c.theta_tilde_ratio, &c.v_ratio}) {
+    *v = u.Get<double>();
+  }
+  c.corrected_holds = u.Get<bool>();
+  c.cls = static_cast<RunClass>(u.Get<int>());
+  return c;
+}
+}  // namespace
+
+std::string Pack(const SampleResult& r) {
+  Packer p;
+  p.Put(r.index);
+  p.PutDoubles(r.values);
+  PutSummary(p, r.summary);
+  PutChecks(p, r.checks);
+  p.Put(r.rerun);
+  PutSummary(p, r.confirm_summary);
+  PutChecks(p, r.confirm_checks);
+  p.Put(r.confirmed);
+  p.Put(r.wall_s);
+  return std::move(p.bytes());
+}
+
+SampleResult UnpackSampleResult(const std::string& bytes) {
+  Unpacker u(bytes);
+  SampleResult r;
+  r.index = u.Get<std::uint64_t>();
+  r.values = u.GetDoubles();
+  r.summary = GetSummary(u);
+  r.checks = GetChecks(u);
+  r.rerun = u.Get<bool>();
+  r.confirm_summary = GetSummary(u);
+  r.confirm_checks = GetChecks(u);
+  r.confirmed = u.Get<bool>();
+  r.wall_s = u.Get<double>();
+  if (!u.done()) throw std::runtime_error("UnpackSampleResult: trailing bytes");
+  return r;
+}
+
 SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
                      std::vector<double> values, Trace* trace) {
   const auto start = std::chrono::steady_clock::now();
@@ -107,29 +201,53 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
   const Design design = MakeDesign(spec);
   const int threads = options.threads > 0 ? options.threads : tbb::info::default_concurrency();
   tbb::task_arena arena(threads);
+  Distributor* const dist = options.distributor;
+  const bool root = dist == nullptr || dist->root();
   StudyOutcome out;
   WorstRuns worst(static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
   std::vector<SampleResult> batch;
+  std::vector<std::size_t> mine;  // slots of the batch this process runs
   for (std::uint64_t first = options.first; first < spec.samples; first += options.batch) {
     const std::uint64_t last = std::min<std::uint64_t>(spec.samples, first + options.batch);
-    batch.assign(static_cast<std::size_t>(last - first), SampleResult{});
+    const auto n = static_cast<std::size_t>(last - first);
+    batch.assign(n, SampleResult{});
+    mine.clear();
+    for (std::size_t j = 0; j < n; ++j) {
+      if (dist == nullptr || dist->Mine(j)) mine.push_back(j);
+    }
     arena.execute([&] {
-      tbb::parallel_for(tbb::blocked_range<std::uint64_t>(first, last, 1),
-                        [&](const tbb::blocked_range<std::uint64_t>& range) {
-                          for (std::uint64_t i = range.begin(); i != range.end(); ++i) {
-                            SampleResult& slot = batch[static_cast<std::size_t>(i - first)];
-                            slot = RunSample(spec, design, i);
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, mine.size(), 1),
+                        [&](const tbb::blocked_range<std::size_t>& range) {
+                          for (std::size_t k = range.begin(); k != range.end(); ++k) {
+                            SampleResult& slot = batch[mine[k]];
+                            slot = RunSample(spec, design, first + mine[k]);
                             TRACKBOUND_TSAN_RELEASE(&slot);
                           }
                         });
     });
     for (SampleResult& slot : batch) TRACKBOUND_TSAN_ACQUIRE(&slot);
-    sink.Write(batch);
-    for (const SampleResult& r : batch) worst.Add(r.checks.ratio_certified, r.index);
+    if (dist != nullptr && dist->size() > 1) {
+      // Every rank's results to rank 0, which writes them in index order.
+      std::vector<std::string> packed(n);
+      for (std::size_t j : mine) packed[j] = Pack(batch[j]);
+      dist->Exchange(packed, /*to_all=*/false);
+      if (root) {
+        for (std::size_t j = 0; j < n; ++j) {
+          if (!dist->Mine(j)) batch[j] = UnpackSampleResult(packed[j]);
+        }
+      }
+    }
+    if (root) {
+      sink.Write(batch);
+      for (const SampleResult& r : batch) worst.Add(r.checks.ratio_certified, r.index);
+    }
     out.done = last - options.first;
     out.next = last;
-    if (options.progress) options.progress(last, spec.samples);
-    if (options.stop != nullptr && options.stop->load() && last < spec.samples) {
+    if (root && options.progress) options.progress(last, spec.samples);
+    // Rank 0 decides to stop (SIGINT reaches every rank under mpirun, but not at the same batch).
+    bool stop = options.stop != nullptr && options.stop->load() && last < spec.samples;
+    if (dist != nullptr && dist->size() > 1) stop = dist->Broadcast(stop ? 1 : 0) != 0;
+    if (stop) {
       out.interrupted = true;
       break;
     }

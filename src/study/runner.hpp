@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "study/checks.hpp"
+#include "study/distribute.hpp"
 #include "study/study.hpp"
 
 namespace trackbound {
@@ -28,6 +29,10 @@ struct SampleResult {
   bool confirmed = false;
   double wall_s = 0.0;  // both runs; not deterministic, kept apart from the per-sample data
 };
+
+// Exact packing of a result for Distributor::Exchange (every field, doubles bit for bit).
+std::string Pack(const SampleResult& r);
+SampleResult UnpackSampleResult(const std::string& bytes);
 
 // Simulates and checks one loop. Never throws: an ill-posed sample (e.g. α ≤ 0 drawn) becomes
 // kAssumptionNotMet, any other exception kNumericalFailure, with the reason in the status message.
@@ -51,6 +56,9 @@ struct RunnerOptions {
   // (SIGINT). Null: never stop early.
   const std::atomic<bool>* stop = nullptr;
   std::function<void(std::uint64_t done, std::uint64_t total)> progress;  // after each batch
+  // Processes sharing the study (MPI ranks): sample first + j of a batch runs on rank j % size,
+  // and only rank 0 writes to its sink, reports progress and decides to stop. Null: one process.
+  Distributor* distributor = nullptr;
 };
 
 struct StudyOutcome {

@@ -121,17 +121,43 @@ ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const Cl
 }  // namespace
 
 EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, const ScenarioSet& set,
-                                const std::vector<double>& x, int threads) {
+                                const std::vector<double>& x, int threads, Distributor* dist) {
   const ControllerParams design = ApplyDesign(study.base.controller, spec, x);
-  std::vector<ScenarioValue> values(set.configs.size());
+  const std::size_t n = set.configs.size();
+  std::vector<ScenarioValue> values(n);
+  std::vector<std::size_t> mine;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (dist == nullptr || dist->Mine(i)) mine.push_back(i);
+  }
   tbb::task_arena arena(threads > 0 ? threads : tbb::info::default_concurrency());
   arena.execute([&] {
-    tbb::parallel_for(std::size_t{0}, set.configs.size(), [&](std::size_t i) {
+    tbb::parallel_for(std::size_t{0}, mine.size(), [&](std::size_t k) {
+      const std::size_t i = mine[k];
       ControllerParams p = design;
       p.theta_hat0 = set.configs[i].controller.theta_hat0;  // a sampled θ̂(0) stays the scenario's
       values[i] = RunScenario(study, spec, set.configs[i], p);
     });
   });
+  if (dist != nullptr && dist->size() > 1) {
+    std::vector<std::string> packed(n);
+    for (std::size_t i : mine) {
+      Packer p;
+      p.Put(values[i].value);
+      p.Put(values[i].v_abs_max);
+      p.Put(values[i].failed);
+      p.PutString(values[i].message);
+      packed[i] = std::move(p.bytes());
+    }
+    dist->Exchange(packed, /*to_all=*/true);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (dist->Mine(i)) continue;
+      Unpacker u(packed[i]);
+      values[i].value = u.Get<double>();
+      values[i].v_abs_max = u.Get<double>();
+      values[i].failed = u.Get<bool>();
+      values[i].message = u.GetString();
+    }
+  }
   EvaluationResult r;
   for (const ScenarioValue& v : values) {
     if (v.failed) {
@@ -144,13 +170,17 @@ EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, co
   return r;
 }
 
-TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads) {
+TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads, Distributor* dist) {
   const auto start = std::chrono::steady_clock::now();
+  if (dist != nullptr && dist->size() > 1 && spec.optimizer.max_seconds > 0.0) {
+    ThrowViolation("tune.max_seconds", spec.optimizer.max_seconds,
+                   "0 under MPI (a wall-clock limit would stop the ranks at different evaluations; use max_evaluations)");
+  }
   TuneOutcome out;
   const ScenarioSet in_sample = MakeScenarios(study, static_cast<std::uint64_t>(spec.scenarios), study.seed);
   out.optimization = MinimizeMax(
       spec.variables,
-      [&](const std::vector<double>& x) { return EvaluateDesign(study, spec, in_sample, x, threads); },
+      [&](const std::vector<double>& x) { return EvaluateDesign(study, spec, in_sample, x, threads, dist); },
       spec.optimizer);
   out.paper_x = BaseDesign(study.base.controller, spec);
   // The out-of-sample check gives both designs the study's own step budget: the tuning budget
@@ -159,7 +189,7 @@ TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads) {
   unlimited.scenario_max_steps = 0;
   const auto worst = [&](const ScenarioSet& set, const std::vector<double>& x, bool* failed,
                          std::string* message, const TuneSpec& with) {
-    const EvaluationResult r = EvaluateDesign(study, with, set, x, threads);
+    const EvaluationResult r = EvaluateDesign(study, with, set, x, threads, dist);
     *failed = r.failed;
     *message = r.message;
     return r.values.empty() ? kNaN : *std::max_element(r.values.begin(), r.values.end());

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "study/distribute.hpp"
 #include "study/study.hpp"
 #include "tune/optimizer.hpp"
 
@@ -48,8 +49,10 @@ ScenarioSet MakeScenarios(const StudySpec& study, std::uint64_t count, std::uint
 
 // J_i for every scenario (and the v_max constraints); a scenario whose simulation fails, or a
 // design whose (15) has no solution, fails the whole evaluation. Parallel over scenarios.
+// With a Distributor, scenario i runs on rank i % size and every rank gets every value, so each
+// rank's optimizer takes the same steps.
 EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, const ScenarioSet& set,
-                                const std::vector<double>& x, int threads);
+                                const std::vector<double>& x, int threads, Distributor* dist = nullptr);
 
 struct TuneOutcome {
   OptimizationResult optimization;
@@ -64,6 +67,8 @@ struct TuneOutcome {
   double wall_s = 0.0;
 };
 
-TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads);
+// Every rank of `dist` runs the same search in lockstep (the scenarios of each evaluation are
+// shared out); a wall-clock limit (max_seconds) is refused there, as ranks would stop apart.
+TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads, Distributor* dist = nullptr);
 
 }  // namespace trackbound
