@@ -1,6 +1,7 @@
 #include "io/study_io.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -14,6 +15,13 @@
 #include "study/stats.hpp"
 
 namespace trackbound::io {
+
+namespace {
+// Chunk caches while writing: a 1-D column chunk is 1024 rows (8 kB), an envelope chunk one
+// batch of 512 rows; the caches hold a few chunks and no more, so memory does not grow with N.
+constexpr std::size_t kColumnCache = 32u << 10;
+constexpr std::size_t kEnvelopeCache = 1u << 20;
+}  // namespace
 
 namespace {
 // The nominal point is not a sample; its noise phases are those of sample 0.
@@ -93,6 +101,7 @@ struct StudyWriter::Impl {
   std::vector<double> env_min, env_max;
   std::uint64_t first_missing = 0;
   bool finished = false;
+  double write_s = 0.0;  // time spent in Write (datasets, envelope histograms, flush)
 
   void CloseHandles() {
     parameter_sets.clear();
@@ -199,10 +208,10 @@ StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int thr
     const std::string desc = i < spec.parameters.size()
                                  ? "sampled " + Describe(spec.parameters[i].distribution)
                                  : "sampled noise rms " + Describe(spec.noise.rms);
-    m.parameter_sets.push_back(m.samples.CreateDataset(m.parameter_names[i], n, 0, "", desc));
+    m.parameter_sets.push_back(m.samples.CreateDataset(m.parameter_names[i], n, 0, "", desc, 1024, 0, kColumnCache));
   }
   for (const SampleColumn& c : SampleColumns()) {
-    m.column_sets.push_back(m.samples.CreateDataset(c.name, n, 0, c.units, c.description));
+    m.column_sets.push_back(m.samples.CreateDataset(c.name, n, 0, c.units, c.description, 1024, 0, kColumnCache));
   }
   const h5::Group env = m.file.CreateGroup("envelope");
   const std::vector<double> grid = OutputGrid(spec.simulation.horizon, spec.simulation.output_dt);
@@ -212,16 +221,25 @@ StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int thr
   env.WriteDataset("t", env_t, "s", "common time grid of the envelope");
   m.envelope_set = env.CreateDataset("e_norm_samples", n, m.envelope_index.size(), "x",
                                      "||e(t)|| of every sample on the envelope grid (NaN past t_reached)",
-                                     512, 0, 1u << 20);  // one chunk per batch of 512 rows
+                                     512, 0, kEnvelopeCache);  // one chunk per batch of 512 rows
   m.histogram.assign(m.envelope_index.size() * Impl::kBins, 0);
   m.finite_count.assign(m.envelope_index.size(), 0);
   m.env_min.assign(m.envelope_index.size(), std::numeric_limits<double>::infinity());
   m.env_max.assign(m.envelope_index.size(), -std::numeric_limits<double>::infinity());
   m.wall_set = m.file.CreateGroup("timing").CreateDataset(
-      "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart");
+      "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart", 1024, 0, kColumnCache);
   if (!resume_from.empty()) m.CopyFrom(resume_from, spec);
   H5Fflush(m.file.id(), H5F_SCOPE_GLOBAL);
+  // H5Fstart_swmr_write resets the chunk cache of every open dataset to the 1 MB default
+  // (HDFGroup/hdf5#1730), and 45 such caches filling up made memory grow with the number of
+  // samples. So the datasets are closed before and reopened with their small caches after it.
+  m.CloseHandles();
   m.file.StartSwmrWrite();
+  m.samples = m.file.OpenGroup("samples");
+  for (const std::string& name : m.parameter_names) m.parameter_sets.push_back(m.samples.OpenDataset(name, kColumnCache));
+  for (const SampleColumn& c : SampleColumns()) m.column_sets.push_back(m.samples.OpenDataset(c.name, kColumnCache));
+  m.envelope_set = m.file.OpenGroup("envelope").OpenDataset("e_norm_samples", kEnvelopeCache);
+  m.wall_set = m.file.OpenGroup("timing").OpenDataset("wall_s", kColumnCache);
 }
 
 StudyWriter::~StudyWriter() {
@@ -235,6 +253,7 @@ StudyWriter::~StudyWriter() {
 void StudyWriter::Write(std::span<const SampleResult> batch) {
   Impl& m = *impl_;
   if (batch.empty()) return;
+  const auto start = std::chrono::steady_clock::now();
   const std::size_t first = static_cast<std::size_t>(batch.front().index);
   std::vector<double> col(batch.size());
   for (std::size_t p = 0; p < m.parameter_sets.size(); ++p) {
@@ -259,6 +278,7 @@ void StudyWriter::Write(std::span<const SampleResult> batch) {
   m.AccumulateRows(env);
   h5::Group::WriteRows(m.envelope_set, first, env);
   H5Fflush(m.file.id(), H5F_SCOPE_GLOBAL);  // rows finished so far survive a crash
+  m.write_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
 namespace {
@@ -433,6 +453,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
                   {"class", ToString(nominal_result.checks.cls)}};
   s["threads"] = m.threads;
   s["wall_s"] = outcome.wall_s;
+  s["write_s"] = m.write_s;  // of wall_s, the time spent writing the per-sample rows
   s["runs_per_s"] = outcome.wall_s > 0 ? static_cast<double>(outcome.done) / outcome.wall_s : 0.0;
   Sanitize(s);
   m.file.SetAttribute("summary_json", s.dump());
