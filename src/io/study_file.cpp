@@ -73,6 +73,20 @@ class Reader {
     Fail(&n, key, std::string("wrong type: expected an integer, got ") + TypeName(n));
   }
 
+  // table.key, if present, as an integer in [lo, hi] written to *out.
+  template <typename T>
+  void IntegerIn(const toml::table& t, const std::string& prefix, const char* key, std::int64_t lo,
+                 std::int64_t hi, T* out) const {
+    if (const toml::node* v = t.get(key)) {
+      const std::int64_t x = Integer(*v, prefix + key);
+      if (x < lo || x > hi) {
+        Fail(v, prefix + key, "= " + std::to_string(x) + ". Violated constraint: " + std::to_string(lo) +
+                                  " <= " + key + " <= " + std::to_string(hi));
+      }
+      *out = static_cast<T>(x);
+    }
+  }
+
   std::string String(const toml::node& n, const std::string& key) const {
     if (const auto* s = n.as_string()) return s->get();
     Fail(&n, key, std::string("wrong type: expected a string, got ") + TypeName(n));
@@ -532,14 +546,47 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   return spec;
 }
 
-std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& source_name) {
-  const Reader r(source_name);
-  toml::table root;
+namespace {
+
+// The study's text as TOML again, for the sections only tune and falsify read (ParseStudy has
+// already accepted its syntax).
+toml::table ParsedAgain(const StudySpec& study, const std::string& source_name) {
   try {
-    root = toml::parse(study.source_text, source_name);
+    return toml::parse(study.source_text, source_name);
   } catch (const toml::parse_error& e) {
     throw InvalidInput(source_name + ": syntax error: " + std::string(e.description()));
   }
+}
+
+// `algorithm` (a global one) and `local` (a local one, or "none") of [tune] or [falsify].
+void ParseAlgorithms(const Reader& r, const toml::table& t, const std::string& prefix, OptimizerOptions& o) {
+  if (const toml::node* v = t.get("algorithm")) {
+    const std::string a = r.String(*v, prefix + "algorithm");
+    const std::optional<Algorithm> alg = ParseAlgorithm(a);
+    if (!alg || (*alg != Algorithm::kDirectL && *alg != Algorithm::kCrs2 && *alg != Algorithm::kIsres)) {
+      r.Fail(v, prefix + "algorithm", "'" + a + "' is not a global algorithm (direct_l, crs2, isres)");
+    }
+    o.global = *alg;
+  }
+  if (const toml::node* v = t.get("local")) {
+    const std::string a = r.String(*v, prefix + "local");
+    if (a == "none") {
+      o.local.reset();
+    } else {
+      const std::optional<Algorithm> alg = ParseAlgorithm(a);
+      if (!alg || (*alg != Algorithm::kBobyqa && *alg != Algorithm::kCobyla && *alg != Algorithm::kSbplx)) {
+        r.Fail(v, prefix + "local", "'" + a + "' is not one of bobyqa, cobyla, sbplx, none");
+      }
+      o.local = *alg;
+    }
+  }
+}
+
+}  // namespace
+
+std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& source_name) {
+  const Reader r(source_name);
+  const toml::table root = ParsedAgain(study, source_name);
   const toml::table* t = r.Table(root, "tune");
   if (t == nullptr) return std::nullopt;
   r.CheckKeys(*t, "tune.", {"variables", "sigma1", "sigma2_gap", "l", "gamma", "objective", "effort",
@@ -602,22 +649,12 @@ std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& sou
     spec.v_max = r.Number(*v, "tune.v_max");
     if (!(*spec.v_max > 0.0)) r.Fail(v, "tune.v_max", "must be > 0");
   }
-  const auto int_in = [&](const char* key, std::int64_t lo, std::int64_t hi, auto* out) {
-    if (const toml::node* v = t->get(key)) {
-      const std::int64_t x = r.Integer(*v, std::string("tune.") + key);
-      if (x < lo || x > hi) {
-        r.Fail(v, std::string("tune.") + key, "= " + std::to_string(x) + ". Violated constraint: " +
-                                                  std::to_string(lo) + " <= " + key + " <= " + std::to_string(hi));
-      }
-      *out = static_cast<std::remove_pointer_t<decltype(out)>>(x);
-    }
-  };
-  int_in("scenarios", 1, 100000, &spec.scenarios);
-  int_in("out_of_sample_factor", 10, 1000, &spec.out_of_sample_factor);
-  int_in("out_of_sample_seed", 0, std::numeric_limits<std::int64_t>::max(), &spec.out_of_sample_seed);
-  int_in("max_evaluations", 1, 1000000, &spec.optimizer.max_evaluations);
-  int_in("seed", 0, 0xffffffffLL, &spec.optimizer.seed);
-  int_in("scenario_max_steps", 1, 1000000000, &spec.scenario_max_steps);
+  r.IntegerIn(*t, "tune.", "scenarios", 1, 100000, &spec.scenarios);
+  r.IntegerIn(*t, "tune.", "out_of_sample_factor", 10, 1000, &spec.out_of_sample_factor);
+  r.IntegerIn(*t, "tune.", "out_of_sample_seed", 0, std::numeric_limits<std::int64_t>::max(), &spec.out_of_sample_seed);
+  r.IntegerIn(*t, "tune.", "max_evaluations", 1, 1000000, &spec.optimizer.max_evaluations);
+  r.IntegerIn(*t, "tune.", "seed", 0, 0xffffffffLL, &spec.optimizer.seed);
+  r.IntegerIn(*t, "tune.", "scenario_max_steps", 1, 1000000000, &spec.scenario_max_steps);
   if (spec.out_of_sample_seed == study.seed) {
     r.Fail(t->get("out_of_sample_seed"), "tune.out_of_sample_seed", "must differ from study.seed (fresh scenarios)");
   }
@@ -625,26 +662,7 @@ std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& sou
     spec.optimizer.max_seconds = r.Number(*v, "tune.max_seconds");
     if (!(spec.optimizer.max_seconds >= 0.0)) r.Fail(v, "tune.max_seconds", "must be >= 0 (0: none)");
   }
-  if (const toml::node* v = t->get("algorithm")) {
-    const std::string a = r.String(*v, "tune.algorithm");
-    const std::optional<Algorithm> alg = ParseAlgorithm(a);
-    if (!alg || (*alg != Algorithm::kDirectL && *alg != Algorithm::kCrs2 && *alg != Algorithm::kIsres)) {
-      r.Fail(v, "tune.algorithm", "'" + a + "' is not a global algorithm (direct_l, crs2, isres)");
-    }
-    spec.optimizer.global = *alg;
-  }
-  if (const toml::node* v = t->get("local")) {
-    const std::string a = r.String(*v, "tune.local");
-    if (a == "none") {
-      spec.optimizer.local.reset();
-    } else {
-      const std::optional<Algorithm> alg = ParseAlgorithm(a);
-      if (!alg || (*alg != Algorithm::kBobyqa && *alg != Algorithm::kCobyla && *alg != Algorithm::kSbplx)) {
-        r.Fail(v, "tune.local", "'" + a + "' is not one of bobyqa, cobyla, sbplx, none");
-      }
-      spec.optimizer.local = *alg;
-    }
-  }
+  ParseAlgorithms(r, *t, "tune.", spec.optimizer);
   if (const toml::node* v = t->get("epigraph")) spec.optimizer.epigraph = r.Bool(*v, "tune.epigraph");
   if (spec.optimizer.epigraph &&
       (!TakesConstraints(spec.optimizer.global) || (spec.optimizer.local && !TakesConstraints(*spec.optimizer.local)))) {
@@ -655,12 +673,7 @@ std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& sou
 
 FalsifySpec ParseFalsify(const StudySpec& study, const std::string& source_name) {
   const Reader r(source_name);
-  toml::table root;
-  try {
-    root = toml::parse(study.source_text, source_name);
-  } catch (const toml::parse_error& e) {
-    throw InvalidInput(source_name + ": syntax error: " + std::string(e.description()));
-  }
+  const toml::table root = ParsedAgain(study, source_name);
   FalsifySpec spec;
   const toml::table* t = r.Table(root, "falsify");
   if (t == nullptr) return spec;
@@ -693,43 +706,14 @@ FalsifySpec ParseFalsify(const StudySpec& study, const std::string& source_name)
     spec.tail = r.Number(*v, "falsify.tail");
     if (!(spec.tail > 0.0 && spec.tail < 0.5)) r.Fail(v, "falsify.tail", "must be in (0, 0.5): the [tail, 1 - tail] quantile range of unbounded distributions");
   }
-  const auto int_in = [&](const char* key, std::int64_t lo, std::int64_t hi, auto* out) {
-    if (const toml::node* v = t->get(key)) {
-      const std::int64_t x = r.Integer(*v, std::string("falsify.") + key);
-      if (x < lo || x > hi) {
-        r.Fail(v, std::string("falsify.") + key, "= " + std::to_string(x) + ". Violated constraint: " +
-                                                     std::to_string(lo) + " <= " + key + " <= " + std::to_string(hi));
-      }
-      *out = static_cast<std::remove_pointer_t<decltype(out)>>(x);
-    }
-  };
-  int_in("budget", 1, 10000000, &spec.budget);
-  int_in("repeat", 1, 10000, &spec.repeat);
-  int_in("seed", 0, 0xffffffffLL, &spec.optimizer.seed);
+  r.IntegerIn(*t, "falsify.", "budget", 1, 10000000, &spec.budget);
+  r.IntegerIn(*t, "falsify.", "repeat", 1, 10000, &spec.repeat);
+  r.IntegerIn(*t, "falsify.", "seed", 0, 0xffffffffLL, &spec.optimizer.seed);
   if (const toml::node* v = t->get("random_baseline")) spec.random_baseline = r.Bool(*v, "falsify.random_baseline");
   if (const toml::node* v = t->get("stop_at_falsification")) {
     spec.stop_at_falsification = r.Bool(*v, "falsify.stop_at_falsification");
   }
-  if (const toml::node* v = t->get("algorithm")) {
-    const std::string a = r.String(*v, "falsify.algorithm");
-    const std::optional<Algorithm> alg = ParseAlgorithm(a);
-    if (!alg || (*alg != Algorithm::kDirectL && *alg != Algorithm::kCrs2 && *alg != Algorithm::kIsres)) {
-      r.Fail(v, "falsify.algorithm", "'" + a + "' is not a global algorithm (crs2, direct_l, isres)");
-    }
-    spec.optimizer.global = *alg;
-  }
-  if (const toml::node* v = t->get("local")) {
-    const std::string a = r.String(*v, "falsify.local");
-    if (a == "none") {
-      spec.optimizer.local.reset();
-    } else {
-      const std::optional<Algorithm> alg = ParseAlgorithm(a);
-      if (!alg || (*alg != Algorithm::kBobyqa && *alg != Algorithm::kCobyla && *alg != Algorithm::kSbplx)) {
-        r.Fail(v, "falsify.local", "'" + a + "' is not one of sbplx, bobyqa, cobyla, none");
-      }
-      spec.optimizer.local = *alg;
-    }
-  }
+  ParseAlgorithms(r, *t, "falsify.", spec.optimizer);
   if (const toml::node* v = t->get("local_share")) {
     spec.optimizer.local_share = r.Number(*v, "falsify.local_share");
     if (!(spec.optimizer.local_share >= 0.0 && spec.optimizer.local_share < 1.0)) {
