@@ -364,29 +364,22 @@ FalsifyOutcome Falsify(const StudySpec& study, const FalsifySpec& spec,
   const int tasks = spec.random_baseline ? 2 * R : R;
   // One run per task, each serial (NLopt's random state is thread-local and nothing inside a run
   // is parallel), so every run is the same for any thread count.
-  std::vector<int> mine;
-  for (int t = 0; t < tasks; ++t) {
-    if (dist == nullptr || dist->Mine(static_cast<std::size_t>(t))) mine.push_back(t);
-  }
-  const auto slot = [&](int t) -> FalsifyRun& {
-    return t < R ? out.search[static_cast<std::size_t>(t)] : out.random[static_cast<std::size_t>(t - R)];
+  const std::vector<std::size_t> mine = LocalItems(dist, static_cast<std::size_t>(tasks));
+  const auto slot = [&](std::size_t t) -> FalsifyRun& {
+    const auto r = static_cast<std::size_t>(R);
+    return t < r ? out.search[t] : out.random[t - r];
   };
   tbb::task_arena arena(threads > 0 ? threads : tbb::info::default_concurrency());
   arena.execute([&] {
     tbb::parallel_for(std::size_t{0}, mine.size(), [&](std::size_t k) {
-      const int t = mine[k];
-      slot(t) = t < R ? SearchRun(study, spec, out.box, warm_starts, t) : RandomRun(study, spec, out.box, t - R);
+      const int t = static_cast<int>(mine[k]);
+      slot(mine[k]) = t < R ? SearchRun(study, spec, out.box, warm_starts, t) : RandomRun(study, spec, out.box, t - R);
     }, tbb::simple_partitioner{});
   });
-  if (dist != nullptr && dist->size() > 1) {
-    std::vector<std::string> packed(static_cast<std::size_t>(tasks));
-    for (int t : mine) packed[static_cast<std::size_t>(t)] = PackRun(slot(t));
-    dist->Exchange(packed, /*to_all=*/false);
-    if (!dist->root()) return out;  // rank 0 reports
-    for (int t = 0; t < tasks; ++t) {
-      if (!dist->Mine(static_cast<std::size_t>(t))) slot(t) = UnpackRun(packed[static_cast<std::size_t>(t)]);
-    }
-  }
+  ShareItems(dist, static_cast<std::size_t>(tasks), /*to_all=*/false,
+             [&](std::size_t t) { return PackRun(slot(t)); },
+             [&](std::size_t t, const std::string& bytes) { slot(t) = UnpackRun(bytes); });
+  if (dist != nullptr && !dist->root()) return out;  // rank 0 reports
   out.search_stats = Summarise(out.search);
   if (spec.random_baseline) out.random_stats = Summarise(out.random);
   bool have = false;

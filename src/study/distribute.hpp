@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <cstring>
+#include <functional>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -28,6 +29,16 @@ class Distributor {
   // call, cannot see.
   [[noreturn]] virtual void Abort(int code) = 0;
 };
+
+// The items of 0..n-1 this process runs: all of them without a Distributor.
+std::vector<std::size_t> LocalItems(const Distributor* d, std::size_t n);
+
+// Brings every item's result onto rank 0 (to_all = false) or onto every rank: pack(j) is called
+// for the items this process ran, unpack(j, bytes) on each receiving rank for the others' items.
+// Nothing happens without a Distributor or with one process.
+void ShareItems(Distributor* d, std::size_t n, bool to_all,
+                const std::function<std::string(std::size_t)>& pack,
+                const std::function<void(std::size_t, const std::string&)>& unpack);
 
 // Byte packing of plain values, strings and vectors for Exchange (exact: doubles are copied bit
 // for bit, so a result is the same on every rank).

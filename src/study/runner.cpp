@@ -206,15 +206,11 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
   StudyOutcome out;
   WorstRuns worst(static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
   std::vector<SampleResult> batch;
-  std::vector<std::size_t> mine;  // slots of the batch this process runs
   for (std::uint64_t first = options.first; first < spec.samples; first += options.batch) {
     const std::uint64_t last = std::min<std::uint64_t>(spec.samples, first + options.batch);
     const auto n = static_cast<std::size_t>(last - first);
     batch.assign(n, SampleResult{});
-    mine.clear();
-    for (std::size_t j = 0; j < n; ++j) {
-      if (dist == nullptr || dist->Mine(j)) mine.push_back(j);
-    }
+    const std::vector<std::size_t> mine = LocalItems(dist, n);  // slots of the batch this process runs
     arena.execute([&] {
       tbb::parallel_for(tbb::blocked_range<std::size_t>(0, mine.size(), 1),
                         [&](const tbb::blocked_range<std::size_t>& range) {
@@ -226,17 +222,9 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
                         });
     });
     for (SampleResult& slot : batch) TRACKBOUND_TSAN_ACQUIRE(&slot);
-    if (dist != nullptr && dist->size() > 1) {
-      // Every rank's results to rank 0, which writes them in index order.
-      std::vector<std::string> packed(n);
-      for (std::size_t j : mine) packed[j] = Pack(batch[j]);
-      dist->Exchange(packed, /*to_all=*/false);
-      if (root) {
-        for (std::size_t j = 0; j < n; ++j) {
-          if (!dist->Mine(j)) batch[j] = UnpackSampleResult(packed[j]);
-        }
-      }
-    }
+    // Every rank's results to rank 0, which writes them in index order.
+    ShareItems(dist, n, /*to_all=*/false, [&](std::size_t j) { return Pack(batch[j]); },
+               [&](std::size_t j, const std::string& bytes) { batch[j] = UnpackSampleResult(bytes); });
     if (root) {
       sink.Write(batch);
       for (const SampleResult& r : batch) worst.Add(r.checks.ratio_certified, r.index);

@@ -125,10 +125,7 @@ EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, co
   const ControllerParams design = ApplyDesign(study.base.controller, spec, x);
   const std::size_t n = set.configs.size();
   std::vector<ScenarioValue> values(n);
-  std::vector<std::size_t> mine;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (dist == nullptr || dist->Mine(i)) mine.push_back(i);
-  }
+  const std::vector<std::size_t> mine = LocalItems(dist, n);
   tbb::task_arena arena(threads > 0 ? threads : tbb::info::default_concurrency());
   arena.execute([&] {
     tbb::parallel_for(std::size_t{0}, mine.size(), [&](std::size_t k) {
@@ -138,26 +135,24 @@ EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, co
       values[i] = RunScenario(study, spec, set.configs[i], p);
     });
   });
-  if (dist != nullptr && dist->size() > 1) {
-    std::vector<std::string> packed(n);
-    for (std::size_t i : mine) {
-      Packer p;
-      p.Put(values[i].value);
-      p.Put(values[i].v_abs_max);
-      p.Put(values[i].failed);
-      p.PutString(values[i].message);
-      packed[i] = std::move(p.bytes());
-    }
-    dist->Exchange(packed, /*to_all=*/true);
-    for (std::size_t i = 0; i < n; ++i) {
-      if (dist->Mine(i)) continue;
-      Unpacker u(packed[i]);
-      values[i].value = u.Get<double>();
-      values[i].v_abs_max = u.Get<double>();
-      values[i].failed = u.Get<bool>();
-      values[i].message = u.GetString();
-    }
-  }
+  // Every rank needs every value: each rank's optimizer takes the same step.
+  ShareItems(
+      dist, n, /*to_all=*/true,
+      [&](std::size_t i) {
+        Packer p;
+        p.Put(values[i].value);
+        p.Put(values[i].v_abs_max);
+        p.Put(values[i].failed);
+        p.PutString(values[i].message);
+        return std::move(p.bytes());
+      },
+      [&](std::size_t i, const std::string& bytes) {
+        Unpacker u(bytes);
+        values[i].value = u.Get<double>();
+        values[i].v_abs_max = u.Get<double>();
+        values[i].failed = u.Get<bool>();
+        values[i].message = u.GetString();
+      });
   EvaluationResult r;
   for (const ScenarioValue& v : values) {
     if (v.failed) {
