@@ -19,12 +19,12 @@
 
 namespace trackbound::cli {
 
-namespace {
-
 int BadInput(const std::string& command, const std::string& message) {
   std::fprintf(stderr, "trackbound %s: error: %s\n", command.c_str(), message.c_str());
   return kExitBadInput;
 }
+
+namespace {
 
 void EnsureParentDirectory(const std::string& path) {
   const std::filesystem::path parent = std::filesystem::path(path).parent_path();
@@ -63,6 +63,13 @@ Distributor* g_distributor = nullptr;
 }  // namespace
 void SetDistributor(Distributor* d) { g_distributor = d; }
 Distributor* Dist() { return g_distributor; }
+
+int Announce(int code) {
+  if (Distributed()) Dist()->Broadcast(static_cast<std::uint64_t>(code));
+  return code;
+}
+
+int AwaitRoot() { return static_cast<int>(Dist()->Broadcast(0)); }
 
 bool RefuseOverwrite(const std::string& command, const std::string& path, bool force) {
   std::error_code ec;

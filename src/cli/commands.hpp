@@ -21,6 +21,13 @@ void SetDistributor(Distributor* d);
 Distributor* Dist();
 inline bool Root() { return Dist() == nullptr || Dist()->root(); }
 inline bool Distributed() { return Dist() != nullptr && Dist()->size() > 1; }
+// Under MPI, rank 0 alone checks the output paths; it announces whether the others go on (0) or
+// which exit code they return. Announce returns code; AwaitRoot (ranks 1..N-1) returns rank 0's.
+int Announce(int code);
+int AwaitRoot();
+
+// "trackbound COMMAND: error: MESSAGE" on stderr; returns kExitBadInput.
+int BadInput(const std::string& command, const std::string& message);
 
 struct SimulateArgs {
   std::string study;  // if set, the study's nominal point instead of --example

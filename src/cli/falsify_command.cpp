@@ -15,11 +15,6 @@
 namespace trackbound::cli {
 
 namespace {
-int Bad(const std::string& message) {
-  std::fprintf(stderr, "trackbound falsify: error: %s\n", message.c_str());
-  return kExitBadInput;
-}
-
 std::string Describe(const nlohmann::json& method) {
   char line[256];
   const auto num = [](const nlohmann::json& v) { return v.is_null() ? std::string("-") : FormatValue(v.get<double>()); };
@@ -59,9 +54,9 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
       warm = io::ReadWarmStarts(args.from, spec, column, args.warm);
     }
   } catch (const InvalidInput& e) {
-    return Bad(e.what());
+    return BadInput("falsify", e.what());
   } catch (const h5::Error& e) {
-    return Bad(e.what());
+    return BadInput("falsify", e.what());
   }
   const std::string output = args.output.empty() ? "results/" + spec.name + "_falsify.h5" : args.output;
   const std::string stem = (std::filesystem::path(output).parent_path() /
@@ -74,11 +69,10 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
     const bool refuse = RefuseOverwrite("falsify", output, args.force) ||
                         RefuseOverwrite("falsify", counterexample, args.force) ||
                         RefuseOverwrite("falsify", worst_file, args.force);
-    if (Distributed()) Dist()->Broadcast(refuse ? kExitBadInput : kExitOk);
-    if (refuse) return kExitBadInput;
+    if (Announce(refuse ? kExitBadInput : kExitOk) != kExitOk) return kExitBadInput;
     const auto parent = std::filesystem::path(output).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent, ec);
-  } else if (const auto go = static_cast<int>(Dist()->Broadcast(0)); go != 0) {
+  } else if (const int go = AwaitRoot(); go != 0) {
     return go;
   }
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -118,7 +112,7 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
       std::filesystem::remove(counterexample, ec);  // --force: a stale one would contradict this run
     }
   } catch (const InvalidInput& e) {
-    return Bad(e.what());
+    return BadInput("falsify", e.what());
   } catch (const h5::Error& e) {
     std::fprintf(stderr, "trackbound falsify: error: %s\n", e.what());
     return kExitRunFailed;

@@ -26,8 +26,8 @@ int main(int argc, char** argv) {
     trackbound::cli::SetDistributor(&distributor);
     if (session.rank() != 0) {
       // Rank 0 reports; the others work silently (a failure on them aborts the job).
-      if (std::freopen("/dev/null", "w", stdout) == nullptr) session.Abort(trackbound::cli::kExitInternal);
-      if (std::freopen("/dev/null", "w", stderr) == nullptr) session.Abort(trackbound::cli::kExitInternal);
+      if (std::freopen("/dev/null", "w", stdout) == nullptr) distributor.Abort(trackbound::cli::kExitInternal);
+      if (std::freopen("/dev/null", "w", stderr) == nullptr) distributor.Abort(trackbound::cli::kExitInternal);
     }
     const int code = Main(argc, argv);
     trackbound::cli::SetDistributor(nullptr);

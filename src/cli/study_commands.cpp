@@ -25,11 +25,6 @@ namespace trackbound::cli {
 
 namespace {
 
-int Bad(const std::string& command, const std::string& message) {
-  std::fprintf(stderr, "trackbound %s: error: %s\n", command.c_str(), message.c_str());
-  return kExitBadInput;
-}
-
 // done/total, runs/s and ETA: a redrawn bar on a terminal, a line every 10% otherwise.
 class Progress {
  public:
@@ -73,13 +68,6 @@ bool EndsWith(const std::string& s, const std::string& suffix) {
 }  // namespace
 
 namespace {
-// Under MPI, rank 0 alone checks the output paths and opens (or resumes) the results file; it then
-// tells the other ranks whether to go on (0) or which exit code to return, and from which sample.
-int Announce(int code) {
-  if (Distributed()) Dist()->Broadcast(static_cast<std::uint64_t>(code));
-  return code;
-}
-
 class NullSink : public StudySink {
  public:
   void Write(std::span<const SampleResult>) override {}
@@ -87,8 +75,8 @@ class NullSink : public StudySink {
 
 // The part of `run` on ranks 1..N-1: simulate their share of every batch, write nothing.
 int FollowStudy(const StudySpec& spec, const RunArgs& args, int threads) {
-  const auto go = static_cast<int>(Dist()->Broadcast(0));
-  if (go != 0) return go;
+  // Rank 0 opens (or resumes) the results file, then says whether to go on and from which sample.
+  if (const int go = AwaitRoot(); go != 0) return go;
   RunnerOptions options;
   options.threads = threads;
   options.batch = args.batch;
@@ -110,11 +98,11 @@ int RunStudyCommand(const RunArgs& args) {
   try {
     spec = io::LoadStudyFile(args.study);
   } catch (const InvalidInput& e) {
-    return Bad("run", e.what());  // every rank reads the same file: no need to announce
+    return BadInput("run", e.what());  // every rank reads the same file: no need to announce
   }
-  if (args.threads < 0) return Bad("run", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0 (0: all cores)");
+  if (args.threads < 0) return BadInput("run", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0 (0: all cores)");
   if (args.batch < 1 || args.batch > 1000000) {
-    return Bad("run", "--batch = " + std::to_string(args.batch) + ". Violated constraint: 1 <= batch <= 1000000");
+    return BadInput("run", "--batch = " + std::to_string(args.batch) + ". Violated constraint: 1 <= batch <= 1000000");
   }
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (!Root()) return FollowStudy(spec, args, threads);
@@ -130,15 +118,15 @@ int RunStudyCommand(const RunArgs& args) {
     resume_from = std::filesystem::exists(partial + ".resume", ec) ? partial + ".resume" : partial;
     if (!std::filesystem::exists(resume_from, ec)) {
       if (std::filesystem::exists(final_name, ec)) {
-        return Announce(Bad("run", "--resume " + given + ": nothing to resume, '" + final_name + "' is complete"));
+        return Announce(BadInput("run", "--resume " + given + ": nothing to resume, '" + final_name + "' is complete"));
       }
-      return Announce(Bad("run", "--resume " + given + ": '" + partial + "' not found (no interrupted run there)"));
+      return Announce(BadInput("run", "--resume " + given + ": '" + partial + "' not found (no interrupted run there)"));
     }
     if (output != final_name && RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
   } else {
     if (RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
     if (!args.force && std::filesystem::exists(output + ".partial", ec)) {
-      return Announce(Bad("run", "'" + output + ".partial' holds an interrupted run; continue it with --resume " +
+      return Announce(BadInput("run", "'" + output + ".partial' holds an interrupted run; continue it with --resume " +
                                      output + ", or start over with --force"));
     }
   }
@@ -161,7 +149,7 @@ int RunStudyCommand(const RunArgs& args) {
       // Nothing changes: drop the fresh file, put the interrupted one back where it was.
       std::filesystem::remove(output + ".partial", ec);
       if (!source.empty() && source != resume_from) std::filesystem::rename(source, resume_from, ec);
-      return Announce(Bad("run", e.what()));
+      return Announce(BadInput("run", e.what()));
     }
     if (!source.empty()) std::filesystem::remove(source, ec);
     Progress progress(spec.samples);
@@ -227,10 +215,10 @@ int RunTuneCommand(const TuneArgs& args) {
     spec = io::LoadStudyFile(args.study);
     tune = io::ParseTune(spec, args.study);
   } catch (const InvalidInput& e) {
-    return Bad("tune", e.what());
+    return BadInput("tune", e.what());
   }
-  if (!tune) return Bad("tune", args.study + ": no [tune] section (design variables, bounds, objective, budget)");
-  if (args.threads < 0) return Bad("tune", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0");
+  if (!tune) return BadInput("tune", args.study + ": no [tune] section (design variables, bounds, objective, budget)");
+  if (args.threads < 0) return BadInput("tune", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0");
   const std::string output = args.output.empty() ? "results/" + spec.name + "_tune.h5" : args.output;
   // Under MPI, rank 0 alone checks and writes the output; every rank runs the same search.
   if (Root()) {
@@ -239,7 +227,7 @@ int RunTuneCommand(const TuneArgs& args) {
     const auto parent = std::filesystem::path(output).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent, ec);
     Announce(kExitOk);
-  } else if (const auto go = static_cast<int>(Dist()->Broadcast(0)); go != 0) {
+  } else if (const int go = AwaitRoot(); go != 0) {
     return go;
   }
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -249,7 +237,7 @@ int RunTuneCommand(const TuneArgs& args) {
     if (!Root()) return outcome.optimization.feasible ? kExitOk : kExitRunFailed;
     io::WriteTuneFile(output, spec, *tune, outcome);
   } catch (const InvalidInput& e) {
-    return Bad("tune", e.what());  // raised on every rank alike (e.g. max_seconds under MPI)
+    return BadInput("tune", e.what());  // raised on every rank alike (e.g. max_seconds under MPI)
   } catch (const h5::Error& e) {
     std::fprintf(stderr, "trackbound tune: error: %s\n", e.what());
     return kExitRunFailed;  // rank 0 writes after the last collective call: the others have ended
@@ -285,25 +273,25 @@ int RunSummaryCommand(const std::string& file, bool json) {
     if (json) std::cout << s.dump(2) << std::endl;
     else std::cout << io::FormatStudySummary(s);
   } catch (const InvalidInput& e) {
-    return Bad("summary", e.what());
+    return BadInput("summary", e.what());
   } catch (const h5::Error& e) {
-    return Bad("summary", e.what());
+    return BadInput("summary", e.what());
   }
   return kExitOk;
 }
 
 int RunReplayCommand(const std::string& file, long long sample, const std::string& output_arg, bool json,
                      bool force) {
-  if (sample < 0) return Bad("replay", "--sample = " + std::to_string(sample) + ". Violated constraint: sample >= 0");
+  if (sample < 0) return BadInput("replay", "--sample = " + std::to_string(sample) + ". Violated constraint: sample >= 0");
   io::StoredSample stored;
   StudySpec spec;
   try {
     stored = io::ReadStoredSample(file, static_cast<std::uint64_t>(sample));
     spec = io::ParseStudy(stored.study_text, stored.study_name);
   } catch (const InvalidInput& e) {
-    return Bad("replay", e.what());
+    return BadInput("replay", e.what());
   } catch (const h5::Error& e) {
-    return Bad("replay", e.what());
+    return BadInput("replay", e.what());
   }
   const Design design = MakeDesign(spec);
   std::vector<double> values;

@@ -238,22 +238,13 @@ std::string CounterexampleToml(const StudySpec& study, const SearchBox& box, con
 }
 
 void WriteTextAtomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".partial";
-  std::error_code ec;
-  {
+  const bool moved = CommitThroughPartial(path, [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << text;
     out.close();
-    if (!out) {
-      std::filesystem::remove(tmp, ec);
-      throw InvalidInput("cannot write '" + path + "'");
-    }
-  }
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw InvalidInput("cannot move the file into '" + path + "'");
-  }
+    if (!out) throw InvalidInput("cannot write '" + path + "'");
+  });
+  if (!moved) throw InvalidInput("cannot move the file into '" + path + "'");
 }
 
 std::vector<std::vector<double>> ReadWarmStarts(const std::string& path, const StudySpec& study,

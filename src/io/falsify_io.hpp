@@ -19,7 +19,7 @@ void WriteFalsifyFile(const std::string& path, const StudySpec& study, const Fal
 // `simulate FILE` (its nominal point) and `run FILE` (its sample 0) reproduce the point.
 std::string CounterexampleToml(const StudySpec& study, const SearchBox& box, const FalsifyEvaluation& point,
                                const std::string& note);
-// Writes it atomically (a partial name, then rename).
+// Writes text to path through CommitThroughPartial (InvalidInput if that fails).
 void WriteTextAtomically(const std::string& path, const std::string& text);
 
 // The parameter points of the k samples of a finished (or interrupted) study results file with the

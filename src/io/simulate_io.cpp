@@ -88,12 +88,11 @@ void WriteParametersGroup(const h5::Group& g, const ClosedLoop& loop) {
   g.SetAttribute("x0", std::vector<double>(c.x0.data(), c.x0.data() + c.x0.size()));
 }
 
-void WriteAtomically(const std::string& path, const std::function<void(h5::File&)>& fill) {
+bool CommitThroughPartial(const std::string& path, const std::function<void(const std::string& tmp)>& write) {
   const std::string tmp = path + ".partial";
   std::error_code ec;
   try {
-    h5::File file = h5::File::Create(tmp);
-    fill(file);
+    write(tmp);
   } catch (...) {
     std::filesystem::remove(tmp, ec);
     throw;
@@ -101,8 +100,17 @@ void WriteAtomically(const std::string& path, const std::function<void(h5::File&
   std::filesystem::rename(tmp, path, ec);
   if (ec) {
     std::filesystem::remove(tmp, ec);
-    throw h5::Error("cannot move results into '" + path + "'");
+    return false;
   }
+  return true;
+}
+
+void WriteAtomically(const std::string& path, const std::function<void(h5::File&)>& fill) {
+  const bool moved = CommitThroughPartial(path, [&](const std::string& tmp) {
+    h5::File file = h5::File::Create(tmp);
+    fill(file);
+  });
+  if (!moved) throw h5::Error("cannot move results into '" + path + "'");
 }
 
 namespace {

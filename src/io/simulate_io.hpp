@@ -24,8 +24,11 @@ void WriteTheoremGroup(const h5::Group& g, const ClosedLoop& loop, const Theorem
 void WriteSummaryAttributes(const h5::Group& g, const nlohmann::json& summary);
 void WriteTracesGroup(const h5::Group& g, const Trace& trace);
 void WriteProvenance(const h5::Group& file, const std::string& format);
-// Creates path + ".partial", lets fill write it, closes it and renames it to path; on any error
-// the partial file is removed and the exception rethrown. No half-written file has the final name.
+// The one way results reach their final name: write(tmp) writes tmp = path + ".partial"
+// completely (and closes it); then it is renamed to path. If write throws, tmp is removed and the
+// exception rethrown; if the rename fails, tmp is removed and false returned.
+bool CommitThroughPartial(const std::string& path, const std::function<void(const std::string& tmp)>& write);
+// CommitThroughPartial for an HDF5 file that fill writes (h5::Error if it cannot be renamed).
 void WriteAtomically(const std::string& path, const std::function<void(h5::File&)>& fill);
 
 // Writes the full traces, the theorem's constants and the summary. Written to path + ".partial"

@@ -24,11 +24,6 @@ Session::Session(int* argc, char*** argv) {
 
 Session::~Session() { MPI_Finalize(); }
 
-void Session::Abort(int code) const {
-  MPI_Abort(MPI_COMM_WORLD, code);
-  std::abort();
-}
-
 namespace {
 void Check(int rc, const char* what) {
   if (rc != MPI_SUCCESS) throw std::runtime_error(std::string("MPI: ") + what + " failed");

@@ -23,8 +23,6 @@ class Session {
   Session& operator=(const Session&) = delete;
   int rank() const { return rank_; }
   int size() const { return size_; }
-  // Ends every rank (after one of them failed in a way the others cannot see).
-  [[noreturn]] void Abort(int code) const;
 
  private:
   int rank_ = 0, size_ = 1;
