@@ -36,7 +36,7 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
     falsify = io::ParseFalsify(spec, args.study);
     if (!args.measure.empty()) {
       const std::optional<Measure> m = ParseMeasure(args.measure);
-      if (!m) throw InvalidInput("--measure '" + args.measure + "' is not one of ratio_certified, ratio_printed, ratio_corrected, theta_tilde_ratio, v_ratio, e_norm_max_after_transient, e_norm_final, itae, rms, v_abs_max, u_abs_max");
+      if (!m) throw InvalidInput("--measure '" + args.measure + "' is not one of " + MeasureNames());
       if (!IsBoundRatio(*m) && IsBoundRatio(falsify.measure)) {
         throw InvalidInput("--measure " + args.measure + " needs a threshold: set [falsify] threshold in the study");
       }

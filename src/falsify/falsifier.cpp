@@ -74,6 +74,12 @@ std::string ToString(Measure m) {
   return "?";
 }
 
+std::string MeasureNames() {
+  std::string names;
+  for (const MeasureName& m : kMeasures) names += (names.empty() ? "" : ", ") + std::string(m.name);
+  return names;
+}
+
 bool IsBoundRatio(Measure m) {
   return m == Measure::kRatioCertified || m == Measure::kRatioPrinted || m == Measure::kRatioCorrected ||
          m == Measure::kThetaTildeRatio || m == Measure::kVRatio;

@@ -36,6 +36,7 @@ enum class Measure {
 };
 std::optional<Measure> ParseMeasure(const std::string& name);
 std::string ToString(Measure m);
+std::string MeasureNames();  // "ratio_certified, ratio_printed, ..., u_abs_max", for messages
 bool IsBoundRatio(Measure m);  // a falsifying value is > 1 (the bound broken)
 
 // CRS2 (seeded, so repeats differ) then Sbplx with 60% of the budget: on the planted problem of

@@ -684,9 +684,7 @@ FalsifySpec ParseFalsify(const StudySpec& study, const std::string& source_name)
     const std::string m = r.String(*v, "falsify.measure");
     const std::optional<Measure> measure = ParseMeasure(m);
     if (!measure) {
-      r.Fail(v, "falsify.measure", "'" + m + "' is not one of ratio_certified, ratio_printed, ratio_corrected, "
-                                   "theta_tilde_ratio, v_ratio, e_norm_max_after_transient, e_norm_final, "
-                                   "itae, rms, v_abs_max, u_abs_max");
+      r.Fail(v, "falsify.measure", "'" + m + "' is not one of " + MeasureNames());
     }
     spec.measure = *measure;
   }
