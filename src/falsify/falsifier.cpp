@@ -108,7 +108,7 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
   e.x = x;
   StudySpec s = study;
   s.envelope_points = 0;
-  const auto run = [&](const StudySpec& with) {
+  const auto run = [&](const StudySpec& with, bool confirm) {
     ClosedLoopConfig config;
     try {
       config = ConfigAt(with, x);
@@ -118,9 +118,9 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
       r.checks.assumptions = err.what();
       return r;
     }
-    return RunLoop(with, config, 0, x);
+    return RunLoop(with, config, 0, x, nullptr, confirm);
   };
-  const SampleResult r = run(s);
+  const SampleResult r = run(s, /*confirm=*/true);
   e.ratio_certified = r.checks.ratio_certified;
   e.ratio_printed = r.checks.ratio_empirical;
   e.ratio_corrected = r.checks.ratio_corrected;
@@ -136,9 +136,8 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
     } else {
       StudySpec tight = s;
       tight.simulation = ConfirmationOptions(s.simulation);
-      const SampleResult c = run(tight);
+      const SampleResult c = run(tight, /*confirm=*/false);  // this is the confirmation run
       ++*confirmation_simulations;
-      if (c.rerun) ++*confirmation_simulations;
       e.confirm_measure = Value(spec, c.summary, c.checks);
     }
     e.confirmed = e.confirm_measure > spec.threshold;

@@ -143,7 +143,7 @@ SampleResult UnpackSampleResult(const std::string& bytes) {
 }
 
 SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
-                     std::vector<double> values, Trace* trace) {
+                     std::vector<double> values, Trace* trace, bool confirm) {
   const auto start = std::chrono::steady_clock::now();
   SampleResult r;
   r.index = index;
@@ -159,9 +159,9 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
     r.checks = CheckRun(loop, r.summary, d0, assumptions);
     // A violation is confirmed, and a numerical failure is told apart from a loss of tracking, by
     // the same rerun: BDF at 100x tighter tolerances.
-    if (r.checks.cls == RunClass::kViolatesCertified ||
-        r.checks.cls == RunClass::kViolatesEmpiricalOnly ||
-        r.checks.cls == RunClass::kNumericalFailure) {
+    if (confirm && (r.checks.cls == RunClass::kViolatesCertified ||
+                    r.checks.cls == RunClass::kViolatesEmpiricalOnly ||
+                    r.checks.cls == RunClass::kNumericalFailure)) {
       r.rerun = true;
       r.confirm_summary = Simulate(loop, bound, ConfirmationOptions(options));
       r.confirm_checks = CheckRun(loop, r.confirm_summary, d0, assumptions);

@@ -34,10 +34,12 @@ struct SampleResult {
 std::string Pack(const SampleResult& r);
 SampleResult UnpackSampleResult(const std::string& bytes);
 
-// Simulates and checks one loop. Never throws: an ill-posed sample (e.g. α ≤ 0 drawn) becomes
-// kAssumptionNotMet, any other exception kNumericalFailure, with the reason in the status message.
+// Simulates and checks one loop; with confirm, a violation or numerical failure is rerun (see
+// SampleResult). A caller already running at the confirmation settings passes false. Never
+// throws: an ill-posed sample (e.g. α ≤ 0 drawn) becomes kAssumptionNotMet, any other exception
+// kNumericalFailure, with the reason in the status message.
 SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
-                     std::vector<double> values, Trace* trace = nullptr);
+                     std::vector<double> values, Trace* trace = nullptr, bool confirm = true);
 // Sample i of the study: a function of (study, i) only.
 SampleResult RunSample(const StudySpec& spec, const Design& design, std::uint64_t i);
 
