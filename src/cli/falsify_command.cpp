@@ -89,8 +89,7 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
         std::string(outcome.best.confirmed ? "The confirmed counterexample" : "Not a counterexample") +
         ": the largest " + ToString(falsify.measure) + " found, " + FormatValue(outcome.best.measure) +
         " (threshold " + FormatValue(falsify.threshold) + "); ratio_certified = " +
-        FormatValue(outcome.best.ratio_certified) + ", ratio_printed = " + FormatValue(outcome.best.ratio_printed) +
-        ", ratio_corrected = " + FormatValue(outcome.best.ratio_corrected) + ".";
+        FormatValue(outcome.best.ratio_certified) + ", ratio_printed = " + FormatValue(outcome.best.ratio_printed) + ".";
     const std::string worst_text = io::CounterexampleToml(spec, outcome.box, outcome.best, worst_note);
     j["worst_file"] = worst_file;
     std::string counter_text;
@@ -132,10 +131,10 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   std::printf("  search: %s\n", Describe(j["search"]).c_str());
   if (j.contains("random")) std::printf("  random: %s\n", Describe(j["random"]).c_str());
   const FalsifyEvaluation& b = outcome.best;
-  std::printf("  best (%s): %s = %s; ratio_certified %s, ratio_printed %s, ratio_corrected %s; %s\n",
+  std::printf("  best (%s): %s = %s; ratio_certified %s, ratio_printed %s; %s\n",
               outcome.best_method.c_str(), ToString(falsify.measure).c_str(), FormatValue(b.measure).c_str(),
               FormatValue(b.ratio_certified).c_str(), FormatValue(b.ratio_printed).c_str(),
-              FormatValue(b.ratio_corrected).c_str(), ToString(b.cls).c_str());
+              ToString(b.cls).c_str());
   std::string params;
   for (std::size_t i = 0; i < outcome.box.names.size(); ++i) {
     params += (i ? " " : "") + outcome.box.names[i] + "=" + FormatValue(b.x[i]);

@@ -23,7 +23,7 @@ struct TheoremBound {
   double V0 = 0.0;            // (24) at t = 0: e(0)ᵀPe(0) + (ρ/γ) θ̃(0)²
   double lambda_min_P = 0.0;
   double sigma1 = 0.0;
-  double C = 0.0;             // V(0) + R̄ ρ l/(σ2 − σ1), R̄ = 1 as printed in (31)
+  double C = 0.0;             // (31): V(0) + ρ l/(σ2 − σ1)
 
   // (34): ‖e(t)‖ ≤ sqrt(C / λmin(P)) e^{−σ1 t}.
   double ErrorBound(double t) const { return std::sqrt(C / lambda_min_P) * std::exp(-sigma1 * t); }
@@ -31,13 +31,6 @@ struct TheoremBound {
   double theta_tilde_bound = 0.0;
 };
 
-// max over y > 0 of R(y, a) = y a / (y tanh(y) a + 1), the factor the third inequality of (30)
-// takes as 1 (NOTES.md §3): 1.05 at a = 4, 1.61 at 10, 1.83 at 13, 2.75 at 30, 5.0 at 100.
-double MaxBoundaryLayerFactor(double a);
-// R̄ = max(1, max_y R(y, a_max)) for a_max = sup_t θ̂(t) f(t); R is increasing in a.
-inline double CorrectionFactor(double a_max) { return std::max(1.0, MaxBoundaryLayerFactor(a_max)); }
-
-// r_bar multiplies ρ l/(σ2 − σ1) (the corrected bound of NOTES.md §3 uses R̄ ≥ 1; the paper 1).
-TheoremBound MakeTheoremBound(const ClosedLoop& loop, double d0, double r_bar = 1.0);
+TheoremBound MakeTheoremBound(const ClosedLoop& loop, double d0);
 
 }  // namespace trackbound

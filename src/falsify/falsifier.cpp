@@ -24,7 +24,6 @@ struct MeasureName {
 constexpr MeasureName kMeasures[] = {
     {Measure::kRatioCertified, "ratio_certified"},
     {Measure::kRatioPrinted, "ratio_printed"},
-    {Measure::kRatioCorrected, "ratio_corrected"},
     {Measure::kThetaTildeRatio, "theta_tilde_ratio"},
     {Measure::kVRatio, "v_ratio"},
     {Measure::kENormMaxAfterTransient, "e_norm_max_after_transient"},
@@ -39,7 +38,6 @@ double Raw(Measure m, const RunSummary& s, const RunChecks& c) {
   switch (m) {
     case Measure::kRatioCertified: return c.ratio_certified;
     case Measure::kRatioPrinted: return c.ratio_empirical;
-    case Measure::kRatioCorrected: return c.ratio_corrected;
     case Measure::kThetaTildeRatio: return c.theta_tilde_ratio;
     case Measure::kVRatio: return c.v_ratio;
     case Measure::kENormMaxAfterTransient: return s.e_norm_max_after_transient;
@@ -81,7 +79,7 @@ std::string MeasureNames() {
 }
 
 bool IsBoundRatio(Measure m) {
-  return m == Measure::kRatioCertified || m == Measure::kRatioPrinted || m == Measure::kRatioCorrected ||
+  return m == Measure::kRatioCertified || m == Measure::kRatioPrinted ||
          m == Measure::kThetaTildeRatio || m == Measure::kVRatio;
 }
 
@@ -123,7 +121,6 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
   const SampleResult r = run(s, /*confirm=*/true);
   e.ratio_certified = r.checks.ratio_certified;
   e.ratio_printed = r.checks.ratio_empirical;
-  e.ratio_corrected = r.checks.ratio_corrected;
   e.cls = r.checks.cls;
   e.measure = Value(spec, r.summary, r.checks);
   if (r.rerun) ++*confirmation_simulations;
@@ -312,7 +309,7 @@ std::string PackRun(const FalsifyRun& r) {
   p.Put<std::uint64_t>(r.history.size());
   for (const FalsifyEvaluation& e : r.history) {
     p.PutDoubles(e.x);
-    for (double v : {e.measure, e.ratio_certified, e.ratio_printed, e.ratio_corrected, e.confirm_measure}) p.Put(v);
+    for (double v : {e.measure, e.ratio_certified, e.ratio_printed, e.confirm_measure}) p.Put(v);
     p.Put(static_cast<int>(e.cls));
     p.Put(e.candidate);
     p.Put(e.confirmed);
@@ -337,7 +334,7 @@ FalsifyRun UnpackRun(const std::string& bytes) {
   r.history.resize(static_cast<std::size_t>(u.Get<std::uint64_t>()));
   for (FalsifyEvaluation& e : r.history) {
     e.x = u.GetDoubles();
-    for (double* v : {&e.measure, &e.ratio_certified, &e.ratio_printed, &e.ratio_corrected, &e.confirm_measure}) {
+    for (double* v : {&e.measure, &e.ratio_certified, &e.ratio_printed, &e.confirm_measure}) {
       *v = u.Get<double>();
     }
     e.cls = static_cast<RunClass>(u.Get<int>());

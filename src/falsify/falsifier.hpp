@@ -25,13 +25,12 @@ struct SearchBox {
 // Throws InvalidInput if the study has no uncertain parameter or a range is empty.
 SearchBox MakeSearchBox(const StudySpec& study, double tail = 1e-3);
 
-// Robustness measures. The three bound ratios use (34) with:
-//   certified  θ from the certified d0 of NOTES.md §4, the constant ρl/(σ2 − σ1) as printed;
-//   printed    θ from d0 as (18) defines it (the sup over the simulated run), constant as printed;
-//   corrected  θ from the certified d0, constant R̄ ρl/(σ2 − σ1) (NOTES.md §3).
+// Robustness measures. The two bound ratios use (34) with:
+//   certified  θ from the certified d0 of NOTES.md §4;
+//   printed    θ from d0 as (18) defines it (the sup over the simulated run).
 // theta_tilde_ratio and v_ratio are the ratios of (35) and (36); the rest are run metrics.
 enum class Measure {
-  kRatioCertified, kRatioPrinted, kRatioCorrected, kThetaTildeRatio, kVRatio,
+  kRatioCertified, kRatioPrinted, kThetaTildeRatio, kVRatio,
   kENormMaxAfterTransient, kENormFinal, kItae, kRms, kVAbsMax, kUAbsMax,
 };
 std::optional<Measure> ParseMeasure(const std::string& name);
@@ -68,7 +67,7 @@ struct FalsifySpec {
 struct FalsifyEvaluation {
   std::vector<double> x;       // parameter values, SearchBox order
   double measure = 0.0;        // the searched value (bound ratios already divided by bound_scale)
-  double ratio_certified = kNaN, ratio_printed = kNaN, ratio_corrected = kNaN;  // unscaled
+  double ratio_certified = kNaN, ratio_printed = kNaN;  // unscaled
   RunClass cls = RunClass::kHolds;
   bool candidate = false;      // measure > threshold with Theorem 1's assumptions met
   bool confirmed = false;      // and again > threshold with BDF at 100x tighter tolerances

@@ -25,7 +25,6 @@ nlohmann::json PointJson(const SearchBox& box, const FalsifyEvaluation& e) {
   return {{"measure", Finite(e.measure)},
           {"ratio_certified", Finite(e.ratio_certified)},
           {"ratio_printed", Finite(e.ratio_printed)},
-          {"ratio_corrected", Finite(e.ratio_corrected)},
           {"class", ToString(e.cls)},
           {"candidate", e.candidate},
           {"confirmed", e.confirmed},
@@ -65,7 +64,7 @@ int PhaseCode(const std::string& phase) {
 }
 
 void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<FalsifyRun>& runs) {
-  std::vector<double> repeat, simulation, phase, measure, rc, rp, rr, cls, candidate, confirmed, cm, best;
+  std::vector<double> repeat, simulation, phase, measure, rc, rp, cls, candidate, confirmed, cm, best;
   std::vector<std::vector<double>> x(box.names.size());
   for (const FalsifyRun& r : runs) {
     double running = -std::numeric_limits<double>::infinity();
@@ -77,7 +76,6 @@ void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<Falsi
       measure.push_back(e.measure);
       rc.push_back(e.ratio_certified);
       rp.push_back(e.ratio_printed);
-      rr.push_back(e.ratio_corrected);
       cls.push_back(static_cast<int>(e.cls));
       candidate.push_back(e.candidate ? 1.0 : 0.0);
       confirmed.push_back(e.confirmed ? 1.0 : 0.0);
@@ -94,7 +92,6 @@ void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<Falsi
   g.WriteDataset("best_so_far", best, "", "largest measure so far in this repeat");
   g.WriteDataset("ratio_certified", rc, "1", "max ||e||/B, (34) with the certified d0");
   g.WriteDataset("ratio_printed", rp, "1", "max ||e||/B, (34) with d0 of (18) over the run");
-  g.WriteDataset("ratio_corrected", rr, "1", "max ||e||/B, corrected bound (R bar, NOTES.md 3)");
   g.WriteDataset("class", cls, "code", "0 holds, 1 violates_certified, 2 violates_empirical_only, 3 assumption_not_met, 4 numerical_failure");
   g.WriteDataset("candidate", candidate, "0/1", "measure > threshold with the assumptions met");
   g.WriteDataset("confirmed", confirmed, "0/1", "still > threshold with BDF at 100x tighter tolerances");

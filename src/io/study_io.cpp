@@ -43,10 +43,8 @@ const std::vector<SampleColumn>& SampleColumns() {
       {"t_reached", "s", "last time the solution is valid at", [](const SampleResult& r) { return r.summary.status.t_reached; }},
       {"ratio_certified", "1", "max_t ||e||/B(t), (34) with theta from the certified d0", [](const SampleResult& r) { return r.checks.ratio_certified; }},
       {"ratio_empirical", "1", "max_t ||e||/B(t), (34) with theta from the empirical d0", [](const SampleResult& r) { return r.checks.ratio_empirical; }},
-      {"ratio_corrected", "1", "max_t ||e||/B(t), corrected bound of NOTES.md 3 (certified d0, R_bar)", [](const SampleResult& r) { return r.checks.ratio_corrected; }},
-      {"ratio_argmax_t", "s", "time of the largest ||e(t)|| exp(sigma1 t), where every ratio peaks", [](const SampleResult& r) { return r.summary.e_scaled_argmax_t; }},
+      {"ratio_argmax_t", "s", "time of the largest ||e(t)|| exp(sigma1 t), where both ratios peak", [](const SampleResult& r) { return r.summary.e_scaled_argmax_t; }},
       {"bound0_certified", "x", "B(0) of (34), certified theta", [](const SampleResult& r) { return r.checks.bound0_certified; }},
-      {"r_bar", "1", "R_bar = max(1, max_y R(y, max_t theta_hat f)) of NOTES.md 3", [](const SampleResult& r) { return r.checks.r_bar; }},
       {"d0_certified", "x^(n)", "certified d0 (NOTES.md 4)", [](const SampleResult& r) { return r.checks.d0_certified; }},
       {"d0_empirical", "x^(n)", "sup over the run of |D(t)| + |x_d^(n)(t)|", [](const SampleResult& r) { return r.checks.d0_empirical; }},
       {"theta_tilde_ratio", "1", "max |theta* - theta_hat| / bound (35), certified theta", [](const SampleResult& r) { return r.checks.theta_tilde_ratio; }},
@@ -352,8 +350,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
                                      worst_index[k], values);
     nlohmann::json w = {{"sample", worst_index[k]}, {"class", ToString(r.checks.cls)},
                         {"ratio_certified", r.checks.ratio_certified},
-                        {"ratio_empirical", r.checks.ratio_empirical},
-                        {"ratio_corrected", r.checks.ratio_corrected}};
+                        {"ratio_empirical", r.checks.ratio_empirical}};
     const std::vector<std::string> names = ParameterNames(spec);
     for (std::size_t i = 0; i < names.size() && i < values.size(); ++i) w["parameters"][names[i]] = values[i];
     worst_json.push_back(w);
@@ -441,8 +438,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
                           " with 95% confidence (exact one-sided Clopper-Pearson)"}};
   }
   s["bound_ratio_max"] = NumberOrNull(Quantile(m.samples.ReadDataset("ratio_certified"), 1.0));
-  for (const char* metric : {"ratio_certified", "ratio_empirical", "ratio_corrected", "r_bar",
-                             "theta_tilde_ratio", "v_ratio", "decay_rate", "e_norm_max_after_transient",
+  for (const char* metric : {"ratio_certified", "ratio_empirical", "theta_tilde_ratio", "v_ratio", "decay_rate", "e_norm_max_after_transient",
                              "e_norm_final", "rms", "itae", "v_abs_max", "u_abs_max",
                              "theta_hat_final", "rhs_evals", "steps"}) {
     s["quantiles"][metric] = QuantileJson(m.samples.ReadDataset(metric));

@@ -378,7 +378,6 @@ SCATTER_SEED = 0            # fixed seed of the subsample of class-0 runs (deter
 RATIO_DATASETS = (          # name, legend text, colour, histogram style
     ("ratio_certified", "ratio_certified: (34), certified d0", "tab:blue", "bar"),
     ("ratio_empirical", "ratio_empirical: (34), empirical d0", "tab:green", "step"),
-    ("ratio_corrected", "ratio_corrected: corrected bound", "tab:purple", "step"),
 )
 
 
@@ -637,7 +636,7 @@ def ratio_ticks(axis):
 
 
 def fig_study_ratio_hist(study):
-    """Histograms of max_t ||e||/B(t): certified (bars), empirical and corrected (steps)."""
+    """Histograms of max_t ||e||/B(t): certified (bars) and empirical (steps)."""
     ratios = [(name, label, colour, style, study.column(name))
               for name, label, colour, style in RATIO_DATASETS]
     ratios = [r for r in ratios if r[4] is not None]

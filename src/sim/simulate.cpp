@@ -105,7 +105,6 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
       sum.e_scaled_max = scaled;
       sum.e_scaled_argmax_t = t;
     }
-    sum.a_max = std::max(sum.a_max, sig.theta_hat * sig.f);
     sum.theta_hat_min = std::isnan(sum.theta_hat_min) ? sig.theta_hat : std::min(sum.theta_hat_min, sig.theta_hat);
     sum.theta_hat_max = std::isnan(sum.theta_hat_max) ? sig.theta_hat : std::max(sum.theta_hat_max, sig.theta_hat);
     sum.e_norm_final = sig.e_norm;

@@ -47,7 +47,6 @@ struct RunSummary {
   double d0_empirical = 0.0;                // sup |D(t)| + |x_d^{(n)}(t)| over the run (18)
   double e_scaled_max = 0.0;    // max ‖e(t)‖ e^{σ1 t}: the ratio to (34) is this / sqrt(C/λmin(P))
   double e_scaled_argmax_t = 0.0;
-  double a_max = 0.0;           // max θ̂ f, for the corrected bound (NOTES.md §3)
   double theta_hat_min = kNaN, theta_hat_max = kNaN;
   double itae = 0.0;            // ∫ t ‖e‖ dt (trapezoid on the output grid)
   double rms = 0.0;             // sqrt(∫ ‖e‖² dt / t_reached)

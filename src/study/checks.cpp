@@ -31,25 +31,21 @@ RunChecks CheckRun(const ClosedLoop& loop, const RunSummary& s, double d0_certif
   c.assumptions = assumptions;
   c.d0_certified = d0_certified;
   c.d0_empirical = s.d0_empirical;
-  c.r_bar = CorrectionFactor(s.a_max);
   const double lambda = loop.controller().lambda_min_P();
   const auto ratio = [&](const TheoremBound& b) {
     return b.C > 0.0 ? s.e_scaled_max / std::sqrt(b.C / lambda) : kNaN;
   };
   const TheoremBound cert = MakeTheoremBound(loop, d0_certified);
   const TheoremBound emp = MakeTheoremBound(loop, s.d0_empirical);
-  const TheoremBound corr = MakeTheoremBound(loop, d0_certified, c.r_bar);
   c.ratio_certified = ratio(cert);
   c.bound0_certified = cert.ErrorBound(0.0);
   c.ratio_empirical = ratio(emp);
-  c.ratio_corrected = ratio(corr);
   if (!std::isnan(s.theta_hat_min)) {
     const double dev = std::max(std::abs(cert.theta_star - s.theta_hat_min),
                                 std::abs(s.theta_hat_max - cert.theta_star));
     c.theta_tilde_ratio = dev / cert.theta_tilde_bound;  // (35)
   }
   c.v_ratio = s.v_bound_ratio_max;  // (36)
-  c.corrected_holds = !(c.ratio_corrected > 1.0);
   // A non-finite ratio (no output reached) cannot be a pass.
   if (!std::isfinite(c.ratio_certified)) c.ratio_certified = kNaN;
   c.cls = Classify(assumptions.empty(), s.status.ok(), c.ratio_certified, c.ratio_empirical);

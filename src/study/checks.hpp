@@ -22,14 +22,12 @@ struct RunChecks {
   std::string assumptions;        // violated assumptions, "" if all hold
   double d0_certified = 0.0;      // NOTES.md §4
   double d0_empirical = 0.0;      // sup over the simulated horizon
-  double r_bar = 1.0;             // R̄ of the corrected bound, NOTES.md §3
-  // max_t ‖e(t)‖ / B(t) for (34) with θ from the certified d0, from the empirical d0, and the
-  // corrected bound (certified d0, ρl/(σ2 − σ1) × R̄). All share the argmax time e_scaled_argmax_t.
-  double ratio_certified = kNaN, ratio_empirical = kNaN, ratio_corrected = kNaN;
+  // max_t ‖e(t)‖ / B(t) for (34) with θ from the certified d0 and from the empirical d0. Both
+  // share the argmax time e_scaled_argmax_t.
+  double ratio_certified = kNaN, ratio_empirical = kNaN;
   double bound0_certified = kNaN;   // B(0) of (34), certified θ: B(t) = B(0) e^{−σ1 t}
   double theta_tilde_ratio = kNaN;  // max |θ* − θ̂| / bound (35), certified θ
   double v_ratio = kNaN;            // max |v| / (θ̂f + κθ̂²f²), (36)
-  bool corrected_holds = true;      // ratio_corrected ≤ 1
   RunClass cls = RunClass::kHolds;
 };
 

@@ -61,7 +61,7 @@ void PutSummary(Packer& p, const RunSummary& s) {
   p.Put(s.stats.wall_s);
   for (double v : {s.e_norm_final, s.e_norm_max_after_transient, s.theta_hat_final, s.v_abs_max, s.u_abs_max,
                    s.bound_ratio_max, s.bound_ratio_argmax_t, s.theta_tilde_ratio_max, s.v_bound_ratio_max,
-                   s.d0_empirical, s.e_scaled_max, s.e_scaled_argmax_t, s.a_max, s.theta_hat_min, s.theta_hat_max,
+                   s.d0_empirical, s.e_scaled_max, s.e_scaled_argmax_t, s.theta_hat_min, s.theta_hat_max,
                    s.itae, s.rms, s.v2_integral, s.decay_rate, s.t_switching}) {
     p.Put(v);
   }
@@ -81,7 +81,7 @@ RunSummary GetSummary(Unpacker& u) {
   s.stats.wall_s = u.Get<double>();
   for (double* v : {&s.e_norm_final, &s.e_norm_max_after_transient, &s.theta_hat_final, &s.v_abs_max, &s.u_abs_max,
                     &s.bound_ratio_max, &s.bound_ratio_argmax_t, &s.theta_tilde_ratio_max, &s.v_bound_ratio_max,
-                    &s.d0_empirical, &s.e_scaled_max, &s.e_scaled_argmax_t, &s.a_max, &s.theta_hat_min,
+                    &s.d0_empirical, &s.e_scaled_max, &s.e_scaled_argmax_t, &s.theta_hat_min,
                     &s.theta_hat_max, &s.itae, &s.rms, &s.v2_integral, &s.decay_rate, &s.t_switching}) {
     *v = u.Get<double>();
   }
@@ -91,22 +91,20 @@ RunSummary GetSummary(Unpacker& u) {
 
 void PutChecks(Packer& p, const RunChecks& c) {
   p.PutString(c.assumptions);
-  for (double v : {c.d0_certified, c.d0_empirical, c.r_bar, c.ratio_certified, c.ratio_empirical,
-                   c.ratio_corrected, c.bound0_certified, c.theta_tilde_ratio, c.v_ratio}) {
+  for (double v : {c.d0_certified, c.d0_empirical, c.ratio_certified, c.ratio_empirical,
+                   c.bound0_certified, c.theta_tilde_ratio, c.v_ratio}) {
     p.Put(v);
   }
-  p.Put(c.corrected_holds);
   p.Put(static_cast<int>(c.cls));
 }
 
 RunChecks GetChecks(Unpacker& u) {
   RunChecks c;
   c.assumptions = u.GetString();
-  for (double* v : {&c.d0_certified, &c.d0_empirical, &c.r_bar, &c.ratio_certified, &c.ratio_empirical,
-                    &c.ratio_corrected, &c.bound0_certified, &c.theta_tilde_ratio, &c.v_ratio}) {
+  for (double* v : {&c.d0_certified, &c.d0_empirical, &c.ratio_certified, &c.ratio_empirical,
+                    &c.bound0_certified, &c.theta_tilde_ratio, &c.v_ratio}) {
     *v = u.Get<double>();
   }
-  c.corrected_holds = u.Get<bool>();
   c.cls = static_cast<RunClass>(u.Get<int>());
   return c;
 }

@@ -237,5 +237,4 @@ TEST_CASE("The counterexample study file reproduces the point's ratio exactly", 
   const SampleResult r = RunLoop(back, NominalConfig(back, nullptr), 0, {});
   CHECK(r.checks.ratio_certified == e.ratio_certified);  // bit for bit: same loop, same settings
   CHECK(r.checks.ratio_empirical == e.ratio_printed);
-  CHECK(r.checks.ratio_corrected == e.ratio_corrected);
 }

@@ -1,4 +1,4 @@
-// Classification of runs, the corrected-bound factor and the statistics of summaries.
+// Classification of runs and the statistics of summaries.
 
 #include <catch2/catch.hpp>
 #include <cmath>
@@ -30,7 +30,6 @@ TEST_CASE("CheckRun on constructed summaries", "[checks]") {
   RunSummary s;
   s.status.code = SimStatusCode::kReachedEnd;
   s.d0_empirical = 2.0;
-  s.a_max = 10.0;
   s.theta_hat_min = 0.0;
   s.theta_hat_max = 5.0;
   s.v_bound_ratio_max = 0.3;
@@ -39,8 +38,6 @@ TEST_CASE("CheckRun on constructed summaries", "[checks]") {
     const RunChecks c = CheckRun(loop, s, d0, "");
     CHECK(c.ratio_certified == Approx(0.5).epsilon(1e-12));
     CHECK(c.ratio_empirical >= c.ratio_certified);  // smaller d0, smaller bound
-    CHECK(c.ratio_corrected < c.ratio_certified);   // R̄ > 1 enlarges the bound
-    CHECK(c.r_bar == Approx(MaxBoundaryLayerFactor(10.0)));
     CHECK(c.cls == RunClass::kHolds);
   }
   SECTION("a trace above the certified bound violates it") {
@@ -48,7 +45,6 @@ TEST_CASE("CheckRun on constructed summaries", "[checks]") {
     const RunChecks c = CheckRun(loop, s, d0, "");
     CHECK(c.cls == RunClass::kViolatesCertified);
     CHECK(c.ratio_certified == Approx(1.01).epsilon(1e-12));
-    CHECK(c.corrected_holds);  // R̄(10) = 1.61 explains this one (NOTES.md §3)
   }
   SECTION("an unmet assumption wins") {
     s.e_scaled_max = 5.0 * B0;
@@ -60,16 +56,6 @@ TEST_CASE("CheckRun on constructed summaries", "[checks]") {
     s.status.code = SimStatusCode::kMaxStepsExceeded;
     CHECK(CheckRun(loop, s, d0, "").cls == RunClass::kNumericalFailure);
   }
-}
-
-TEST_CASE("The boundary-layer factor R of NOTES.md 3", "[checks]") {
-  // NOTES.md §3 gives these maxima to 2-3 digits.
-  CHECK(MaxBoundaryLayerFactor(4.0) == Approx(1.05).margin(0.005));
-  CHECK(MaxBoundaryLayerFactor(10.0) == Approx(1.61).margin(0.005));
-  CHECK(MaxBoundaryLayerFactor(13.0) == Approx(1.83).margin(0.005));
-  CHECK(MaxBoundaryLayerFactor(30.0) == Approx(2.75).margin(0.005));
-  CHECK(MaxBoundaryLayerFactor(100.0) == Approx(5.0).margin(0.01));
-  CHECK(CorrectionFactor(1.0) == 1.0);  // R ≤ 1 for small a: the printed bound stands
 }
 
 TEST_CASE("Clopper-Pearson upper bounds against known values", "[stats]") {
