@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <vector>
 
 #include "core/validate.hpp"
 
@@ -122,13 +123,12 @@ FlagClass Classify(int flag) {
   }
 }
 
-// One solver behind a uniform interface.
-class Stepper {
+// One solver behind a uniform interface, advanced one step at a time.
+class Stepper : public DenseOutput {
  public:
-  virtual ~Stepper() = default;
-  virtual int Advance(double t_out, double* t_ret) = 0;
-  virtual void SetMaxSteps(long n) = 0;
-  // The solution is interpolated at intermediate output times; the solver never steps past this.
+  ~Stepper() override = default;
+  // One internal step toward t_end (never past it: the stop time is t_end).
+  virtual int Step(double t_end, double* t_ret) = 0;
   virtual void SetStopTime(double t) = 0;
   virtual void SetMinStep(double h) = 0;
   virtual void Stats(SimStats* s) const = 0;
@@ -138,7 +138,7 @@ class CvodeStepper : public Stepper {
  public:
   CvodeStepper(SUNContext ctx, N_Vector y, double t0, CallbackData* data,
                const IntegratorOptions& o)
-      : y_(y) {
+      : y_(y), n_(static_cast<int>(N_VGetLength(y))) {
     const auto n = static_cast<sunindextype>(N_VGetLength(y));
     mem_ = CVodeCreate(CV_BDF, ctx);
     CVodeInit(mem_, RhsCallback, t0, y);
@@ -152,12 +152,17 @@ class CvodeStepper : public Stepper {
     if (o.initial_step > 0.0) CVodeSetInitStep(mem_, o.initial_step);
     CVodeSetMaxHnilWarns(mem_, -1);
     CVodeSetMaxErrTestFails(mem_, o.max_error_test_failures);
+    out_.reset(N_VNew_Serial(n, ctx));
   }
   ~CvodeStepper() override { CVodeFree(&mem_); }
-  int Advance(double t_out, double* t_ret) override {
-    return CVode(mem_, t_out, y_, t_ret, CV_NORMAL);
+  int Step(double t_end, double* t_ret) override {
+    return CVode(mem_, t_end, y_, t_ret, CV_ONE_STEP);
   }
-  void SetMaxSteps(long n) override { CVodeSetMaxNumSteps(mem_, n); }
+  void At(double t, int k, double* out) const override {
+    CVodeGetDky(mem_, t, k, out_.get());
+    const double* p = N_VGetArrayPointer(out_.get());
+    for (int i = 0; i < n_; ++i) out[i] = p[i];
+  }
   void Stats(SimStats* s) const override {
     long nfe = 0, nfels = 0, nst = 0, nje = 0, netf = 0, nncf = 0;
     CVodeGetNumRhsEvals(mem_, &nfe);
@@ -178,15 +183,17 @@ class CvodeStepper : public Stepper {
  private:
   void* mem_ = nullptr;
   N_Vector y_;
+  int n_;
   std::unique_ptr<std::remove_pointer_t<SUNMatrix>, MatrixDeleter> A_;
   std::unique_ptr<std::remove_pointer_t<SUNLinearSolver>, LinSolDeleter> ls_;
+  std::unique_ptr<std::remove_pointer_t<N_Vector>, VectorDeleter> out_;
 };
 
 class ErkStepper : public Stepper {
  public:
   ErkStepper(SUNContext ctx, N_Vector y, double t0, CallbackData* data,
              const IntegratorOptions& o)
-      : y_(y) {
+      : y_(y), n_(static_cast<int>(N_VGetLength(y))) {
     mem_ = ERKStepCreate(RhsCallback, t0, y, ctx);
     ERKStepSetUserData(mem_, data);
     ERKStepSetErrHandlerFn(mem_, ErrorHandler, data);
@@ -196,12 +203,17 @@ class ErkStepper : public Stepper {
     if (o.initial_step > 0.0) ERKStepSetInitStep(mem_, o.initial_step);
     ERKStepSetMaxHnilWarns(mem_, -1);
     ERKStepSetMaxErrTestFails(mem_, o.max_error_test_failures);
+    out_.reset(N_VNew_Serial(static_cast<sunindextype>(n_), ctx));
   }
   ~ErkStepper() override { ERKStepFree(&mem_); }
-  int Advance(double t_out, double* t_ret) override {
-    return ERKStepEvolve(mem_, t_out, y_, t_ret, ARK_NORMAL);
+  int Step(double t_end, double* t_ret) override {
+    return ERKStepEvolve(mem_, t_end, y_, t_ret, ARK_ONE_STEP);
   }
-  void SetMaxSteps(long n) override { ERKStepSetMaxNumSteps(mem_, n); }
+  void At(double t, int k, double* out) const override {
+    ERKStepGetDky(mem_, t, k, out_.get());
+    const double* p = N_VGetArrayPointer(out_.get());
+    for (int i = 0; i < n_; ++i) out[i] = p[i];
+  }
   void SetStopTime(double t) override { ERKStepSetStopTime(mem_, t); }
   void SetMinStep(double h) override { ERKStepSetMinStep(mem_, h); }
   void Stats(SimStats* s) const override {
@@ -217,20 +229,51 @@ class ErkStepper : public Stepper {
  private:
   void* mem_ = nullptr;
   N_Vector y_;
+  int n_;
+  std::unique_ptr<std::remove_pointer_t<N_Vector>, VectorDeleter> out_;
+};
+
+// The observer behind the output-grid form of Integrate: every t_out[i] in (t_left, t_right]
+// from the dense output.
+class GridObserver : public StepObserver {
+ public:
+  GridObserver(std::span<const double> t_out, int n,
+               const std::function<void(double, const double*)>& observer)
+      : t_out_(t_out), buffer_(static_cast<std::size_t>(n)), observer_(observer) {}
+  void OnStart(double t0, const double* z0) override {
+    observer_(t0, z0);
+  }
+  void OnStep(double, double t_right, const double* z, const DenseOutput& dense) override {
+    while (next_ < t_out_.size() && t_out_[next_] <= t_right) {
+      const double t = t_out_[next_++];
+      if (t == t_right) {
+        observer_(t, z);
+      } else {
+        dense.At(t, 0, buffer_.data());
+        observer_(t, buffer_.data());
+      }
+    }
+  }
+
+ private:
+  std::span<const double> t_out_;
+  std::size_t next_ = 1;
+  std::vector<double> buffer_;
+  const std::function<void(double, const double*)>& observer_;
 };
 
 }  // namespace
 
-IntegrationResult Integrate(const OdeSystem& system, const Eigen::VectorXd& z0,
-                            std::span<const double> t_out, const IntegratorOptions& options,
-                            const std::function<void(double, const double*)>& observer) {
+IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd& z0, double t0,
+                                 double t_end, const IntegratorOptions& options,
+                                 StepObserver& observer) {
   const auto start = std::chrono::steady_clock::now();
   IntegrationResult result;
-  result.status.t_reached = t_out.empty() ? 0.0 : t_out.front();
+  result.status.t_reached = t0;
   const int n = system.size();
-  if (t_out.empty() || z0.size() != n) {
+  if (!(t_end > t0) || z0.size() != n) {
     result.status.code = SimStatusCode::kSolverFailure;
-    result.status.message = "Integrate: empty output grid or wrong state size";
+    result.status.message = "Integrate: empty time span or wrong state size";
     return result;
   }
   for (int i = 0; i < n; ++i) {
@@ -253,56 +296,51 @@ IntegrationResult Integrate(const OdeSystem& system, const Eigen::VectorXd& z0,
   std::unique_ptr<Stepper> stepper;
   switch (options.method) {
     case Method::kBdf:
-      stepper = std::make_unique<CvodeStepper>(ctx.get(), y.get(), t_out.front(), &data, options);
+      stepper = std::make_unique<CvodeStepper>(ctx.get(), y.get(), t0, &data, options);
       break;
     case Method::kDopri5:
-      stepper = std::make_unique<ErkStepper>(ctx.get(), y.get(), t_out.front(), &data, options);
+      stepper = std::make_unique<ErkStepper>(ctx.get(), y.get(), t0, &data, options);
       break;
   }
 
-  stepper->SetStopTime(t_out.back());
-  stepper->SetMinStep(IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_out.back())));
-  observer(t_out.front(), yp);
-  long steps_used = 0;
-  for (std::size_t i = 1; i < t_out.size(); ++i) {
-    // The solvers' step limit is per call; keep it a budget over the whole run.
-    const long remaining = options.max_steps - steps_used;
-    if (remaining <= 0) {
+  stepper->SetStopTime(t_end);
+  stepper->SetMinStep(IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_end)));
+  observer.OnStart(t0, yp);
+  double t_left = t0;
+  for (long steps = 0;; ++steps) {
+    if (steps >= options.max_steps) {
       result.status.code = SimStatusCode::kMaxStepsExceeded;
       result.status.message = "step budget max_steps = " + std::to_string(options.max_steps) +
-                              " used up before t = " + std::to_string(t_out[i]);
+                              " used up at t = " + std::to_string(t_left);
       break;
     }
-    stepper->SetMaxSteps(remaining);
-    double t_ret = result.status.t_reached;
-    const int flag = stepper->Advance(t_out[i], &t_ret);
-    SimStats s;
-    stepper->Stats(&s);
-    steps_used = s.steps;
+    double t_ret = t_left;
+    const int flag = stepper->Step(t_end, &t_ret);
     const FlagClass fc = Classify(flag);
     bool finite = true;
     for (int k = 0; k < n; ++k) finite = finite && std::isfinite(yp[k]);
     if (fc == FlagClass::kOk && finite) {
-      result.status.t_reached = t_out[i];
-      observer(t_out[i], yp);
+      observer.OnStep(t_left, t_ret, yp, *stepper);
+      t_left = t_ret;
+      result.status.t_reached = t_ret;
+      if (t_ret >= t_end) break;
       continue;
     }
-    result.status.t_reached = t_ret;
     switch (fc) {
       case FlagClass::kOk:
       case FlagClass::kNonFinite:
         result.status.code = SimStatusCode::kNonFiniteState;
         result.status.message = "state or right-hand side not finite near t = " +
-                                std::to_string(t_ret);
+                                std::to_string(t_left);
         break;
       case FlagClass::kMaxSteps:
         result.status.code = SimStatusCode::kMaxStepsExceeded;
         result.status.message = "step budget max_steps = " + std::to_string(options.max_steps) +
-                                " used up at t = " + std::to_string(t_ret);
+                                " used up at t = " + std::to_string(t_left);
         break;
       case FlagClass::kUnderflow:
         result.status.code = SimStatusCode::kStepSizeUnderflow;
-        result.status.message = "step size underflow at t = " + std::to_string(t_ret);
+        result.status.message = "step size underflow at t = " + std::to_string(t_left);
         break;
       case FlagClass::kOther:
         result.status.code = SimStatusCode::kSolverFailure;
@@ -316,6 +354,25 @@ IntegrationResult Integrate(const OdeSystem& system, const Eigen::VectorXd& z0,
   result.stats.wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
+}
+
+IntegrationResult Integrate(const OdeSystem& system, const Eigen::VectorXd& z0,
+                            std::span<const double> t_out, const IntegratorOptions& options,
+                            const std::function<void(double, const double*)>& observer) {
+  if (t_out.empty()) {
+    IntegrationResult result;
+    result.status.code = SimStatusCode::kSolverFailure;
+    result.status.message = "Integrate: empty output grid or wrong state size";
+    return result;
+  }
+  GridObserver grid(t_out, system.size(), observer);
+  if (t_out.size() == 1) {
+    grid.OnStart(t_out.front(), z0.data());
+    IntegrationResult result;
+    result.status.t_reached = t_out.front();
+    return result;
+  }
+  return IntegrateSteps(system, z0, t_out.front(), t_out.back(), options, grid);
 }
 
 }  // namespace trackbound

@@ -79,8 +79,35 @@ struct IntegrationResult {
   SimStats stats;
 };
 
+// The solver's own continuous extension (CVODE's Nordsieck polynomial, ARKODE's Hermite
+// interpolant) over the step just accepted, [t_left, t_right]. Valid only inside OnStep.
+class DenseOutput {
+ public:
+  virtual ~DenseOutput() = default;
+  // out (size() entries) receives the k-th time derivative of the solution at t, k = 0 or 1,
+  // t in [t_left, t_right]. At t_right with k = 0 it is the accepted solution itself.
+  virtual void At(double t, int k, double* out) const = 0;
+};
+
+// Sees the solution at every accepted step, not only at output times: the sups a verdict rests
+// on are taken here (src/sim/trajectory.hpp).
+class StepObserver {
+ public:
+  virtual ~StepObserver() = default;
+  virtual void OnStart(double t0, const double* z0) = 0;
+  // After each accepted step [t_left, t_right]; z is the solution at t_right.
+  virtual void OnStep(double t_left, double t_right, const double* z, const DenseOutput& dense) = 0;
+};
+
+// Integrates from t0 to t_end (> t0) with z(t0) = z0, one step at a time, until t_end or a
+// failure; status.t_reached is the last accepted step. Never throws on numerical failure.
+IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd& z0, double t0,
+                                 double t_end, const IntegratorOptions& options,
+                                 StepObserver& observer);
+
 // Integrates from t_out[0] with z(t_out[0]) = z0, calling observer(t, z) at every t_out[i]
-// (t_out[0] included) until the end or a failure. t_out must be strictly increasing.
+// (t_out[0] included, each from the dense output) until the end or a failure; status.t_reached
+// is then the last output time reached. t_out must be strictly increasing.
 IntegrationResult Integrate(const OdeSystem& system, const Eigen::VectorXd& z0,
                             std::span<const double> t_out, const IntegratorOptions& options,
                             const std::function<void(double, const double*)>& observer);
