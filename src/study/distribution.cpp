@@ -1,5 +1,6 @@
 #include "study/distribution.hpp"
 
+#include <algorithm>
 #include <boost/math/distributions/normal.hpp>
 #include <cmath>
 #include <sstream>
@@ -58,7 +59,14 @@ double InverseCdf(const Uncertain& q, double u) {
 }
 
 double Median(const Uncertain& q) {
-  if (const auto* c = std::get_if<Choice>(&q)) return c->values[(c->values.size() - 1) / 2];
+  if (const auto* c = std::get_if<Choice>(&q)) {
+    // The values are listed in any order, so the middle of the list is not the median; an even
+    // count has no middle value and takes the mean of the two (as numpy.median does).
+    std::vector<double> v = c->values;
+    std::sort(v.begin(), v.end());
+    const std::size_t m = v.size() / 2;
+    return v.size() % 2 == 1 ? v[m] : 0.5 * (v[m - 1] + v[m]);
+  }
   return InverseCdf(q, 0.5);
 }
 

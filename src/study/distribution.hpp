@@ -32,7 +32,8 @@ using Uncertain = std::variant<double, Uniform, Normal, TruncatedNormal, LogUnif
 bool IsFixed(const Uncertain& q);
 // The value at the design's uniform coordinate u ∈ (0, 1); a fixed value ignores u.
 double InverseCdf(const Uncertain& q, double u);
-// The median (the nominal point of a study): InverseCdf(q, 0.5).
+// The median (the nominal point of a study): InverseCdf(q, 0.5); for a choice, the median of
+// the sorted values (the mean of the two middle ones for an even count).
 double Median(const Uncertain& q);
 // The box a worst-case search explores: the support, or the [q, 1 − q] quantile range for
 // unbounded distributions (q = 0.001 by default).

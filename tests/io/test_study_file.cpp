@@ -87,6 +87,16 @@ TEST_CASE("Bad study files are rejected with file, key, line and constraint", "[
   Rejects(With("[study2]\n"), "study2", "unknown key");
 }
 
+TEST_CASE("The nominal value of a choice is the median of its sorted values", "[study_file]") {
+  // Listed out of order on purpose: the middle of the list (1, then 1 or 3) is not the median.
+  const auto nominal = [](const std::string& choice) {
+    const StudySpec s = io::ParseStudy(With("[controller]\ntheta_hat0 = " + choice + "\n"), "c.toml");
+    return NominalConfig(s, nullptr).controller.theta_hat0;
+  };
+  CHECK(nominal("{ choice = [3, 1, 2] }") == 2.0);
+  CHECK(nominal("{ choice = [4, 1, 3, 2] }") == 2.5);
+}
+
 TEST_CASE("A missing study file is named", "[study_file]") {
   REQUIRE_THROWS_WITH(io::LoadStudyFile("/nonexistent/study.toml"),
                       Contains("/nonexistent/study.toml") && Contains("cannot read"));

@@ -56,6 +56,13 @@ TEST_CASE("Discrete choice splits (0, 1) into equal parts", "[distributions]") {
   CHECK(Median(c) == 2.0);
 }
 
+TEST_CASE("The median of a choice is that of its sorted values, as numpy's", "[distributions]") {
+  CHECK(Median(Choice{{3.0, 1.0, 2.0}}) == 2.0);       // the list's middle entry is 1
+  CHECK(Median(Choice{{4.0, 1.0, 3.0, 2.0}}) == 2.5);  // even count: mean of 2 and 3
+  CHECK(Median(Choice{{-1.0}}) == -1.0);
+  CHECK(Median(Choice{{5.0, 5.0}}) == 5.0);
+}
+
 TEST_CASE("Invalid distributions are rejected with the key and the constraint", "[distributions]") {
   REQUIRE_THROWS_WITH(Validate(Uniform{2.0, 1.0}, "actuator.c"),
                       Contains("actuator.c") && Contains("lo < hi"));
