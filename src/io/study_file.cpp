@@ -1,5 +1,6 @@
 #include "io/study_file.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -187,35 +188,91 @@ void Add(StudySpec& spec, const std::string& name, const std::string& key, const
   }
 }
 
+// The largest exponent of a `power` regressor: x^16 is still finite for |x| < 1e19, and the
+// exponent is stored as an int, so an arbitrary 64-bit value cannot be taken as written.
+constexpr std::int64_t kMaxPower = 16;
+
+// A regressor kind and the keys its formula (RegressorKind in core/plant.hpp) reads besides kind.
+// Each is required and no other key is allowed: a key left out would otherwise be evaluated with
+// the struct's default (state_sin_time without omega is Y = 0 while its |a_i| still enters θ).
+struct RegressorForm {
+  const char* name;
+  RegressorKind kind;
+  std::vector<std::string> keys;
+};
+
+const std::vector<RegressorForm>& RegressorForms() {
+  static const std::vector<RegressorForm> forms = {
+      {"sigmoid", RegressorKind::kSigmoid, {"i"}},
+      {"quadratic_sine", RegressorKind::kQuadraticSine, {"i", "j"}},
+      {"state_sin_time", RegressorKind::kStateSinTime, {"i", "gain", "omega"}},
+      {"state", RegressorKind::kState, {"i"}},
+      {"power", RegressorKind::kPower, {"i", "power"}},
+      {"abs_times", RegressorKind::kAbsTimes, {"i", "j"}},
+      {"sine", RegressorKind::kSine, {"i"}}};
+  return forms;
+}
+
+std::string Join(const std::vector<std::string>& items) {
+  std::string out;
+  for (const std::string& s : items) out += (out.empty() ? "" : ", ") + s;
+  return out;
+}
+
 Regressor ParseRegressor(const Reader& r, const toml::node& n, const std::string& key, int order) {
   const toml::table* t = n.as_table();
-  if (t == nullptr) r.Fail(&n, key, "each regressor is a table such as { kind = \"sigmoid\", i = 1 }");
-  r.CheckKeys(*t, key + ".", {"kind", "i", "j", "power", "gain", "omega"});
-  Regressor y;
-  const toml::node* kind = t->get("kind");
-  if (kind == nullptr) r.Fail(&n, key + ".kind", "missing");
-  const std::string k = r.String(*kind, key + ".kind");
-  static const std::map<std::string, RegressorKind> kinds = {
-      {"sigmoid", RegressorKind::kSigmoid},       {"quadratic_sine", RegressorKind::kQuadraticSine},
-      {"state_sin_time", RegressorKind::kStateSinTime}, {"state", RegressorKind::kState},
-      {"power", RegressorKind::kPower},           {"abs_times", RegressorKind::kAbsTimes},
-      {"sine", RegressorKind::kSine}};
-  const auto it = kinds.find(k);
-  if (it == kinds.end()) {
-    r.Fail(kind, key + ".kind", "'" + k + "' is not one of sigmoid, quadratic_sine, state_sin_time, "
-                                "state, power, abs_times, sine");
+  if (t == nullptr) {
+    r.Fail(&n, key, "each regressor is a table such as { kind = \"sigmoid\", i = 1 }");
   }
-  y.kind = it->second;
+  r.CheckKeys(*t, key + ".", {"kind", "i", "j", "power", "gain", "omega"});
+  std::vector<std::string> kind_names;
+  for (const RegressorForm& f : RegressorForms()) kind_names.push_back(f.name);
+  const toml::node* kind = t->get("kind");
+  if (kind == nullptr) r.Fail(&n, key + ".kind", "missing (" + Join(kind_names) + ")");
+  const std::string k = r.String(*kind, key + ".kind");
+  const auto& forms = RegressorForms();
+  const auto form =
+      std::find_if(forms.begin(), forms.end(), [&](const RegressorForm& f) { return k == f.name; });
+  if (form == forms.end()) {
+    r.Fail(kind, key + ".kind", "'" + k + "' is not one of " + Join(kind_names));
+  }
+  const std::vector<std::string>& keys = form->keys;
+  for (const auto& [name, v] : *t) {
+    const std::string used(name.str());
+    if (used != "kind" && std::find(keys.begin(), keys.end(), used) == keys.end()) {
+      r.Fail(&v, key + "." + used,
+             "does not apply to regressor kind '" + k + "' (it takes " + Join(keys) + ")");
+    }
+  }
+  for (const std::string& name : keys) {
+    if (t->get(name) == nullptr) {
+      r.Fail(&n, key + "." + name, "missing (regressor kind '" + k + "' takes " + Join(keys) + ")");
+    }
+  }
+  Regressor y;
+  y.kind = form->kind;
   const auto index = [&](const char* name, int* out) {
     if (const toml::node* v = t->get(name)) {
       const std::int64_t i = r.Integer(*v, key + "." + name);
-      if (i < 1 || i > order) r.Fail(v, key + "." + name, "= " + std::to_string(i) + ": a state index 1..n = " + std::to_string(order));
+      if (i < 1 || i > order) {
+        r.Fail(v, key + "." + name,
+               key + "." + name + " = " + std::to_string(i) + ". Violated constraint: 1 <= " +
+                   name + " <= n = " + std::to_string(order) + " (a state index)");
+      }
       *out = static_cast<int>(i - 1);
     }
   };
   index("i", &y.i);
   index("j", &y.j);
-  if (const toml::node* v = t->get("power")) y.power = static_cast<int>(r.Integer(*v, key + ".power"));
+  if (const toml::node* v = t->get("power")) {
+    const std::int64_t p = r.Integer(*v, key + ".power");
+    if (p < 1 || p > kMaxPower) {
+      r.Fail(v, key + ".power",
+             key + ".power = " + std::to_string(p) +
+                 ". Violated constraint: 1 <= power <= " + std::to_string(kMaxPower));
+    }
+    y.power = static_cast<int>(p);
+  }
   if (const toml::node* v = t->get("gain")) y.gain = r.Number(*v, key + ".gain");
   if (const toml::node* v = t->get("omega")) y.omega = r.Number(*v, key + ".omega");
   return y;

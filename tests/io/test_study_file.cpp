@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 
+#include "core/examples.hpp"
 #include "core/validate.hpp"
 #include "io/study_file.hpp"
 
@@ -19,6 +20,60 @@ example = 2
 )";
 
 std::string With(const std::string& extra) { return kMinimal + extra; }
+
+// A complete general plant: Example 2 written out key by key. The line numbers the checks below
+// expect are those of this text (regressors on lines 8-10, [actuator] 15, [controller] 21).
+const std::string kGeneral = R"([study]
+samples = 2
+seed = 1
+
+[plant]
+order = 2
+regressors = [
+  { kind = "sigmoid", i = 1 },
+  { kind = "quadratic_sine", i = 1, j = 2 },
+  { kind = "state_sin_time", i = 1, gain = 0.5, omega = 3 },
+]
+a = [-1, 1, 1]
+b = 1
+
+[actuator]
+kind = "deadzone"
+m = 1
+b_r = 0.5
+b_l = -0.6
+
+[controller]
+sigma1 = 0.01
+sigma2 = 0.1
+gamma = 4
+l = 100
+k = [-1, -1.1]
+Q = [[6, 3], [3, 6]]
+h_i = [1, 1, 1]
+h = 1
+theta_hat0 = 0
+
+[initial]
+x0 = [-2.5, 3.5]
+
+[reference]
+amplitude = 2.5
+omega = 1
+
+[disturbance]
+kind = "none"
+)";
+
+// kGeneral with the first `from` replaced by `to` (which must be there, or the case tests nothing).
+std::string General(const std::string& from, const std::string& to) {
+  std::string text = kGeneral;
+  const std::size_t at = text.find(from);
+  REQUIRE(at != std::string::npos);
+  return text.replace(at, from.size(), to);
+}
+
+StudySpec Parse(const std::string& text) { return io::ParseStudy(text, "bad.toml"); }
 
 void Rejects(const std::string& text, const std::string& a, const std::string& b = "") {
   INFO(text);
@@ -85,6 +140,60 @@ TEST_CASE("Bad study files are rejected with file, key, line and constraint", "[
   Rejects("[plant]\nexample = 2\n", "[study]", "missing");
   Rejects(With("[disturbance]\nkind = \"wind\"\n"), "disturbance.kind");
   Rejects(With("[study2]\n"), "study2", "unknown key");
+}
+
+TEST_CASE("A general plant written out in full is Example 2", "[study_file]") {
+  const ClosedLoopConfig c = NominalConfig(Parse(kGeneral), nullptr);
+  const ClosedLoopConfig e = Example2();
+  REQUIRE(c.plant.regressors.size() == 3);
+  for (std::size_t k = 0; k < 3; ++k) {
+    CHECK(c.plant.regressors[k].Describe() == e.plant.regressors[k].Describe());
+    CHECK(c.plant.a[k] == e.plant.a[k]);
+  }
+  CHECK(c.actuator.dead_zone.b_l == e.actuator.dead_zone.b_l);
+  CHECK(c.controller.Q == e.controller.Q);
+  CHECK(c.x0 == e.x0);
+}
+
+TEST_CASE("A regressor gives exactly the keys its kind uses", "[study_file]") {
+  // Without omega, state_sin_time would be gain x_i sin(0 t) = 0 while its |a_i| still enters θ.
+  REQUIRE_THROWS_WITH(Parse(General(", omega = 3 }", " }")),
+                      Contains("bad.toml:10: plant.regressors[2].omega: missing") &&
+                          Contains("takes i, gain, omega"));
+  REQUIRE_THROWS_WITH(Parse(General("gain = 0.5, ", "")),
+                      Contains("bad.toml:10: plant.regressors[2].gain: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("\"sigmoid\", i = 1", "\"sigmoid\"")),
+                      Contains("bad.toml:8: plant.regressors[0].i: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("i = 1, j = 2", "i = 1")),
+                      Contains("bad.toml:9: plant.regressors[1].j: missing") &&
+                          Contains("'quadratic_sine' takes i, j"));
+  REQUIRE_THROWS_WITH(Parse(General("{ kind = \"sigmoid\", i = 1 }", "{ i = 1 }")),
+                      Contains("bad.toml:8: plant.regressors[0].kind: missing"));
+  REQUIRE_THROWS_WITH(
+      Parse(General("\"sigmoid\", i = 1", "\"sigmoid\", i = 1, omega = 2")),
+      Contains(
+          "bad.toml:8: plant.regressors[0].omega: does not apply to regressor kind 'sigmoid'"));
+  REQUIRE_THROWS_WITH(Parse(General("i = 1, j = 2", "i = 1, j = 2, power = 2")),
+                      Contains("bad.toml:9: plant.regressors[1].power: does not apply"));
+  REQUIRE_THROWS_WITH(
+      Parse(General("\"sigmoid\", i = 1", "\"sigmoid\", i = 3")),
+      Contains("bad.toml:8: plant.regressors[0].i = 3. Violated constraint: 1 <= i <= n = 2"));
+}
+
+TEST_CASE("A power regressor needs an integer power in 1..16", "[study_file]") {
+  const auto with_power = [](const std::string& keys) {
+    return Parse(General("{ kind = \"sigmoid\", i = 1 }", "{ kind = \"power\", " + keys + " }"));
+  };
+  CHECK(NominalConfig(with_power("i = 2, power = 3"), nullptr).plant.regressors[0].power == 3);
+  REQUIRE_THROWS_WITH(with_power("i = 2"),
+                      Contains("bad.toml:8: plant.regressors[0].power: missing"));
+  REQUIRE_THROWS_WITH(
+      with_power("i = 2, power = 0"),
+      Contains("bad.toml:8: plant.regressors[0].power = 0. Violated constraint: 1 <= power <= 16"));
+  REQUIRE_THROWS_WITH(with_power("i = 2, power = 4294967297"),  // 2^32 + 1 would wrap to an int 1
+                      Contains("power = 4294967297. Violated constraint"));
+  REQUIRE_THROWS_WITH(with_power("i = 2, power = 2.5"),
+                      Contains("plant.regressors[0].power: wrong type"));
 }
 
 TEST_CASE("The nominal value of a choice is the median of its sorted values", "[study_file]") {
