@@ -372,6 +372,9 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   const toml::table* pl = r.Table(root, "plant");
   if (pl == nullptr) r.Fail(nullptr, "[plant]", "missing");
   r.CheckKeys(*pl, "plant.", {"example", "order", "regressors", "a", "b"});
+  // Only example = N supplies values (the paper's). A general plant gives every key that defines
+  // the loop: the structs' defaults are Example 1's constants or zeros, never what the file meant.
+  const bool general = pl->get("example") == nullptr;
   if (const toml::node* v = pl->get("example")) {
     const std::int64_t e = r.Integer(*v, "plant.example");
     if (e != 1 && e != 2) r.Fail(v, "plant.example", "= " + std::to_string(e) + ": the paper's examples are 1 and 2");
@@ -383,7 +386,19 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   } else {
     const toml::node* o = pl->get("order");
     const toml::node* rg = pl->get("regressors");
-    if (o == nullptr || rg == nullptr) r.Fail(pl, "plant", "needs example = 1|2, or order and regressors");
+    if (o == nullptr && rg == nullptr) {
+      r.Fail(pl, "plant", "needs example = 1|2, or order, regressors, a and b");
+    }
+    static const std::vector<std::pair<const char*, const char*>> plant_keys = {
+        {"order", "the plant order n"},
+        {"regressors", "the Y_i of (1), e.g. [ { kind = \"sigmoid\", i = 1 } ]"},
+        {"a", "one a_i per regressor"},
+        {"b", "the control gain b of (1)"}};
+    for (const auto& [key, what] : plant_keys) {
+      if (pl->get(key) == nullptr) {
+        r.Fail(pl, std::string("plant.") + key, std::string("missing (") + what + ")");
+      }
+    }
     const std::int64_t n = r.Integer(*o, "plant.order");
     if (n < 1 || n > kMaxOrder) r.Fail(o, "plant.order", "= " + std::to_string(n) + ". Violated constraint: 1 <= order <= 8");
     spec.base = ClosedLoopConfig{};
@@ -394,12 +409,15 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     for (std::size_t i = 0; i < ra.size(); ++i) {
       spec.base.plant.regressors.push_back(ParseRegressor(r, *ra.get(i), "plant.regressors[" + std::to_string(i) + "]", static_cast<int>(n)));
     }
+    // Storage only: plant.a and initial.x0 are required and write every entry.
     spec.base.plant.a.assign(ra.size(), 0.0);
-    spec.base.controller.h_i.assign(ra.size(), 1.0);
     spec.base.x0 = Eigen::VectorXd::Zero(n);
-    if (pl->get("a") == nullptr && !ra.empty()) r.Fail(pl, "plant.a", "missing (one a_i per regressor)");
-    for (const char* req : {"actuator", "controller", "reference"}) {
-      if (root.get(req) == nullptr) r.Fail(nullptr, std::string("[") + req + "]", "missing (required without plant.example)");
+    // A missing table has no line of its own; [plant]'s is the one that makes it required.
+    for (const char* req : {"actuator", "controller", "initial", "reference", "disturbance"}) {
+      if (root.get(req) == nullptr) {
+        r.Fail(pl, std::string("[") + req + "]",
+               "missing (required for a general plant; only plant.example supplies values)");
+      }
     }
   }
   spec.base.name = spec.name;
@@ -450,7 +468,17 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
 
   // [controller]: design constants are fixed numbers; only theta_hat0 may be uncertain.
   if (const toml::table* ct = r.Table(root, "controller")) {
-    r.CheckKeys(*ct, "controller.", {"sigma1", "sigma2", "gamma", "l", "k", "Q", "h_i", "h", "theta_hat0"});
+    static const std::vector<std::string> keys = {"sigma1", "sigma2", "gamma", "l", "k", "Q",
+                                                  "h_i", "h", "theta_hat0"};
+    r.CheckKeys(*ct, "controller.", std::set<std::string>(keys.begin(), keys.end()));
+    if (general) {
+      // ControllerParams' defaults are Example 1's design, not one made for this plant.
+      for (const std::string& key : keys) {
+        if (ct->get(key) == nullptr) {
+          r.Fail(ct, "controller." + key, "missing (a general plant gives " + Join(keys) + ")");
+        }
+      }
+    }
     ControllerParams& p = spec.base.controller;
     if (const toml::node* v = ct->get("sigma1")) p.sigma1 = r.Number(*v, "controller.sigma1");
     if (const toml::node* v = ct->get("sigma2")) p.sigma2 = r.Number(*v, "controller.sigma2");
@@ -486,6 +514,9 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [initial]
   if (const toml::table* in = r.Table(root, "initial")) {
     r.CheckKeys(*in, "initial.", {"x0"});
+    if (general && in->get("x0") == nullptr) {
+      r.Fail(in, "initial.x0", "missing (X(0), n = " + std::to_string(n) + " values)");
+    }
     if (const toml::node* v = in->get("x0")) {
       const toml::array& a = r.Array(*v, "initial.x0");
       if (static_cast<int>(a.size()) != n) r.Fail(v, "initial.x0", "has " + std::to_string(a.size()) + " entries; n = " + std::to_string(n));
@@ -499,6 +530,12 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [reference]
   if (const toml::table* rf = r.Table(root, "reference")) {
     r.CheckKeys(*rf, "reference.", {"offset", "terms", "amplitude", "omega", "phase"});
+    if (general && rf->empty()) {
+      // An empty table would leave x_d = 0; only the offset (0) and phases (0) may be left out.
+      r.Fail(rf, "reference",
+             "missing (at least one of offset, amplitude and omega, terms: "
+             "x_d = offset + sum of amplitude sin(omega t + phase))");
+    }
     if (const toml::node* v = rf->get("offset")) {
       Add(spec, "reference_offset", "reference.offset", r.GetUncertain(*v, "reference.offset"),
           [](ClosedLoopConfig& c, double x) { c.reference.offset = x; });
@@ -514,7 +551,12 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       }
       one.push_back(std::move(term));
       // Keep line numbers of the originals for errors.
-      if (!rf->get("amplitude") || !rf->get("omega")) r.Fail(rf, "reference", "a single sinusoid needs amplitude and omega");
+      for (const char* req : {"amplitude", "omega"}) {
+        if (rf->get(req) == nullptr) {
+          r.Fail(rf, std::string("reference.") + req,
+                 "missing (a single sinusoid needs amplitude and omega)");
+        }
+      }
       ParseSinusoids(r, spec, one, "reference", "reference", true);
     }
   }

@@ -196,6 +196,66 @@ TEST_CASE("A power regressor needs an integer power in 1..16", "[study_file]") {
                       Contains("plant.regressors[0].power: wrong type"));
 }
 
+TEST_CASE("A general plant gives order, regressors, a and b", "[study_file]") {
+  REQUIRE_THROWS_WITH(Parse(General("b = 1\n", "")), Contains("bad.toml:5: plant.b: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("a = [-1, 1, 1]\n", "")),
+                      Contains("bad.toml:5: plant.a: missing (one a_i per regressor)"));
+  REQUIRE_THROWS_WITH(Parse(General("order = 2\n", "")),
+                      Contains("bad.toml:5: plant.order: missing"));
+}
+
+TEST_CASE("A general plant without regressors says so", "[study_file]") {
+  const std::string text = "[study]\nsamples = 1\nseed = 1\n[plant]\norder = 1\na = []\nb = 1\n";
+  REQUIRE_THROWS_WITH(Parse(text), Contains("bad.toml:4: plant.regressors: missing"));
+}
+
+TEST_CASE("A general plant gives every controller constant", "[study_file]") {
+  // Each one left out used to take Example 1's value from ControllerParams.
+  for (const std::string line :
+       {"sigma1 = 0.01", "sigma2 = 0.1", "gamma = 4", "l = 100", "k = [-1, -1.1]",
+        "Q = [[6, 3], [3, 6]]", "h_i = [1, 1, 1]", "h = 1", "theta_hat0 = 0"}) {
+    const std::string key = line.substr(0, line.find(' '));
+    INFO(key);
+    REQUIRE_THROWS_WITH(Parse(General("\n" + line + "\n", "\n")),
+                        Contains("bad.toml:21: controller." + key + ": missing"));
+  }
+}
+
+TEST_CASE("A general plant gives [initial] x0, [disturbance] kind and a reference",
+          "[study_file]") {
+  // The line of a missing table is that of [plant], which makes it required.
+  REQUIRE_THROWS_WITH(Parse(General("[initial]\nx0 = [-2.5, 3.5]\n", "")),
+                      Contains("bad.toml:5: [initial]: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("x0 = [-2.5, 3.5]\n", "")),
+                      Contains("bad.toml:32: initial.x0: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("[disturbance]\nkind = \"none\"\n", "")),
+                      Contains("bad.toml:5: [disturbance]: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("kind = \"none\"\n", "")),
+                      Contains("bad.toml:39: disturbance.kind: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\nomega = 1\n", "")),
+                      Contains("bad.toml:35: reference: missing (at least one of offset"));
+  REQUIRE_THROWS_WITH(Parse(General("omega = 1\n", "")),
+                      Contains("bad.toml:35: reference.omega: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\n", "phase = 1\n")),
+                      Contains("bad.toml:35: reference.amplitude: missing"));
+  // offset and phase are the two neutral defaults (0) that may be left out.
+  const ClosedLoopConfig offset_only =
+      NominalConfig(Parse(General("amplitude = 2.5\nomega = 1\n", "offset = 1\n")), nullptr);
+  CHECK(offset_only.reference.offset == 1.0);
+  CHECK(offset_only.reference.terms.empty());
+  CHECK(NominalConfig(Parse(kGeneral), nullptr).reference.terms.at(0).phase == 0.0);
+}
+
+TEST_CASE("With example = N the other tables only override", "[study_file]") {
+  const StudySpec s =
+      Parse(With("[controller]\ntheta_hat0 = 1\n[initial]\n[reference]\noffset = 1\n"));
+  const ClosedLoopConfig c = NominalConfig(s, nullptr);
+  CHECK(c.controller.gamma == Example2().controller.gamma);
+  CHECK(c.x0 == Example2().x0);
+  CHECK(c.reference.terms.at(0).amplitude == 2.5);
+  CHECK(c.plant.disturbance.terms.empty());  // no [disturbance]: the example's d = 0
+}
+
 TEST_CASE("The nominal value of a choice is the median of its sorted values", "[study_file]") {
   // Listed out of order on purpose: the middle of the list (1, then 1 or 3) is not the median.
   const auto nominal = [](const std::string& choice) {
