@@ -438,6 +438,10 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [actuator]
   if (const toml::table* ac = r.Table(root, "actuator")) {
     r.CheckKeys(*ac, "actuator.", {"kind", "alpha", "c", "B1", "u0", "m", "b_r", "b_l"});
+    const ActuatorKind example_kind = spec.base.actuator.kind;
+    if (general && ac->get("kind") == nullptr) {
+      r.Fail(ac, "actuator.kind", "missing (hysteresis, deadzone, none)");
+    }
     if (const toml::node* v = ac->get("kind")) {
       const std::string k = r.String(*v, "actuator.kind");
       if (k == "hysteresis") spec.base.actuator.kind = ActuatorKind::kBacklashHysteresis;
@@ -446,13 +450,17 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       else r.Fail(v, "actuator.kind", "'" + k + "' is not one of hysteresis, deadzone, none");
     }
     const ActuatorKind kind = spec.base.actuator.kind;
-    const std::set<std::string> hys = {"alpha", "c", "B1", "u0"}, dz = {"m", "b_r", "b_l"};
+    static const std::vector<std::string> hys = {"alpha", "c", "B1", "u0"},
+                                          dz = {"m", "b_r", "b_l"}, none = {};
+    const std::vector<std::string>& params = kind == ActuatorKind::kBacklashHysteresis ? hys
+                                             : kind == ActuatorKind::kDeadZone         ? dz
+                                                                                       : none;
     for (const auto& [k, v] : *ac) {
       const std::string key(k.str());
       if (key == "kind") continue;
-      const bool ok = (kind == ActuatorKind::kBacklashHysteresis && hys.count(key)) ||
-                      (kind == ActuatorKind::kDeadZone && dz.count(key));
-      if (!ok) r.Fail(&v, "actuator." + key, "does not apply to actuator kind '" + ToString(kind) + "'");
+      if (std::find(params.begin(), params.end(), key) == params.end()) {
+        r.Fail(&v, "actuator." + key, "does not apply to actuator kind '" + ToString(kind) + "'");
+      }
       const Uncertain q = r.GetUncertain(v, "actuator." + key);
       std::function<void(ClosedLoopConfig&, double)> apply;
       if (key == "alpha") apply = [](ClosedLoopConfig& c, double x) { c.actuator.hysteresis.alpha = x; };
@@ -463,6 +471,18 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       if (key == "b_r") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.b_r = x; };
       if (key == "b_l") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.b_l = x; };
       Add(spec, key, "actuator." + key, q, apply);
+    }
+    // The structs' defaults are the examples' values (a dead zone m = 1, b_r = 0.5, b_l = -0.6),
+    // so they stand only for an example's own actuator: a general plant, or an example given an
+    // actuator of another kind, gives every parameter of its kind.
+    if (general || kind != example_kind) {
+      for (const std::string& key : params) {
+        if (ac->get(key) == nullptr) {
+          r.Fail(ac, "actuator." + key,
+                 "missing (actuator kind '" + ToString(kind) + "' takes " + Join(params) +
+                     (general ? ")" : "; only the example's own actuator kind has its values)"));
+        }
+      }
     }
   }
 

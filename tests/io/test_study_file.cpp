@@ -74,6 +74,7 @@ std::string General(const std::string& from, const std::string& to) {
 }
 
 StudySpec Parse(const std::string& text) { return io::ParseStudy(text, "bad.toml"); }
+ClosedLoopConfig Nominal(const std::string& text) { return NominalConfig(Parse(text), nullptr); }
 
 void Rejects(const std::string& text, const std::string& a, const std::string& b = "") {
   INFO(text);
@@ -143,7 +144,7 @@ TEST_CASE("Bad study files are rejected with file, key, line and constraint", "[
 }
 
 TEST_CASE("A general plant written out in full is Example 2", "[study_file]") {
-  const ClosedLoopConfig c = NominalConfig(Parse(kGeneral), nullptr);
+  const ClosedLoopConfig c = Nominal(kGeneral);
   const ClosedLoopConfig e = Example2();
   REQUIRE(c.plant.regressors.size() == 3);
   for (std::size_t k = 0; k < 3; ++k) {
@@ -240,10 +241,53 @@ TEST_CASE("A general plant gives [initial] x0, [disturbance] kind and a referenc
                       Contains("bad.toml:35: reference.amplitude: missing"));
   // offset and phase are the two neutral defaults (0) that may be left out.
   const ClosedLoopConfig offset_only =
-      NominalConfig(Parse(General("amplitude = 2.5\nomega = 1\n", "offset = 1\n")), nullptr);
+      Nominal(General("amplitude = 2.5\nomega = 1\n", "offset = 1\n"));
   CHECK(offset_only.reference.offset == 1.0);
   CHECK(offset_only.reference.terms.empty());
-  CHECK(NominalConfig(Parse(kGeneral), nullptr).reference.terms.at(0).phase == 0.0);
+  CHECK(Nominal(kGeneral).reference.terms.at(0).phase == 0.0);
+}
+
+TEST_CASE("An actuator gives every parameter of its kind unless it is the example's own",
+          "[study_file]") {
+  const std::string dead_zone = "kind = \"deadzone\"\nm = 1\nb_r = 0.5\nb_l = -0.6\n";
+  const std::string hysteresis =
+      "kind = \"hysteresis\"\nalpha = 1\nc = 3.1635\nB1 = 0.345\nu0 = 0\n";
+  REQUIRE_THROWS_WITH(Parse(General("kind = \"deadzone\"\n", "")),
+                      Contains("bad.toml:15: actuator.kind: missing"));
+  for (const std::string line : {"m = 1", "b_r = 0.5", "b_l = -0.6"}) {
+    const std::string key = line.substr(0, line.find(' '));
+    INFO(key);
+    REQUIRE_THROWS_WITH(Parse(General("\n" + line + "\n", "\n")),
+                        Contains("bad.toml:15: actuator." + key + ": missing") &&
+                            Contains("'deadzone' takes m, b_r, b_l"));
+  }
+  CHECK(Nominal(General(dead_zone, hysteresis)).actuator.hysteresis.c == 3.1635);
+  for (const std::string line : {"alpha = 1", "c = 3.1635", "B1 = 0.345", "u0 = 0"}) {
+    const std::string key = line.substr(0, line.find(' '));
+    INFO(key);
+    std::string without = hysteresis;
+    without.erase(without.find("\n" + line + "\n") + 1, line.size() + 1);
+    REQUIRE_THROWS_WITH(Parse(General(dead_zone, without)),
+                        Contains("bad.toml:15: actuator." + key + ": missing") &&
+                            Contains("'hysteresis' takes alpha, c, B1, u0"));
+  }
+  REQUIRE_THROWS_WITH(Parse(General(dead_zone, "kind = \"none\"\nm = 1\n")),
+                      Contains("bad.toml:17: actuator.m: does not apply to actuator kind 'none'"));
+  CHECK(Nominal(General(dead_zone, "kind = \"none\"\n")).actuator.kind == ActuatorKind::kNone);
+
+  // Example 1's actuator is a hysteresis: a dead zone there has no values to fall back on.
+  const std::string example1 = "[study]\nsamples = 1\nseed = 1\n[plant]\nexample = 1\n[actuator]\n";
+  REQUIRE_THROWS_WITH(Parse(example1 + "kind = \"deadzone\"\n"),
+                      Contains("bad.toml:6: actuator.m: missing") &&
+                          Contains("only the example's own actuator kind has its values"));
+  REQUIRE_THROWS_WITH(Parse(example1 + "kind = \"deadzone\"\nm = 1\nb_r = 0.5\n"),
+                      Contains("bad.toml:6: actuator.b_l: missing"));
+  CHECK(Nominal(example1 + dead_zone).actuator.dead_zone.b_l == -0.6);
+  // The example's own kind keeps the example's values for what is not given.
+  CHECK(Nominal(example1 + "kind = \"hysteresis\"\nc = 4\n").actuator.hysteresis.B1 == 0.345);
+  REQUIRE_THROWS_WITH(Parse(With("[actuator]\nkind = \"hysteresis\"\nalpha = 2\n")),
+                      Contains("bad.toml:7: actuator.c: missing"));
+  CHECK(Nominal(With("[actuator]\nkind = \"none\"\n")).actuator.kind == ActuatorKind::kNone);
 }
 
 TEST_CASE("With example = N the other tables only override", "[study_file]") {
