@@ -358,6 +358,63 @@ BAD_STUDIES = [
     ("kind = \"deadzone\"", "kind = \"saturation\"", ["actuator.kind", "hysteresis, deadzone, none"]),
     ("[controller]", "[controller]\nk = [0.5, -1.1]", ["Hurwitz"]),
     ("m = { normal = [1.0, 0.1] }", "m = { normal = [1.0, -0.1] }", ["actuator.m", "sd > 0"]),
+    # Example 1's actuator is a hysteresis: its dead zone has no b_l to fall back on.
+    ("example = 2", "example = 1", [":15: actuator.b_l: missing"]),
+]
+
+# A general plant (Example 2 written out key by key): nothing comes from the paper, so every key
+# that defines the loop must be there. The line numbers in MISSING_KEYS are those of this text.
+GENERAL_STUDY = """[study]
+samples = 2
+seed = 1
+[plant]
+order = 2
+regressors = [
+  { kind = "sigmoid", i = 1 },
+  { kind = "quadratic_sine", i = 1, j = 2 },
+  { kind = "state_sin_time", i = 1, gain = 0.5, omega = 3 },
+]
+a = [-1, 1, 1]
+b = 1
+[actuator]
+kind = "deadzone"
+m = 1
+b_r = 0.5
+b_l = -0.6
+[controller]
+sigma1 = 0.01
+sigma2 = 0.1
+gamma = 4
+l = 100
+k = [-1, -1.1]
+Q = [[6, 3], [3, 6]]
+h_i = [1, 1, 1]
+h = 1
+theta_hat0 = 0
+[initial]
+x0 = [-2.5, 3.5]
+[reference]
+amplitude = 2.5
+omega = 1
+[disturbance]
+kind = "none"
+[simulation]
+horizon = 1
+"""
+
+MISSING_KEYS = [
+    # (replace this, with this, the error must name "FILE:LINE: key: ...")
+    (", omega = 3 }", " }", "9: plant.regressors[2].omega: missing"),
+    ("gain = 0.5, ", "", "9: plant.regressors[2].gain: missing"),
+    ("\"sigmoid\", i = 1", "\"sigmoid\"", "7: plant.regressors[0].i: missing"),
+    ("\"sigmoid\", i = 1", "\"sigmoid\", i = 1, omega = 2",
+     "7: plant.regressors[0].omega: does not apply to regressor kind 'sigmoid'"),
+    ("b = 1\n", "", "4: plant.b: missing"),
+    ("b_l = -0.6\n", "", "13: actuator.b_l: missing"),
+    ("gamma = 4\n", "", "18: controller.gamma: missing"),
+    ("theta_hat0 = 0\n", "", "18: controller.theta_hat0: missing"),
+    ("x0 = [-2.5, 3.5]\n", "", "28: initial.x0: missing"),
+    ("[disturbance]\nkind = \"none\"\n", "", "4: [disturbance]: missing"),
 ]
 
 
@@ -381,6 +438,28 @@ class BadInputTest(unittest.TestCase):
                         self.assertIn(needle, p.stderr)
                     self.assertFalse(os.path.exists(out))
                     self.assertFalse(os.path.exists(out + ".partial"))
+
+    def test_every_missing_key_of_a_general_plant_exits_2_names_it_and_writes_nothing(self):
+        good = os.path.join(WORK, "general_complete.toml")
+        with open(good, "w") as f:
+            f.write(GENERAL_STUDY)
+        p = run("simulate", good, "--no-output")
+        self.assertEqual(p.returncode, 0, p.stderr)  # so each refusal below is the missing key's
+        for k, (old, new, where) in enumerate(MISSING_KEYS):
+            with self.subTest(new=new, where=where):
+                self.assertIn(old, GENERAL_STUDY)
+                name = f"general_missing_{k}"
+                path = os.path.join(WORK, name + ".toml")
+                with open(path, "w") as f:
+                    f.write(GENERAL_STUDY.replace(old, new, 1))
+                out = os.path.join(WORK, name + ".h5")
+                p = run("run", path, "-o", out)
+                self.assertEqual(p.returncode, 2, p.stdout + p.stderr)
+                self.assertEqual(len(p.stderr.strip().splitlines()), 1, p.stderr)  # one line
+                self.assertIn(f"{name}.toml:{where}", p.stderr)  # file:line: key: ...
+                self.assertFalse(os.path.exists(out))
+                self.assertFalse(os.path.exists(out + ".partial"))
+                self.assertFalse(os.path.exists(os.path.join(WORK, "results", name + ".h5")))
 
     def test_missing_unreadable_and_foreign_files(self):
         p = run("run", os.path.join(WORK, "missing.toml"))
