@@ -1,5 +1,6 @@
 #include "io/study_file.hpp"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -187,35 +188,91 @@ void Add(StudySpec& spec, const std::string& name, const std::string& key, const
   }
 }
 
+// The largest exponent of a `power` regressor: x^16 is still finite for |x| < 1e19, and the
+// exponent is stored as an int, so an arbitrary 64-bit value cannot be taken as written.
+constexpr std::int64_t kMaxPower = 16;
+
+// A regressor kind and the keys its formula (RegressorKind in core/plant.hpp) reads besides kind.
+// Each is required and no other key is allowed: a key left out would otherwise be evaluated with
+// the struct's default (state_sin_time without omega is Y = 0 while its |a_i| still enters θ).
+struct RegressorForm {
+  const char* name;
+  RegressorKind kind;
+  std::vector<std::string> keys;
+};
+
+const std::vector<RegressorForm>& RegressorForms() {
+  static const std::vector<RegressorForm> forms = {
+      {"sigmoid", RegressorKind::kSigmoid, {"i"}},
+      {"quadratic_sine", RegressorKind::kQuadraticSine, {"i", "j"}},
+      {"state_sin_time", RegressorKind::kStateSinTime, {"i", "gain", "omega"}},
+      {"state", RegressorKind::kState, {"i"}},
+      {"power", RegressorKind::kPower, {"i", "power"}},
+      {"abs_times", RegressorKind::kAbsTimes, {"i", "j"}},
+      {"sine", RegressorKind::kSine, {"i"}}};
+  return forms;
+}
+
+std::string Join(const std::vector<std::string>& items) {
+  std::string out;
+  for (const std::string& s : items) out += (out.empty() ? "" : ", ") + s;
+  return out;
+}
+
 Regressor ParseRegressor(const Reader& r, const toml::node& n, const std::string& key, int order) {
   const toml::table* t = n.as_table();
-  if (t == nullptr) r.Fail(&n, key, "each regressor is a table such as { kind = \"sigmoid\", i = 1 }");
-  r.CheckKeys(*t, key + ".", {"kind", "i", "j", "power", "gain", "omega"});
-  Regressor y;
-  const toml::node* kind = t->get("kind");
-  if (kind == nullptr) r.Fail(&n, key + ".kind", "missing");
-  const std::string k = r.String(*kind, key + ".kind");
-  static const std::map<std::string, RegressorKind> kinds = {
-      {"sigmoid", RegressorKind::kSigmoid},       {"quadratic_sine", RegressorKind::kQuadraticSine},
-      {"state_sin_time", RegressorKind::kStateSinTime}, {"state", RegressorKind::kState},
-      {"power", RegressorKind::kPower},           {"abs_times", RegressorKind::kAbsTimes},
-      {"sine", RegressorKind::kSine}};
-  const auto it = kinds.find(k);
-  if (it == kinds.end()) {
-    r.Fail(kind, key + ".kind", "'" + k + "' is not one of sigmoid, quadratic_sine, state_sin_time, "
-                                "state, power, abs_times, sine");
+  if (t == nullptr) {
+    r.Fail(&n, key, "each regressor is a table such as { kind = \"sigmoid\", i = 1 }");
   }
-  y.kind = it->second;
+  r.CheckKeys(*t, key + ".", {"kind", "i", "j", "power", "gain", "omega"});
+  std::vector<std::string> kind_names;
+  for (const RegressorForm& f : RegressorForms()) kind_names.push_back(f.name);
+  const toml::node* kind = t->get("kind");
+  if (kind == nullptr) r.Fail(&n, key + ".kind", "missing (" + Join(kind_names) + ")");
+  const std::string k = r.String(*kind, key + ".kind");
+  const auto& forms = RegressorForms();
+  const auto form =
+      std::find_if(forms.begin(), forms.end(), [&](const RegressorForm& f) { return k == f.name; });
+  if (form == forms.end()) {
+    r.Fail(kind, key + ".kind", "'" + k + "' is not one of " + Join(kind_names));
+  }
+  const std::vector<std::string>& keys = form->keys;
+  for (const auto& [name, v] : *t) {
+    const std::string used(name.str());
+    if (used != "kind" && std::find(keys.begin(), keys.end(), used) == keys.end()) {
+      r.Fail(&v, key + "." + used,
+             "does not apply to regressor kind '" + k + "' (it takes " + Join(keys) + ")");
+    }
+  }
+  for (const std::string& name : keys) {
+    if (t->get(name) == nullptr) {
+      r.Fail(&n, key + "." + name, "missing (regressor kind '" + k + "' takes " + Join(keys) + ")");
+    }
+  }
+  Regressor y;
+  y.kind = form->kind;
   const auto index = [&](const char* name, int* out) {
     if (const toml::node* v = t->get(name)) {
       const std::int64_t i = r.Integer(*v, key + "." + name);
-      if (i < 1 || i > order) r.Fail(v, key + "." + name, "= " + std::to_string(i) + ": a state index 1..n = " + std::to_string(order));
+      if (i < 1 || i > order) {
+        r.Fail(v, key + "." + name,
+               key + "." + name + " = " + std::to_string(i) + ". Violated constraint: 1 <= " +
+                   name + " <= n = " + std::to_string(order) + " (a state index)");
+      }
       *out = static_cast<int>(i - 1);
     }
   };
   index("i", &y.i);
   index("j", &y.j);
-  if (const toml::node* v = t->get("power")) y.power = static_cast<int>(r.Integer(*v, key + ".power"));
+  if (const toml::node* v = t->get("power")) {
+    const std::int64_t p = r.Integer(*v, key + ".power");
+    if (p < 1 || p > kMaxPower) {
+      r.Fail(v, key + ".power",
+             key + ".power = " + std::to_string(p) +
+                 ". Violated constraint: 1 <= power <= " + std::to_string(kMaxPower));
+    }
+    y.power = static_cast<int>(p);
+  }
   if (const toml::node* v = t->get("gain")) y.gain = r.Number(*v, key + ".gain");
   if (const toml::node* v = t->get("omega")) y.omega = r.Number(*v, key + ".omega");
   return y;
@@ -315,6 +372,9 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   const toml::table* pl = r.Table(root, "plant");
   if (pl == nullptr) r.Fail(nullptr, "[plant]", "missing");
   r.CheckKeys(*pl, "plant.", {"example", "order", "regressors", "a", "b"});
+  // Only example = N supplies values (the paper's). A general plant gives every key that defines
+  // the loop: the structs' defaults are Example 1's constants or zeros, never what the file meant.
+  const bool general = pl->get("example") == nullptr;
   if (const toml::node* v = pl->get("example")) {
     const std::int64_t e = r.Integer(*v, "plant.example");
     if (e != 1 && e != 2) r.Fail(v, "plant.example", "= " + std::to_string(e) + ": the paper's examples are 1 and 2");
@@ -326,7 +386,19 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   } else {
     const toml::node* o = pl->get("order");
     const toml::node* rg = pl->get("regressors");
-    if (o == nullptr || rg == nullptr) r.Fail(pl, "plant", "needs example = 1|2, or order and regressors");
+    if (o == nullptr && rg == nullptr) {
+      r.Fail(pl, "plant", "needs example = 1|2, or order, regressors, a and b");
+    }
+    static const std::vector<std::pair<const char*, const char*>> plant_keys = {
+        {"order", "the plant order n"},
+        {"regressors", "the Y_i of (1), e.g. [ { kind = \"sigmoid\", i = 1 } ]"},
+        {"a", "one a_i per regressor"},
+        {"b", "the control gain b of (1)"}};
+    for (const auto& [key, what] : plant_keys) {
+      if (pl->get(key) == nullptr) {
+        r.Fail(pl, std::string("plant.") + key, std::string("missing (") + what + ")");
+      }
+    }
     const std::int64_t n = r.Integer(*o, "plant.order");
     if (n < 1 || n > kMaxOrder) r.Fail(o, "plant.order", "= " + std::to_string(n) + ". Violated constraint: 1 <= order <= 8");
     spec.base = ClosedLoopConfig{};
@@ -337,12 +409,15 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     for (std::size_t i = 0; i < ra.size(); ++i) {
       spec.base.plant.regressors.push_back(ParseRegressor(r, *ra.get(i), "plant.regressors[" + std::to_string(i) + "]", static_cast<int>(n)));
     }
+    // Storage only: plant.a and initial.x0 are required and write every entry.
     spec.base.plant.a.assign(ra.size(), 0.0);
-    spec.base.controller.h_i.assign(ra.size(), 1.0);
     spec.base.x0 = Eigen::VectorXd::Zero(n);
-    if (pl->get("a") == nullptr && !ra.empty()) r.Fail(pl, "plant.a", "missing (one a_i per regressor)");
-    for (const char* req : {"actuator", "controller", "reference"}) {
-      if (root.get(req) == nullptr) r.Fail(nullptr, std::string("[") + req + "]", "missing (required without plant.example)");
+    // A missing table has no line of its own; [plant]'s is the one that makes it required.
+    for (const char* req : {"actuator", "controller", "initial", "reference", "disturbance"}) {
+      if (root.get(req) == nullptr) {
+        r.Fail(pl, std::string("[") + req + "]",
+               "missing (required for a general plant; only plant.example supplies values)");
+      }
     }
   }
   spec.base.name = spec.name;
@@ -363,6 +438,10 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [actuator]
   if (const toml::table* ac = r.Table(root, "actuator")) {
     r.CheckKeys(*ac, "actuator.", {"kind", "alpha", "c", "B1", "u0", "m", "b_r", "b_l"});
+    const ActuatorKind example_kind = spec.base.actuator.kind;
+    if (general && ac->get("kind") == nullptr) {
+      r.Fail(ac, "actuator.kind", "missing (hysteresis, deadzone, none)");
+    }
     if (const toml::node* v = ac->get("kind")) {
       const std::string k = r.String(*v, "actuator.kind");
       if (k == "hysteresis") spec.base.actuator.kind = ActuatorKind::kBacklashHysteresis;
@@ -371,13 +450,17 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       else r.Fail(v, "actuator.kind", "'" + k + "' is not one of hysteresis, deadzone, none");
     }
     const ActuatorKind kind = spec.base.actuator.kind;
-    const std::set<std::string> hys = {"alpha", "c", "B1", "u0"}, dz = {"m", "b_r", "b_l"};
+    static const std::vector<std::string> hys = {"alpha", "c", "B1", "u0"},
+                                          dz = {"m", "b_r", "b_l"}, none = {};
+    const std::vector<std::string>& params = kind == ActuatorKind::kBacklashHysteresis ? hys
+                                             : kind == ActuatorKind::kDeadZone         ? dz
+                                                                                       : none;
     for (const auto& [k, v] : *ac) {
       const std::string key(k.str());
       if (key == "kind") continue;
-      const bool ok = (kind == ActuatorKind::kBacklashHysteresis && hys.count(key)) ||
-                      (kind == ActuatorKind::kDeadZone && dz.count(key));
-      if (!ok) r.Fail(&v, "actuator." + key, "does not apply to actuator kind '" + ToString(kind) + "'");
+      if (std::find(params.begin(), params.end(), key) == params.end()) {
+        r.Fail(&v, "actuator." + key, "does not apply to actuator kind '" + ToString(kind) + "'");
+      }
       const Uncertain q = r.GetUncertain(v, "actuator." + key);
       std::function<void(ClosedLoopConfig&, double)> apply;
       if (key == "alpha") apply = [](ClosedLoopConfig& c, double x) { c.actuator.hysteresis.alpha = x; };
@@ -389,11 +472,33 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       if (key == "b_l") apply = [](ClosedLoopConfig& c, double x) { c.actuator.dead_zone.b_l = x; };
       Add(spec, key, "actuator." + key, q, apply);
     }
+    // The structs' defaults are the examples' values (a dead zone m = 1, b_r = 0.5, b_l = -0.6),
+    // so they stand only for an example's own actuator: a general plant, or an example given an
+    // actuator of another kind, gives every parameter of its kind.
+    if (general || kind != example_kind) {
+      for (const std::string& key : params) {
+        if (ac->get(key) == nullptr) {
+          r.Fail(ac, "actuator." + key,
+                 "missing (actuator kind '" + ToString(kind) + "' takes " + Join(params) +
+                     (general ? ")" : "; only the example's own actuator kind has its values)"));
+        }
+      }
+    }
   }
 
   // [controller]: design constants are fixed numbers; only theta_hat0 may be uncertain.
   if (const toml::table* ct = r.Table(root, "controller")) {
-    r.CheckKeys(*ct, "controller.", {"sigma1", "sigma2", "gamma", "l", "k", "Q", "h_i", "h", "theta_hat0"});
+    static const std::vector<std::string> keys = {"sigma1", "sigma2", "gamma", "l", "k", "Q",
+                                                  "h_i", "h", "theta_hat0"};
+    r.CheckKeys(*ct, "controller.", std::set<std::string>(keys.begin(), keys.end()));
+    if (general) {
+      // ControllerParams' defaults are Example 1's design, not one made for this plant.
+      for (const std::string& key : keys) {
+        if (ct->get(key) == nullptr) {
+          r.Fail(ct, "controller." + key, "missing (a general plant gives " + Join(keys) + ")");
+        }
+      }
+    }
     ControllerParams& p = spec.base.controller;
     if (const toml::node* v = ct->get("sigma1")) p.sigma1 = r.Number(*v, "controller.sigma1");
     if (const toml::node* v = ct->get("sigma2")) p.sigma2 = r.Number(*v, "controller.sigma2");
@@ -429,6 +534,9 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [initial]
   if (const toml::table* in = r.Table(root, "initial")) {
     r.CheckKeys(*in, "initial.", {"x0"});
+    if (general && in->get("x0") == nullptr) {
+      r.Fail(in, "initial.x0", "missing (X(0), n = " + std::to_string(n) + " values)");
+    }
     if (const toml::node* v = in->get("x0")) {
       const toml::array& a = r.Array(*v, "initial.x0");
       if (static_cast<int>(a.size()) != n) r.Fail(v, "initial.x0", "has " + std::to_string(a.size()) + " entries; n = " + std::to_string(n));
@@ -442,6 +550,12 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [reference]
   if (const toml::table* rf = r.Table(root, "reference")) {
     r.CheckKeys(*rf, "reference.", {"offset", "terms", "amplitude", "omega", "phase"});
+    if (general && rf->empty()) {
+      // An empty table would leave x_d = 0; only the offset (0) and phases (0) may be left out.
+      r.Fail(rf, "reference",
+             "missing (at least one of offset, amplitude and omega, terms: "
+             "x_d = offset + sum of amplitude sin(omega t + phase))");
+    }
     if (const toml::node* v = rf->get("offset")) {
       Add(spec, "reference_offset", "reference.offset", r.GetUncertain(*v, "reference.offset"),
           [](ClosedLoopConfig& c, double x) { c.reference.offset = x; });
@@ -457,7 +571,12 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       }
       one.push_back(std::move(term));
       // Keep line numbers of the originals for errors.
-      if (!rf->get("amplitude") || !rf->get("omega")) r.Fail(rf, "reference", "a single sinusoid needs amplitude and omega");
+      for (const char* req : {"amplitude", "omega"}) {
+        if (rf->get(req) == nullptr) {
+          r.Fail(rf, std::string("reference.") + req,
+                 "missing (a single sinusoid needs amplitude and omega)");
+        }
+      }
       ParseSinusoids(r, spec, one, "reference", "reference", true);
     }
   }

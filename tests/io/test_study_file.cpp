@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 
+#include "core/examples.hpp"
 #include "core/validate.hpp"
 #include "io/study_file.hpp"
 
@@ -19,6 +20,61 @@ example = 2
 )";
 
 std::string With(const std::string& extra) { return kMinimal + extra; }
+
+// A complete general plant: Example 2 written out key by key. The line numbers the checks below
+// expect are those of this text (regressors on lines 8-10, [actuator] 15, [controller] 21).
+const std::string kGeneral = R"([study]
+samples = 2
+seed = 1
+
+[plant]
+order = 2
+regressors = [
+  { kind = "sigmoid", i = 1 },
+  { kind = "quadratic_sine", i = 1, j = 2 },
+  { kind = "state_sin_time", i = 1, gain = 0.5, omega = 3 },
+]
+a = [-1, 1, 1]
+b = 1
+
+[actuator]
+kind = "deadzone"
+m = 1
+b_r = 0.5
+b_l = -0.6
+
+[controller]
+sigma1 = 0.01
+sigma2 = 0.1
+gamma = 4
+l = 100
+k = [-1, -1.1]
+Q = [[6, 3], [3, 6]]
+h_i = [1, 1, 1]
+h = 1
+theta_hat0 = 0
+
+[initial]
+x0 = [-2.5, 3.5]
+
+[reference]
+amplitude = 2.5
+omega = 1
+
+[disturbance]
+kind = "none"
+)";
+
+// kGeneral with the first `from` replaced by `to` (which must be there, or the case tests nothing).
+std::string General(const std::string& from, const std::string& to) {
+  std::string text = kGeneral;
+  const std::size_t at = text.find(from);
+  REQUIRE(at != std::string::npos);
+  return text.replace(at, from.size(), to);
+}
+
+StudySpec Parse(const std::string& text) { return io::ParseStudy(text, "bad.toml"); }
+ClosedLoopConfig Nominal(const std::string& text) { return NominalConfig(Parse(text), nullptr); }
 
 void Rejects(const std::string& text, const std::string& a, const std::string& b = "") {
   INFO(text);
@@ -85,6 +141,173 @@ TEST_CASE("Bad study files are rejected with file, key, line and constraint", "[
   Rejects("[plant]\nexample = 2\n", "[study]", "missing");
   Rejects(With("[disturbance]\nkind = \"wind\"\n"), "disturbance.kind");
   Rejects(With("[study2]\n"), "study2", "unknown key");
+}
+
+TEST_CASE("A general plant written out in full is Example 2", "[study_file]") {
+  const ClosedLoopConfig c = Nominal(kGeneral);
+  const ClosedLoopConfig e = Example2();
+  REQUIRE(c.plant.regressors.size() == 3);
+  for (std::size_t k = 0; k < 3; ++k) {
+    CHECK(c.plant.regressors[k].Describe() == e.plant.regressors[k].Describe());
+    CHECK(c.plant.a[k] == e.plant.a[k]);
+  }
+  CHECK(c.actuator.dead_zone.b_l == e.actuator.dead_zone.b_l);
+  CHECK(c.controller.Q == e.controller.Q);
+  CHECK(c.x0 == e.x0);
+}
+
+TEST_CASE("A regressor gives exactly the keys its kind uses", "[study_file]") {
+  // Without omega, state_sin_time would be gain x_i sin(0 t) = 0 while its |a_i| still enters θ.
+  REQUIRE_THROWS_WITH(Parse(General(", omega = 3 }", " }")),
+                      Contains("bad.toml:10: plant.regressors[2].omega: missing") &&
+                          Contains("takes i, gain, omega"));
+  REQUIRE_THROWS_WITH(Parse(General("gain = 0.5, ", "")),
+                      Contains("bad.toml:10: plant.regressors[2].gain: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("\"sigmoid\", i = 1", "\"sigmoid\"")),
+                      Contains("bad.toml:8: plant.regressors[0].i: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("i = 1, j = 2", "i = 1")),
+                      Contains("bad.toml:9: plant.regressors[1].j: missing") &&
+                          Contains("'quadratic_sine' takes i, j"));
+  REQUIRE_THROWS_WITH(Parse(General("{ kind = \"sigmoid\", i = 1 }", "{ i = 1 }")),
+                      Contains("bad.toml:8: plant.regressors[0].kind: missing"));
+  REQUIRE_THROWS_WITH(
+      Parse(General("\"sigmoid\", i = 1", "\"sigmoid\", i = 1, omega = 2")),
+      Contains(
+          "bad.toml:8: plant.regressors[0].omega: does not apply to regressor kind 'sigmoid'"));
+  REQUIRE_THROWS_WITH(Parse(General("i = 1, j = 2", "i = 1, j = 2, power = 2")),
+                      Contains("bad.toml:9: plant.regressors[1].power: does not apply"));
+  REQUIRE_THROWS_WITH(
+      Parse(General("\"sigmoid\", i = 1", "\"sigmoid\", i = 3")),
+      Contains("bad.toml:8: plant.regressors[0].i = 3. Violated constraint: 1 <= i <= n = 2"));
+}
+
+TEST_CASE("A power regressor needs an integer power in 1..16", "[study_file]") {
+  const auto with_power = [](const std::string& keys) {
+    return Parse(General("{ kind = \"sigmoid\", i = 1 }", "{ kind = \"power\", " + keys + " }"));
+  };
+  CHECK(NominalConfig(with_power("i = 2, power = 3"), nullptr).plant.regressors[0].power == 3);
+  REQUIRE_THROWS_WITH(with_power("i = 2"),
+                      Contains("bad.toml:8: plant.regressors[0].power: missing"));
+  REQUIRE_THROWS_WITH(
+      with_power("i = 2, power = 0"),
+      Contains("bad.toml:8: plant.regressors[0].power = 0. Violated constraint: 1 <= power <= 16"));
+  REQUIRE_THROWS_WITH(with_power("i = 2, power = 4294967297"),  // 2^32 + 1 would wrap to an int 1
+                      Contains("power = 4294967297. Violated constraint"));
+  REQUIRE_THROWS_WITH(with_power("i = 2, power = 2.5"),
+                      Contains("plant.regressors[0].power: wrong type"));
+}
+
+TEST_CASE("A general plant gives order, regressors, a and b", "[study_file]") {
+  REQUIRE_THROWS_WITH(Parse(General("b = 1\n", "")), Contains("bad.toml:5: plant.b: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("a = [-1, 1, 1]\n", "")),
+                      Contains("bad.toml:5: plant.a: missing (one a_i per regressor)"));
+  REQUIRE_THROWS_WITH(Parse(General("order = 2\n", "")),
+                      Contains("bad.toml:5: plant.order: missing"));
+}
+
+TEST_CASE("A general plant without regressors says so", "[study_file]") {
+  const std::string text = "[study]\nsamples = 1\nseed = 1\n[plant]\norder = 1\na = []\nb = 1\n";
+  REQUIRE_THROWS_WITH(Parse(text), Contains("bad.toml:4: plant.regressors: missing"));
+}
+
+TEST_CASE("A general plant gives every controller constant", "[study_file]") {
+  // Each one left out used to take Example 1's value from ControllerParams.
+  for (const std::string line :
+       {"sigma1 = 0.01", "sigma2 = 0.1", "gamma = 4", "l = 100", "k = [-1, -1.1]",
+        "Q = [[6, 3], [3, 6]]", "h_i = [1, 1, 1]", "h = 1", "theta_hat0 = 0"}) {
+    const std::string key = line.substr(0, line.find(' '));
+    INFO(key);
+    REQUIRE_THROWS_WITH(Parse(General("\n" + line + "\n", "\n")),
+                        Contains("bad.toml:21: controller." + key + ": missing"));
+  }
+}
+
+TEST_CASE("A general plant gives [initial] x0, [disturbance] kind and a reference",
+          "[study_file]") {
+  // The line of a missing table is that of [plant], which makes it required.
+  REQUIRE_THROWS_WITH(Parse(General("[initial]\nx0 = [-2.5, 3.5]\n", "")),
+                      Contains("bad.toml:5: [initial]: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("x0 = [-2.5, 3.5]\n", "")),
+                      Contains("bad.toml:32: initial.x0: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("[disturbance]\nkind = \"none\"\n", "")),
+                      Contains("bad.toml:5: [disturbance]: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("kind = \"none\"\n", "")),
+                      Contains("bad.toml:39: disturbance.kind: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\nomega = 1\n", "")),
+                      Contains("bad.toml:35: reference: missing (at least one of offset"));
+  REQUIRE_THROWS_WITH(Parse(General("omega = 1\n", "")),
+                      Contains("bad.toml:35: reference.omega: missing"));
+  REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\n", "phase = 1\n")),
+                      Contains("bad.toml:35: reference.amplitude: missing"));
+  // offset and phase are the two neutral defaults (0) that may be left out.
+  const ClosedLoopConfig offset_only =
+      Nominal(General("amplitude = 2.5\nomega = 1\n", "offset = 1\n"));
+  CHECK(offset_only.reference.offset == 1.0);
+  CHECK(offset_only.reference.terms.empty());
+  CHECK(Nominal(kGeneral).reference.terms.at(0).phase == 0.0);
+}
+
+TEST_CASE("An actuator gives every parameter of its kind unless it is the example's own",
+          "[study_file]") {
+  const std::string dead_zone = "kind = \"deadzone\"\nm = 1\nb_r = 0.5\nb_l = -0.6\n";
+  const std::string hysteresis =
+      "kind = \"hysteresis\"\nalpha = 1\nc = 3.1635\nB1 = 0.345\nu0 = 0\n";
+  REQUIRE_THROWS_WITH(Parse(General("kind = \"deadzone\"\n", "")),
+                      Contains("bad.toml:15: actuator.kind: missing"));
+  for (const std::string line : {"m = 1", "b_r = 0.5", "b_l = -0.6"}) {
+    const std::string key = line.substr(0, line.find(' '));
+    INFO(key);
+    REQUIRE_THROWS_WITH(Parse(General("\n" + line + "\n", "\n")),
+                        Contains("bad.toml:15: actuator." + key + ": missing") &&
+                            Contains("'deadzone' takes m, b_r, b_l"));
+  }
+  CHECK(Nominal(General(dead_zone, hysteresis)).actuator.hysteresis.c == 3.1635);
+  for (const std::string line : {"alpha = 1", "c = 3.1635", "B1 = 0.345", "u0 = 0"}) {
+    const std::string key = line.substr(0, line.find(' '));
+    INFO(key);
+    std::string without = hysteresis;
+    without.erase(without.find("\n" + line + "\n") + 1, line.size() + 1);
+    REQUIRE_THROWS_WITH(Parse(General(dead_zone, without)),
+                        Contains("bad.toml:15: actuator." + key + ": missing") &&
+                            Contains("'hysteresis' takes alpha, c, B1, u0"));
+  }
+  REQUIRE_THROWS_WITH(Parse(General(dead_zone, "kind = \"none\"\nm = 1\n")),
+                      Contains("bad.toml:17: actuator.m: does not apply to actuator kind 'none'"));
+  CHECK(Nominal(General(dead_zone, "kind = \"none\"\n")).actuator.kind == ActuatorKind::kNone);
+
+  // Example 1's actuator is a hysteresis: a dead zone there has no values to fall back on.
+  const std::string example1 = "[study]\nsamples = 1\nseed = 1\n[plant]\nexample = 1\n[actuator]\n";
+  REQUIRE_THROWS_WITH(Parse(example1 + "kind = \"deadzone\"\n"),
+                      Contains("bad.toml:6: actuator.m: missing") &&
+                          Contains("only the example's own actuator kind has its values"));
+  REQUIRE_THROWS_WITH(Parse(example1 + "kind = \"deadzone\"\nm = 1\nb_r = 0.5\n"),
+                      Contains("bad.toml:6: actuator.b_l: missing"));
+  CHECK(Nominal(example1 + dead_zone).actuator.dead_zone.b_l == -0.6);
+  // The example's own kind keeps the example's values for what is not given.
+  CHECK(Nominal(example1 + "kind = \"hysteresis\"\nc = 4\n").actuator.hysteresis.B1 == 0.345);
+  REQUIRE_THROWS_WITH(Parse(With("[actuator]\nkind = \"hysteresis\"\nalpha = 2\n")),
+                      Contains("bad.toml:7: actuator.c: missing"));
+  CHECK(Nominal(With("[actuator]\nkind = \"none\"\n")).actuator.kind == ActuatorKind::kNone);
+}
+
+TEST_CASE("With example = N the other tables only override", "[study_file]") {
+  const StudySpec s =
+      Parse(With("[controller]\ntheta_hat0 = 1\n[initial]\n[reference]\noffset = 1\n"));
+  const ClosedLoopConfig c = NominalConfig(s, nullptr);
+  CHECK(c.controller.gamma == Example2().controller.gamma);
+  CHECK(c.x0 == Example2().x0);
+  CHECK(c.reference.terms.at(0).amplitude == 2.5);
+  CHECK(c.plant.disturbance.terms.empty());  // no [disturbance]: the example's d = 0
+}
+
+TEST_CASE("The nominal value of a choice is the median of its sorted values", "[study_file]") {
+  // Listed out of order on purpose: the middle of the list (1, then 1 or 3) is not the median.
+  const auto nominal = [](const std::string& choice) {
+    const StudySpec s = io::ParseStudy(With("[controller]\ntheta_hat0 = " + choice + "\n"), "c.toml");
+    return NominalConfig(s, nullptr).controller.theta_hat0;
+  };
+  CHECK(nominal("{ choice = [3, 1, 2] }") == 2.0);
+  CHECK(nominal("{ choice = [4, 1, 3, 2] }") == 2.5);
 }
 
 TEST_CASE("A missing study file is named", "[study_file]") {
