@@ -15,9 +15,9 @@ endfunction()
 trackbound_test(test_core trackbound_core
   core/test_controller.cpp core/test_plant_actuator.cpp core/test_bounds.cpp)
 trackbound_test(test_sim trackbound_sim
-  sim/test_integrators.cpp sim/test_hysteresis.cpp sim/test_examples.cpp)
+  sim/test_integrators.cpp sim/test_hysteresis.cpp sim/test_examples.cpp sim/test_trajectory.cpp)
 trackbound_test(test_study trackbound_study
-  study/test_distributions.cpp study/test_design.cpp study/test_checks_stats.cpp
+  study/test_distributions.cpp study/test_design.cpp study/test_verdict.cpp study/test_stats.cpp
   study/test_runner.cpp)
 trackbound_test(test_tune trackbound_tune tune/test_optimizer.cpp)
 trackbound_test(test_io trackbound_io io/test_h5.cpp io/test_study_file.cpp io/test_tune_file.cpp

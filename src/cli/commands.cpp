@@ -16,6 +16,7 @@
 #include "io/study_file.hpp"
 #include "sim/hysteresis_demo.hpp"
 #include "sim/simulate.hpp"
+#include "study/runner.hpp"
 
 namespace trackbound::cli {
 
@@ -32,27 +33,53 @@ void EnsureParentDirectory(const std::string& path) {
 }
 
 void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const SimulationOptions& o,
-                const RunSummary& s, const std::string& output) {
+                const SampleResult& r, const std::string& output) {
+  const RunSummary& s = r.summary;
+  const RunChecks& c = r.checks;
   std::printf("%s, %s actuator, %s integrator (rtol %.1e, atol %.1e), horizon %g s\n",
               loop.config().name.c_str(), ToString(loop.config().actuator.kind).c_str(),
               ToString(o.integrator.method).c_str(), o.integrator.rtol, o.integrator.atol,
               o.horizon);
+  std::printf("  class             %s  (decision table row %d: %s)\n", ToString(r.cls).c_str(),
+              static_cast<int>(r.decision), Describe(r.decision).c_str());
   std::printf("  status            %s%s%s\n", ToString(s.status.code).c_str(),
               s.status.message.empty() ? "" : ": ", s.status.message.c_str());
-  std::printf("  ||e(T)||          %.4e   (max after %g s: %.4e)\n", s.e_norm_final, o.transient,
-              s.e_norm_max_after_transient);
+  std::printf("  ||e(T)||          %.4e   (e_norm_max_after_transient, t >= %g s: %.4e)\n", s.e_norm_final,
+              o.transient, s.e_norm_max_after_transient());
   std::printf("  theta_hat(T)      %.8g   (theta* = %.6g)\n", s.theta_hat_final, bound.theta_star);
-  std::printf("  max |v|, max |u|  %.4g, %.4g\n", s.v_abs_max, s.u_abs_max);
-  std::printf("  bound (34)        max ||e||/B = %.4f at t = %.3g s  (certified d0 = %.6g)\n",
-              s.bound_ratio_max, s.bound_ratio_argmax_t, bound.d0);
-  std::printf("  bound (35), (36)  max ratios %.4f, %.4f\n", s.theta_tilde_ratio_max,
-              s.v_bound_ratio_max);
+  std::printf("  v_abs_max, u_abs_max  %.4g, %.4g\n", s.v_abs_max(), s.u_abs_max());
+  std::printf("  bound (34)        ratio_certified = %.4f at t = %.4g s (d0_certified = %.6g)\n",
+              c.certified.ratio, c.certified.ratio_argmax_t, c.d0_certified);
+  std::printf("                    ratio_certified_after_transient = %.4g at t = %.4g s\n",
+              c.certified.ratio_after_transient, c.certified.ratio_after_transient_argmax_t);
+  std::printf("                    ratio_empirical = %.4f (d0_empirical = %.6g), %s\n", c.empirical.ratio,
+              c.d0_empirical, ToString(c.empirical.judgement).c_str());
+  std::printf("  bound (35), (36)  theta_tilde_ratio %.4f, v_ratio %.4f\n", c.theta_tilde_ratio, c.v_ratio);
+  const TrajectoryRecord& tr = s.trajectory;
+  if (std::isfinite(tr.deviation_band)) {
+    std::printf("  %s    max %s = %.9g, band %.9g\n",
+                loop.config().actuator.kind == ActuatorKind::kBacklashHysteresis ? "Lemma 1 band" : "Lemma 2 band",
+                loop.config().actuator.kind == ActuatorKind::kBacklashHysteresis ? "|u - c v|" : "|N(v) - m v|",
+                tr.deviation_max, tr.deviation_band);
+  }
+  if (tr.broken != InvariantBreak::kNone) {
+    std::printf("  INVARIANT BROKEN  %s\n", tr.broken_message.c_str());
+  }
+  std::printf("  resolution        floor of ||e|| at the end %.3g", c.error_floor_final);
+  if (std::isfinite(c.certified.t_unresolved)) {
+    std::printf("; (34) within the floor from t = %.4g s", c.certified.t_unresolved);
+  }
+  std::printf("\n");
   if (std::isfinite(s.t_switching)) {
-    std::printf("  switching regime  from t = %.4g s (boundary layer below resolution of s)\n",
+    std::printf("  switching regime  from t = %.4g s (boundary layer below the resolution of s)\n",
                 s.t_switching);
   }
-  std::printf("  cost              %ld RHS evaluations, %ld steps, %.3f ms\n", s.stats.rhs_evals,
-              s.stats.steps, 1e3 * s.stats.wall_s);
+  if (r.rerun) {
+    std::printf("  rerun             %s at rtol %.1e: ratio_certified %.6g\n", ToString(r.rerun_checks.cls).c_str(),
+                o.integrator.rtol / 100.0, r.rerun_checks.certified.ratio);
+  }
+  std::printf("  cost              %ld RHS evaluations, %ld steps, %ld points inside steps, %.3f ms\n",
+              s.stats.rhs_evals, s.stats.steps, tr.refinements, 1e3 * s.stats.wall_s);
   if (!output.empty()) std::printf("  written           %s\n", output.c_str());
 }
 
@@ -128,32 +155,40 @@ int RunSimulate(const SimulateArgs& args) {
     if (RefuseOverwrite("simulate", output, args.force)) return kExitBadInput;
   }
   const TheoremBound bound = MakeTheoremBound(*loop, CertifiedD0(*loop));
+  // The point goes through the same checks and decision table as a study sample.
+  StudySpec spec;
+  spec.name = loop->config().name;
+  spec.base = loop->config();
+  spec.simulation = options;
+  spec.envelope_points = 0;
   Trace trace;
-  const RunSummary summary = Simulate(*loop, bound, options, &trace);
+  const SampleResult result = RunLoop(spec, loop->config(), 0, {}, &trace);
 
   if (!args.no_output) {
     try {
       EnsureParentDirectory(output);
-      io::WriteSimulationFile(output, *loop, bound, options, summary, trace);
+      io::WriteSimulationFile(output, *loop, bound, options, result, trace);
     } catch (const std::exception& e) {
       std::fprintf(stderr, "trackbound simulate: error: %s\n", e.what());
       return kExitRunFailed;
     }
   }
   if (args.json) {
-    nlohmann::json j = io::SummaryJson(summary, bound);
+    nlohmann::json j = io::RunJson(result, bound);
     if (from_study) j["study"] = args.study;
     else j["example"] = args.example;
     j["method"] = ToString(options.integrator.method);
     j["rtol"] = options.integrator.rtol;
     j["atol"] = options.integrator.atol;
     j["horizon"] = options.horizon;
+    j["output_dt"] = options.output_dt;
+    j["transient"] = options.transient;
     j["output"] = output.empty() ? nlohmann::json(nullptr) : nlohmann::json(output);
     std::cout << j.dump(2) << std::endl;
   } else {
-    PrintHuman(*loop, bound, options, summary, output);
+    PrintHuman(*loop, bound, options, result, output);
   }
-  return summary.status.ok() ? kExitOk : kExitRunFailed;
+  return result.summary.status.ok() ? kExitOk : kExitRunFailed;
 }
 
 int RunHysteresis(const HysteresisArgs& args) {

@@ -50,8 +50,8 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
     if (args.budget > 0) falsify.budget = args.budget;
     MakeSearchBox(spec, falsify.tail);  // rejects a study with nothing to search before any work
     if (!args.from.empty()) {
-      const char* column = falsify.measure == Measure::kRatioPrinted ? "ratio_empirical" : "ratio_certified";
-      warm = io::ReadWarmStarts(args.from, spec, column, args.warm);
+      // Every measure is a per-sample column of a study file under the same name.
+      warm = io::ReadWarmStarts(args.from, spec, ToString(falsify.measure), args.warm);
     }
   } catch (const InvalidInput& e) {
     return BadInput("falsify", e.what());
@@ -61,13 +61,16 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   const std::string output = args.output.empty() ? "results/" + spec.name + "_falsify.h5" : args.output;
   const std::string stem = (std::filesystem::path(output).parent_path() /
                             std::filesystem::path(output).stem()).string();
-  const std::string counterexample = stem + "_counterexample.toml";
+  // A confirmed falsifying point is written under the name of what it is (FalsifiedKind): only
+  // a certified reading of (34) at bound_scale 1 gives a "counterexample" to Theorem 1.
+  const std::string kind = FalsifiedKind(falsify.measure, falsify.bound_scale);
+  const std::string falsified_file = stem + "_" + kind + ".toml";
   const std::string worst_file = stem + "_worst.toml";
   std::error_code ec;
   // Under MPI, rank 0 alone checks and writes the outputs; the runs are shared out.
   if (Root()) {
     const bool refuse = RefuseOverwrite("falsify", output, args.force) ||
-                        RefuseOverwrite("falsify", counterexample, args.force) ||
+                        RefuseOverwrite("falsify", falsified_file, args.force) ||
                         RefuseOverwrite("falsify", worst_file, args.force);
     if (Announce(refuse ? kExitBadInput : kExitOk) != kExitOk) return kExitBadInput;
     const auto parent = std::filesystem::path(output).parent_path();
@@ -78,37 +81,44 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   FalsifyOutcome outcome;
   nlohmann::json j;
+  const std::string what = kind == "counterexample" ? "counterexample to Theorem 1"
+                           : kind == "suspected"    ? "suspected violation (empirical d0)"
+                                                    : "falsifying point";
   try {
     outcome = Falsify(spec, falsify, warm, threads, Dist());
     if (!Root()) return kExitOk;
     j = io::FalsifyJson(spec, falsify, outcome);
     j["warm_starts"] = warm.size();
-    j["counterexample_file"] = nullptr;
+    j["falsified_file"] = nullptr;
     // The worst point found, whatever it is, as a study file of fixed values to look at it again.
     const std::string worst_note =
-        std::string(outcome.best.confirmed ? "The confirmed counterexample" : "Not a counterexample") +
+        std::string(outcome.best.confirmed ? "The confirmed " + what : "Not a confirmed " + what) +
         ": the largest " + ToString(falsify.measure) + " found, " + FormatValue(outcome.best.measure) +
         " (threshold " + FormatValue(falsify.threshold) + "); ratio_certified = " +
-        FormatValue(outcome.best.ratio_certified) + ", ratio_printed = " + FormatValue(outcome.best.ratio_printed) + ".";
-    const std::string worst_text = io::CounterexampleToml(spec, outcome.box, outcome.best, worst_note);
+        FormatValue(outcome.best.ratio_certified) + ", ratio_certified_after_transient = " +
+        FormatValue(outcome.best.ratio_certified_after_transient) + ", ratio_empirical = " +
+        FormatValue(outcome.best.ratio_empirical) + "; class " + ToString(outcome.best.cls) + ".";
+    const std::string worst_text = io::PointToml(spec, outcome.box, outcome.best, worst_note, "worst");
     j["worst_file"] = worst_file;
-    std::string counter_text;
+    std::string falsified_text;
     if (outcome.best.confirmed) {
-      const std::string note = "Counterexample: " + ToString(falsify.measure) + " = " + FormatValue(outcome.best.measure) +
-                               " > " + FormatValue(falsify.threshold) +
-                               (falsify.bound_scale != 1.0 ? " against bound_scale " + FormatValue(falsify.bound_scale) + " x B" : "") +
-                               ", confirmed at 100x tighter tolerances (" + FormatValue(outcome.best.confirm_measure) +
-                               "); ratio_certified = " + FormatValue(outcome.best.ratio_certified) + ".";
-      counter_text = io::CounterexampleToml(spec, outcome.box, outcome.best, note);
-      j["counterexample_file"] = counterexample;
+      const std::string note =
+          "A " + what + ": " + ToString(falsify.measure) + " = " + FormatValue(outcome.best.measure) + " > " +
+          FormatValue(falsify.threshold) +
+          (falsify.bound_scale != 1.0 ? " against bound_scale " + FormatValue(falsify.bound_scale) + " x B" : "") +
+          ", reproduced by a second integration at 100x tighter tolerances (" +
+          FormatValue(outcome.best.confirm_measure) + "); ratio_certified = " +
+          FormatValue(outcome.best.ratio_certified) + ", class " + ToString(outcome.best.cls) + ".";
+      falsified_text = io::PointToml(spec, outcome.box, outcome.best, note, kind);
+      j["falsified_file"] = falsified_file;
     }
     // The results file first; the study files only once it is complete.
     io::WriteFalsifyFile(output, spec, falsify, outcome, j);
     io::WriteTextAtomically(worst_file, worst_text);
-    if (!counter_text.empty()) {
-      io::WriteTextAtomically(counterexample, counter_text);
-    } else if (std::filesystem::exists(counterexample, ec)) {
-      std::filesystem::remove(counterexample, ec);  // --force: a stale one would contradict this run
+    if (!falsified_text.empty()) {
+      io::WriteTextAtomically(falsified_file, falsified_text);
+    } else if (std::filesystem::exists(falsified_file, ec)) {
+      std::filesystem::remove(falsified_file, ec);  // --force: a stale one would contradict this run
     }
   } catch (const InvalidInput& e) {
     return BadInput("falsify", e.what());
@@ -131,23 +141,23 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   std::printf("  search: %s\n", Describe(j["search"]).c_str());
   if (j.contains("random")) std::printf("  random: %s\n", Describe(j["random"]).c_str());
   const FalsifyEvaluation& b = outcome.best;
-  std::printf("  best (%s): %s = %s; ratio_certified %s, ratio_printed %s; %s\n",
+  std::printf("  best (%s): %s = %s; ratio_certified %s, ratio_certified_after_transient %s, ratio_empirical %s; class %s\n",
               outcome.best_method.c_str(), ToString(falsify.measure).c_str(), FormatValue(b.measure).c_str(),
-              FormatValue(b.ratio_certified).c_str(), FormatValue(b.ratio_printed).c_str(),
-              ToString(b.cls).c_str());
+              FormatValue(b.ratio_certified).c_str(), FormatValue(b.ratio_certified_after_transient).c_str(),
+              FormatValue(b.ratio_empirical).c_str(), ToString(b.cls).c_str());
   std::string params;
   for (std::size_t i = 0; i < outcome.box.names.size(); ++i) {
     params += (i ? " " : "") + outcome.box.names[i] + "=" + FormatValue(b.x[i]);
   }
   std::printf("    at %s\n", params.c_str());
   if (b.confirmed) {
-    std::printf("  COUNTEREXAMPLE confirmed at 100x tighter tolerances (%s): written %s\n",
-                FormatValue(b.confirm_measure).c_str(), counterexample.c_str());
+    std::printf("  %s, reproduced at 100x tighter tolerances (%s): written %s\n", what.c_str(),
+                FormatValue(b.confirm_measure).c_str(), falsified_file.c_str());
   } else if (b.candidate) {
-    std::printf("  the best point exceeds the threshold but NOT at 100x tighter tolerances (%s): not a counterexample\n",
-                FormatValue(b.confirm_measure).c_str());
+    std::printf("  the best point exceeds the threshold but a second integration does NOT reproduce it (%s): "
+                "not a %s\n", FormatValue(b.confirm_measure).c_str(), what.c_str());
   } else {
-    std::printf("  no counterexample: no simulated point exceeds the threshold\n");
+    std::printf("  no %s: no simulated point exceeds the threshold\n", what.c_str());
   }
   std::printf("  the worst point as a study file: %s (trackbound simulate %s)\n", worst_file.c_str(), worst_file.c_str());
   std::printf("  %ld simulations (+%ld confirmation reruns), written %s (%.1f s)\n", j["simulations"].get<long>(),

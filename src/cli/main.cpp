@@ -119,7 +119,7 @@ int Main(int argc, char** argv) {
   falsify_cmd->add_option("--threads", fal.threads, "worker threads (0: all cores); runs are parallel, each serial")->capture_default_str();
   falsify_cmd->add_option("--repeat", fal.repeat, "independent searches (seeds seed, seed+1, ...), overrides [falsify] repeat");
   falsify_cmd->add_option("--budget", fal.budget, "simulations per search, overrides [falsify] budget");
-  falsify_cmd->add_option("--measure", fal.measure, "ratio_certified (default), ratio_printed, ...");
+  falsify_cmd->add_option("--measure", fal.measure, "ratio_certified (default), ratio_certified_after_transient, ratio_empirical, ...");
   falsify_cmd->add_flag("--json", fal.json, "print the result as one JSON object");
   falsify_cmd->add_flag("--force", fal.force, "overwrite existing output files");
 

@@ -314,7 +314,7 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
     const auto parent = std::filesystem::path(output).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent);
-    io::WriteSimulationFile(output, loop, bound, spec.simulation, r.summary, trace);
+    io::WriteSimulationFile(output, loop, bound, spec.simulation, r, trace);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "trackbound replay: error: cannot write the trace of this sample: %s\n", e.what());
     return kExitRunFailed;
@@ -323,8 +323,8 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   j["sample"] = sample;
   j["identical"] = differ.empty();
   j["differing"] = differ;
-  j["class"] = ToString(r.checks.cls);
-  j["ratio_certified"] = std::isfinite(r.checks.ratio_certified) ? nlohmann::json(r.checks.ratio_certified) : nlohmann::json(nullptr);
+  j["class"] = ToString(r.cls);
+  j["ratio_certified"] = std::isfinite(r.checks.certified.ratio) ? nlohmann::json(r.checks.certified.ratio) : nlohmann::json(nullptr);
   j["output"] = output;
   for (const auto& [name, v] : row) {
     if (std::isfinite(v)) j["row"][name] = v;
@@ -335,8 +335,8 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
     std::printf("replay of sample %lld of %s: %s\n", sample, file.c_str(),
                 differ.empty() ? "identical to the stored row, bit for bit" : "DIFFERS from the stored row");
     for (const std::string& d : differ) std::printf("  differs: %s\n", d.c_str());
-    std::printf("  class %s, ratio_certified %.6g; traces written to %s\n", ToString(r.checks.cls).c_str(),
-                r.checks.ratio_certified, output.c_str());
+    std::printf("  class %s, ratio_certified %.6g; traces written to %s\n", ToString(r.cls).c_str(),
+                r.checks.certified.ratio, output.c_str());
   }
   return differ.empty() ? kExitOk : kExitRunFailed;
 }

@@ -7,7 +7,7 @@
 
 namespace trackbound {
 
-// (2): du/dt = α |dv/dt| (c v − u) + B1 dv/dt, with c > B1 (and α > 0 for the bound of NOTES §4).
+// (2): du/dt = α |dv/dt| (c v − u) + B1 dv/dt, with c > B1 and α > 0.
 struct BacklashHysteresis {
   double alpha = 1.0;  // α, 1/(unit of v): rate at which u approaches the line c v
   double c = 3.1635;   // c, slope of the asymptotes; ρ = b c
@@ -17,6 +17,15 @@ struct BacklashHysteresis {
   double Rate(double v, double v_dot, double u) const {
     return alpha * std::abs(v_dot) * (c * v - u) + B1 * v_dot;  // (2)
   }
+  // (2) for the deviation w = u − c v of Lemma 1 (d1 of (4)): substituting u = c v + w,
+  //   dw/dt = −α |dv/dt| w + (B1 − c) dv/dt.
+  // The closed loop integrates w, not u (docs/theory.md, "Lemma 1's band").
+  double DeviationRate(double v_dot, double w) const {
+    return -alpha * std::abs(v_dot) * w + (B1 - c) * v_dot;
+  }
+  // Lemma 1's band: while v rises w relaxes toward −(c − B1)/α, while it falls toward
+  // +(c − B1)/α, so |w(t)| ≤ max(|w(0)|, (c − B1)/α) for α > 0 and c > B1 (docs/theory.md).
+  double Band(double w0) const { return std::max(std::abs(w0), (c - B1) / alpha); }
   // Lemma 1, (4)–(5), for a monotone input from (v0, u0) to v (sgn(dv/dt) = sgn(v − v0)).
   double ClosedFormMonotone(double v0, double v) const {
     const double sgn = (v >= v0) ? 1.0 : -1.0;
@@ -38,8 +47,9 @@ struct DeadZone {
     if (v <= b_l) return m * (v - b_l);
     return 0.0;
   }
-  // Lemma 2, (7): d2 = u − m v; |d2| ≤ m max(b_r, −b_l).
+  // Lemma 2, (7): d2 = u − m v; |d2| ≤ |m| max(b_r, −b_l).
   double D2(double v) const { return Apply(v) - m * v; }
+  double Band() const { return std::abs(m) * std::max(b_r, -b_l); }
 };
 
 enum class ActuatorKind { kNone, kBacklashHysteresis, kDeadZone };

@@ -1,6 +1,7 @@
 #include "core/bounds.hpp"
 
 #include <algorithm>
+#include <limits>
 
 namespace trackbound {
 
@@ -23,8 +24,11 @@ double CertifiedD0(const ClosedLoop& loop) {
     }
     case ActuatorKind::kNone: break;
   }
-  return std::abs(c.plant.b) * actuator_part + c.plant.disturbance.Sup() +
-         c.reference.SupDerivative(n);
+  // A bound computed in floating point is rounded outward: the few roundings above (and those of
+  // the empirical sup it is compared with) are covered by 32 units of round-off.
+  const double sum = std::abs(c.plant.b) * actuator_part + c.plant.disturbance.Sup() +
+                     c.reference.SupDerivative(n);
+  return sum * (1.0 + 32.0 * std::numeric_limits<double>::epsilon() / 2.0);
 }
 
 TheoremBound MakeTheoremBound(const ClosedLoop& loop, double d0) {

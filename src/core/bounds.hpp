@@ -1,5 +1,5 @@
 #pragma once
-// Theorem 1's guarantees (31)–(36) for one closed loop, and the certified d0 of NOTES.md §4.
+// Theorem 1's guarantees (31)–(36) for one closed loop, and the certified d0 (docs/theory.md).
 
 #include <algorithm>
 #include <cmath>
@@ -8,9 +8,10 @@
 
 namespace trackbound {
 
-// d0 ≤ |b| sup|d1 or d2| + sup|d| + sup|x_d^{(n)}|, known before simulating (NOTES.md §4):
-//   hysteresis: |d1(t)| ≤ max(|u(0) − c v(0)|, (c − B1)/α);  dead zone: |d2| ≤ m max(b_r, −b_l).
-// Example 1: 31.5685, Example 2: 3.1.
+// d0 ≤ |b| sup|d1 or d2| + sup|d| + sup|x_d^{(n)}|, known before simulating (docs/theory.md,
+// "The certified d0"):
+//   hysteresis: |d1(t)| ≤ max(|u(0) − c v(0)|, (c − B1)/α);  dead zone: |d2| ≤ |m| max(b_r, −b_l).
+// Example 1: 31.5685, Example 2: 3.1 (each rounded up by 32 units of round-off).
 double CertifiedD0(const ClosedLoop& loop);
 
 // The constants of (19), (20), (24) and (31)–(35) for a chosen d0.

@@ -1,6 +1,7 @@
 #include "core/closed_loop.hpp"
 
 #include <cmath>
+#include <limits>
 
 #include "core/validate.hpp"
 
@@ -68,23 +69,37 @@ ClosedLoop::ClosedLoop(ClosedLoopConfig config, bool enforce_assumptions)
 Eigen::VectorXd ClosedLoop::InitialState() const {
   Eigen::VectorXd z(state_size());
   const int n = order();
-  z.head(n) = config_.x0;
+  double xd[kMaxOrder + 1];
+  config_.reference.Derivatives(0.0, n, xd);
+  for (int i = 0; i < n; ++i) z[i] = config_.x0[i] - xd[i];  // e(0) = X(0) − X_d(0), (11)
   z[n] = config_.controller.theta_hat0;
-  if (config_.actuator.HasState()) z[n + 1] = config_.actuator.hysteresis.u0;
+  if (config_.actuator.HasState()) {
+    // w(0) = u(0) − c v(0); v(0) does not depend on w, so evaluate it with w = 0 first.
+    z[n + 1] = 0.0;
+    const double v0 = Evaluate(0.0, z.data()).v;
+    z[n + 1] = config_.actuator.hysteresis.u0 - config_.actuator.hysteresis.c * v0;
+  }
   return z;
 }
 
+double ClosedLoop::DeviationBand() const {
+  const Actuator& act = config_.actuator;
+  if (act.kind == ActuatorKind::kDeadZone) return act.dead_zone.Band();
+  if (act.kind == ActuatorKind::kBacklashHysteresis && act.hysteresis.alpha > 0.0 &&
+      act.hysteresis.c > act.hysteresis.B1) {
+    return act.hysteresis.Band(InitialState()[order() + 1]);
+  }
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
 template <class T>
-T ClosedLoop::ControlFromState(const T* X, const T& theta_hat, const T& t, const T* X_d, T* e, T* Y,
-                               T* s, T* f) const {
+T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, T* Y, T* s,
+                      T* f) const {
   const int n = order();
   const int r = static_cast<int>(config_.plant.regressors.size());
   const Eigen::VectorXd& PB = controller_.PB();
   *s = T(0.0);
-  for (int i = 0; i < n; ++i) {
-    e[i] = X[i] - X_d[i];  // (11)
-    *s += PB[i] * e[i];    // s = eᵀ P B
-  }
+  for (int i = 0; i < n; ++i) *s += PB[i] * e[i];  // s = eᵀ P B
   for (int i = 0; i < r; ++i) Y[i] = config_.plant.regressors[i].Evaluate(X, t);
   *f = controller_.F(Y, r, e, n);                     // (17)
   return controller_.ControlV(*s, theta_hat * *f, t);  // (21)
@@ -95,30 +110,34 @@ void ClosedLoop::Rhs(double t, const double* z, double* dz) const {
   const Plant& plant = config_.plant;
   double xd[kMaxOrder + 1];
   config_.reference.Derivatives(t, n, xd);
-  double e[kMaxOrder], Y[kMaxRegressors], s, f;
+  double X[kMaxOrder], Y[kMaxRegressors], s, f;
+  for (int i = 0; i < n; ++i) X[i] = z[i] + xd[i];
   const double theta_hat = z[n];
-  const double v = ControlFromState(z, theta_hat, t, xd, e, Y, &s, &f);
+  const double v = Control(z, X, theta_hat, t, Y, &s, &f);
 
   const Actuator& act = config_.actuator;
   double u = v;
   if (act.kind == ActuatorKind::kBacklashHysteresis) {
-    u = z[n + 1];
+    u = act.hysteresis.c * v + z[n + 1];  // (4): u = c v + d1, with d1 = w the state
   } else if (act.kind == ActuatorKind::kDeadZone) {
     u = act.dead_zone.Apply(v);  // (3)
   }
-  for (int i = 0; i + 1 < n; ++i) dz[i] = z[i + 1];  // companion form
-  dz[n - 1] = plant.HighestDerivative(t, u, Y);       // (1)
-  dz[n] = controller_.ThetaHatRate(s, f, t);          // (22)
+  // (13): ė_i = e_{i+1} (companion form of X and of X_d), ė_n = x^{(n)} − x_d^{(n)} with x^{(n)}
+  // from (1).
+  for (int i = 0; i + 1 < n; ++i) dz[i] = z[i + 1];
+  dz[n - 1] = plant.HighestDerivative(t, u, Y) - xd[n];
+  dz[n] = controller_.ThetaHatRate(s, f, t);  // (22)
 
   if (act.kind == ActuatorKind::kBacklashHysteresis) {
-    // dv/dt along the flow: seed each input of (21) with its time derivative.
-    Dual Xd[kMaxOrder], Xref[kMaxOrder], ed[kMaxOrder], Yd[kMaxRegressors], sd, fd;
+    // dv/dt along the flow: seed each input of (21) with its time derivative. ė and θ̂̇ do not
+    // depend on u̇, so this is exact.
+    Dual ed[kMaxOrder], Xd[kMaxOrder], Yd[kMaxRegressors], sd, fd;
     for (int i = 0; i < n; ++i) {
-      Xd[i] = Dual(z[i], dz[i]);
-      Xref[i] = Dual(xd[i], xd[i + 1]);
+      ed[i] = Dual(z[i], dz[i]);
+      Xd[i] = Dual(X[i], dz[i] + xd[i + 1]);
     }
-    const Dual vd = ControlFromState(Xd, Dual(theta_hat, dz[n]), Dual(t, 1.0), Xref, ed, Yd, &sd, &fd);
-    dz[n + 1] = act.hysteresis.Rate(v, vd.d, u);  // (2)
+    const Dual vd = Control(ed, Xd, Dual(theta_hat, dz[n]), Dual(t, 1.0), Yd, &sd, &fd);
+    dz[n + 1] = act.hysteresis.DeviationRate(vd.d, z[n + 1]);  // (2) for w = u − c v
   }
 }
 
@@ -130,17 +149,17 @@ LoopSignals ClosedLoop::Evaluate(double t, const double* z) const {
   config_.reference.Derivatives(t, n, xd);
   double dz[kMaxOrder + 2];
   Rhs(t, z, dz);
-  Dual Xd[kMaxOrder], Xref[kMaxOrder], ed[kMaxOrder], Yd[kMaxRegressors], sd, fd;
+  Dual ed[kMaxOrder], Xd[kMaxOrder], Yd[kMaxRegressors], sd, fd;
   for (int i = 0; i < n; ++i) {
-    Xd[i] = Dual(z[i], dz[i]);
-    Xref[i] = Dual(xd[i], xd[i + 1]);
+    ed[i] = Dual(z[i], dz[i]);
+    Xd[i] = Dual(z[i] + xd[i], dz[i] + xd[i + 1]);
   }
   const double theta_hat = z[n];
-  const Dual vd = ControlFromState(Xd, Dual(theta_hat, dz[n]), Dual(t, 1.0), Xref, ed, Yd, &sd, &fd);
+  const Dual vd = Control(ed, Xd, Dual(theta_hat, dz[n]), Dual(t, 1.0), Yd, &sd, &fd);
 
-  sig.X = Eigen::Map<const StateVector>(z, n);
+  sig.e = Eigen::Map<const StateVector>(z, n);
   sig.X_d = Eigen::Map<const StateVector>(xd, n);
-  sig.e = sig.X - sig.X_d;
+  sig.X = sig.e + sig.X_d;
   sig.e_norm = sig.e.norm();
   sig.s = sd.v;
   sig.f = fd.v;
@@ -150,14 +169,61 @@ LoopSignals ClosedLoop::Evaluate(double t, const double* z) const {
   sig.v_rate = vd.d;
   const Actuator& act = config_.actuator;
   switch (act.kind) {
-    case ActuatorKind::kBacklashHysteresis: sig.u = z[n + 1]; break;
-    case ActuatorKind::kDeadZone: sig.u = act.dead_zone.Apply(sig.v); break;
+    case ActuatorKind::kBacklashHysteresis:
+      sig.deviation = z[n + 1];
+      sig.u = act.hysteresis.c * sig.v + sig.deviation;
+      break;
+    case ActuatorKind::kDeadZone:
+      sig.u = act.dead_zone.Apply(sig.v);
+      sig.deviation = act.dead_zone.D2(sig.v);
+      break;
     case ActuatorKind::kNone: sig.u = sig.v; break;
   }
   sig.D = config_.plant.b * sig.u - rho() * sig.v + config_.plant.disturbance(t);
   sig.x_d_n = xd[n];
   sig.epsilon = controller_.BoundaryLayer(t);
   return sig;
+}
+
+CheckPoint ClosedLoop::Check(double t, const double* z, const double* z_dot) const {
+  const int n = order();
+  CheckPoint p;
+  p.t = t;
+  double xd[kMaxOrder + 2];
+  config_.reference.Derivatives(t, n + 1, xd);
+  Dual e[kMaxOrder], X[kMaxOrder], Y[kMaxRegressors], s, f;
+  for (int i = 0; i < n; ++i) {
+    e[i] = Dual(z[i], z_dot[i]);
+    X[i] = Dual(z[i] + xd[i], z_dot[i] + xd[i + 1]);
+  }
+  const Dual theta_hat(z[n], z_dot[n]);
+  p.v = Control(e, X, theta_hat, Dual(t, 1.0), Y, &s, &f);
+  p.a = theta_hat * f;
+  Dual e2(0.0);
+  for (int i = 0; i < n; ++i) e2 += e[i] * e[i];
+  p.e_norm = sqrt(e2);
+  p.e = Eigen::Map<const StateVector>(z, n);
+  p.X_d = Eigen::Map<const StateVector>(xd, n);
+  p.theta_hat = z[n];
+  const Actuator& act = config_.actuator;
+  switch (act.kind) {
+    case ActuatorKind::kBacklashHysteresis:
+      p.u = act.hysteresis.c * p.v + Dual(z[n + 1], z_dot[n + 1]);
+      p.deviation = z[n + 1];
+      break;
+    case ActuatorKind::kDeadZone: {
+      const DeadZone& dz = act.dead_zone;
+      const bool outside = p.v.v >= dz.b_r || p.v.v <= dz.b_l;
+      p.u = Dual(dz.Apply(p.v.v), outside ? dz.m * p.v.d : 0.0);  // (3), piecewise linear
+      p.deviation = dz.D2(p.v.v);
+      break;
+    }
+    case ActuatorKind::kNone: p.u = p.v; break;
+  }
+  const Disturbance& d = config_.plant.disturbance;
+  p.D = config_.plant.b * p.u - rho() * p.v + Dual(d(t), d.Rate(t));  // (9)/(10)
+  p.x_d_n = Dual(xd[n], xd[n + 1]);
+  return p;
 }
 
 }  // namespace trackbound

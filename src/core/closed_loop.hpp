@@ -1,7 +1,14 @@
 #pragma once
 // The closed loop: plant (1) behind an actuator (2)/(3), controller (21)–(22), reference x_d.
 //
-// State z = [X (n entries), θ̂, u (only for the hysteresis (2), whose output is a state)].
+// State z = [e (n entries), θ̂, w (only for the hysteresis (2))], where w = u − c v is the
+// deviation of Lemma 1 (d1 of (4)): the actuator output is u = c v + w.
+// The loop is integrated in the error coordinates e = X − X_d of (11)–(13), not in X: the
+// integrator then controls the error of e itself (rtol |e| + atol) rather than rtol |X|, which
+// for |X| ≫ |e| left e, and v = (21)(e) with its large gain, a few percent off
+// (docs/theory.md, "Why error coordinates"). Integrating w keeps Lemma 1's band a property of
+// the integrated variable; in X coordinates that form was 100x slower, in e coordinates it costs
+// about what u does (docs/performance.md).
 
 #include <Eigen/Dense>
 #include <string>
@@ -50,9 +57,26 @@ struct LoopSignals {
   double v = 0.0;             // (21), the applied control
   double v_rate = 0.0;        // dv/dt along the flow (exact, forward-mode)
   double u = 0.0;             // actuator output N(v)
+  double deviation = 0.0;     // u − c v (hysteresis, = w) or N(v) − m v (dead zone), else 0
   double D = 0.0;             // D(t) of (9)/(10): b u − ρ v + d(t)
   double x_d_n = 0.0;         // x_d^{(n)}(t)
   double epsilon = 0.0;       // boundary layer l e^{−2σ2 t} of (21)
+};
+
+// The quantities Theorem 1 is checked on at one instant, with their time derivatives along the
+// flow (forward mode, seeded with dz/dt): the sups over the whole trajectory are located from them
+// (src/sim/trajectory.hpp).
+struct CheckPoint {
+  double t = 0.0;
+  StateVector e, X_d;          // e (the state) and X_d, for the resolution floor of ‖e‖
+  Dual e_norm;                 // ‖e‖
+  Dual v;                      // (21)
+  Dual a;                      // θ̂ f, the scale of (21) and of (36)
+  Dual u;                      // actuator output N(v)
+  Dual D;                      // D(t) of (9)/(10)
+  Dual x_d_n;                  // x_d^{(n)}
+  double theta_hat = 0.0;
+  double deviation = 0.0;      // as LoopSignals::deviation
 };
 
 // Immutable after construction: Rhs and Evaluate are const and thread-safe, so one ClosedLoop
@@ -72,11 +96,16 @@ class ClosedLoop {
   // dz/dt at (t, z). z and dz have state_size() entries. Never throws.
   void Rhs(double t, const double* z, double* dz) const;
   LoopSignals Evaluate(double t, const double* z) const;
+  // z_dot: dz/dt at (t, z), from Rhs or from an integrator's dense output.
+  CheckPoint Check(double t, const double* z, const double* z_dot) const;
+  // Lemma 1's band of |u − c v| (hysteresis, with α > 0 and c > B1) or Lemma 2's of |N(v) − m v|
+  // (dead zone); NaN where neither applies.
+  double DeviationBand() const;
 
  private:
+  // (21) at error e and state X = e + X_d (for the regressors); also returns Y, s = eᵀPB, f.
   template <class T>
-  T ControlFromState(const T* X, const T& theta_hat, const T& t, const T* X_d, T* e, T* Y, T* s,
-                     T* f) const;
+  T Control(const T* e, const T* X, const T& theta_hat, const T& t, T* Y, T* s, T* f) const;
 
   ClosedLoopConfig config_;
   Controller controller_;

@@ -10,8 +10,9 @@
 namespace trackbound {
 
 // Which sign (21) is evaluated with. The paper prints (21) without a leading minus; the proof's
-// step (30) only follows with it (NOTES.md §1), and the printed sign makes the loop diverge.
-enum class ControlSign { kCorrected, kPrinted };
+// step (30) only follows with it (docs/theory.md, "The sign of (21)"), and the printed sign makes
+// the loop diverge.
+enum class ControlSign { kMinus, kPrinted };
 
 // Design constants of (15), (17), (21), (22). All are chosen by the designer, none is unknown.
 struct ControllerParams {
@@ -24,7 +25,7 @@ struct ControllerParams {
   std::vector<double> h_i;  // h_i > 0, one per regressor, (17)
   double h = 0.01;        // h > 0, (17)
   double theta_hat0 = 0.0;  // θ̂(0) ≥ 0
-  ControlSign sign = ControlSign::kCorrected;
+  ControlSign sign = ControlSign::kMinus;
 
   // Throws std::invalid_argument naming the field, value and violated constraint.
   // theta_hat0 >= 0 is checked only when enforce_assumptions (a study may sample it).
@@ -65,14 +66,14 @@ class Controller {
     return f + sqrt(e2 + params_.h);
   }
 
-  // (21) with the minus sign of NOTES.md §1, a = θ̂ f ≥ 0, ε = l e^{−2σ2 t}:
+  // (21) with the leading minus (docs/theory.md), a = θ̂ f ≥ 0, ε = l e^{−2σ2 t}:
   //   v = −s a² / (s tanh(s/ε) a + ε),   s = eᵀPB.
   // Finite for every t, s (0 included) and a (0 included): where ε would underflow the same
   // value is computed as v = −sgn(s) a R(y, a), y = |s|/ε, R = y a / (y tanh(y) a + 1).
   template <class T>
   T ControlV(const T& s, const T& a, const T& t) const {
     using std::exp, std::log, std::tanh, std::abs;
-    const double sign = (params_.sign == ControlSign::kCorrected) ? -1.0 : 1.0;
+    const double sign = (params_.sign == ControlSign::kMinus) ? -1.0 : 1.0;
     if (Value(s) == 0.0 || Value(a) == 0.0) {
       // v vanishes; its derivative (needed by (2)) is that of the linear part −s a²/ε.
       const T log_eps = log_l_ - 2.0 * params_.sigma2 * t;

@@ -57,6 +57,12 @@ struct Disturbance {
     for (const Sinusoid& s : terms) d += s.amplitude * std::sin(s.omega * t + s.phase);
     return d;
   }
+  // dd/dt (the step contributes nothing away from its jump).
+  double Rate(double t) const {
+    double r = 0.0;
+    for (const Sinusoid& s : terms) r += s.amplitude * s.omega * std::cos(s.omega * t + s.phase);
+    return r;
+  }
   // Certified sup_t |d(t)|: Σ |A_j| + |step|.
   double Sup() const {
     double sup = std::abs(step_amplitude);

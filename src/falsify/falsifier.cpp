@@ -9,6 +9,7 @@
 
 #include "core/validate.hpp"
 #include "study/design.hpp"
+#include "study/metrics.hpp"
 #include "study/runner.hpp"
 #include "study/stats.hpp"
 
@@ -17,70 +18,83 @@ namespace trackbound {
 namespace {
 constexpr std::uint32_t kStreamFalsifyRandom = 4;  // after the study's own streams (design.hpp)
 
-struct MeasureName {
-  Measure m;
-  const char* name;
-};
-constexpr MeasureName kMeasures[] = {
-    {Measure::kRatioCertified, "ratio_certified"},
-    {Measure::kRatioPrinted, "ratio_printed"},
-    {Measure::kThetaTildeRatio, "theta_tilde_ratio"},
-    {Measure::kVRatio, "v_ratio"},
-    {Measure::kENormMaxAfterTransient, "e_norm_max_after_transient"},
-    {Measure::kENormFinal, "e_norm_final"},
-    {Measure::kItae, "itae"},
-    {Measure::kRms, "rms"},
-    {Measure::kVAbsMax, "v_abs_max"},
-    {Measure::kUAbsMax, "u_abs_max"},
+constexpr Measure kMeasures[] = {
+    Measure::kRatioCertified, Measure::kRatioCertifiedAfterTransient, Measure::kRatioEmpirical,
+    Measure::kRatioEmpiricalAfterTransient, Measure::kThetaTildeRatio, Measure::kVRatio,
+    Measure::kENormMaxAfterTransient, Measure::kENormFinal, Measure::kItae, Measure::kRms,
+    Measure::kVAbsMax, Measure::kUAbsMax,
 };
 
-double Raw(Measure m, const RunSummary& s, const RunChecks& c) {
+const char* MetricName(Measure m) {
   switch (m) {
-    case Measure::kRatioCertified: return c.ratio_certified;
-    case Measure::kRatioPrinted: return c.ratio_empirical;
-    case Measure::kThetaTildeRatio: return c.theta_tilde_ratio;
-    case Measure::kVRatio: return c.v_ratio;
-    case Measure::kENormMaxAfterTransient: return s.e_norm_max_after_transient;
-    case Measure::kENormFinal: return s.e_norm_final;
-    case Measure::kItae: return s.itae;
-    case Measure::kRms: return s.rms;
-    case Measure::kVAbsMax: return s.v_abs_max;
-    case Measure::kUAbsMax: return s.u_abs_max;
-  }
-  return kNaN;
-}
-
-// The searched value: bound ratios against bound_scale · B; NaN (nothing simulated) counts as 0.
-double Value(const FalsifySpec& spec, const RunSummary& s, const RunChecks& c) {
-  double v = Raw(spec.measure, s, c);
-  if (IsBoundRatio(spec.measure)) v /= spec.bound_scale;
-  return std::isfinite(v) ? v : 0.0;
-}
-}  // namespace
-
-std::optional<Measure> ParseMeasure(const std::string& name) {
-  for (const MeasureName& m : kMeasures) {
-    if (name == m.name) return m.m;
-  }
-  return std::nullopt;
-}
-
-std::string ToString(Measure m) {
-  for (const MeasureName& x : kMeasures) {
-    if (x.m == m) return x.name;
+    case Measure::kRatioCertified: return "ratio_certified";
+    case Measure::kRatioCertifiedAfterTransient: return "ratio_certified_after_transient";
+    case Measure::kRatioEmpirical: return "ratio_empirical";
+    case Measure::kRatioEmpiricalAfterTransient: return "ratio_empirical_after_transient";
+    case Measure::kThetaTildeRatio: return "theta_tilde_ratio";
+    case Measure::kVRatio: return "v_ratio";
+    case Measure::kENormMaxAfterTransient: return "e_norm_max_after_transient";
+    case Measure::kENormFinal: return "e_norm_final";
+    case Measure::kItae: return "itae";
+    case Measure::kRms: return "rms";
+    case Measure::kVAbsMax: return "v_abs_max";
+    case Measure::kUAbsMax: return "u_abs_max";
   }
   return "?";
 }
 
+// The searched value: bound ratios against bound_scale · B; NaN (nothing simulated) counts as 0.
+double Value(const FalsifySpec& spec, const SampleResult& r) {
+  double v = FindMetric(MetricName(spec.measure))->get(r);
+  if (IsBoundRatio(spec.measure)) v /= spec.bound_scale;
+  return std::isfinite(v) ? v : 0.0;
+}
+
+bool Certified(Measure m) {
+  return m == Measure::kRatioCertified || m == Measure::kRatioCertifiedAfterTransient;
+}
+bool AfterTransient(Measure m) {
+  return m == Measure::kRatioCertifiedAfterTransient || m == Measure::kRatioEmpiricalAfterTransient;
+}
+
+// (34) for one run against bound_scale · B of the measure's reading, beyond the floor.
+bool Violates(const StudySpec& study, const FalsifySpec& spec, const RunSummary& run, const RunChecks& checks, const std::vector<double>* reference) {
+  if (run.trajectory.broken != InvariantBreak::kNone) return false;
+  const double bound0 = (Certified(spec.measure) ? checks.certified : checks.empirical).bound0;
+  const double sigma1 = study.base.controller.sigma1;
+  const Reading j = JudgeBound(run, sigma1, spec.bound_scale * bound0, reference,
+                               AfterTransient(spec.measure) ? study.simulation.transient : 0.0);
+  return j.judgement == Judgement::kViolates;
+}
+}  // namespace
+
+std::optional<Measure> ParseMeasure(const std::string& name) {
+  for (Measure m : kMeasures) {
+    if (name == MetricName(m)) return m;
+  }
+  return std::nullopt;
+}
+
+std::string ToString(Measure m) { return MetricName(m); }
+
 std::string MeasureNames() {
   std::string names;
-  for (const MeasureName& m : kMeasures) names += (names.empty() ? "" : ", ") + std::string(m.name);
+  for (Measure m : kMeasures) names += (names.empty() ? "" : ", ") + std::string(MetricName(m));
   return names;
 }
 
+bool IsReadingOf34(Measure m) {
+  return m == Measure::kRatioCertified || m == Measure::kRatioCertifiedAfterTransient ||
+         m == Measure::kRatioEmpirical || m == Measure::kRatioEmpiricalAfterTransient;
+}
+
 bool IsBoundRatio(Measure m) {
-  return m == Measure::kRatioCertified || m == Measure::kRatioPrinted ||
-         m == Measure::kThetaTildeRatio || m == Measure::kVRatio;
+  return IsReadingOf34(m) || m == Measure::kThetaTildeRatio || m == Measure::kVRatio;
+}
+
+std::string FalsifiedKind(Measure m, double bound_scale) {
+  if (bound_scale != 1.0 || !IsReadingOf34(m)) return "falsified";
+  return Certified(m) ? "counterexample" : "suspected";
 }
 
 SearchBox MakeSearchBox(const StudySpec& study, double tail) {
@@ -116,28 +130,48 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
       r.checks.assumptions = err.what();
       return r;
     }
-    return RunLoop(with, config, 0, x, nullptr, confirm);
+    return RunLoop(with, config, 0, x, nullptr, confirm, /*keep_grids=*/true);
   };
   const SampleResult r = run(s, /*confirm=*/true);
-  e.ratio_certified = r.checks.ratio_certified;
-  e.ratio_printed = r.checks.ratio_empirical;
-  e.cls = r.checks.cls;
-  e.measure = Value(spec, r.summary, r.checks);
-  if (r.rerun) ++*confirmation_simulations;
-  e.candidate = e.cls != RunClass::kAssumptionNotMet && e.measure > spec.threshold;
-  if (e.candidate) {
-    // Confirmed only if the measure stays above the threshold at 100x tighter tolerances (the
-    // study's own rerun when it made one, else one made here).
-    if (r.rerun) {
-      e.confirm_measure = Value(spec, r.confirm_summary, r.confirm_checks);
-    } else {
-      StudySpec tight = s;
-      tight.simulation = ConfirmationOptions(s.simulation);
-      const SampleResult c = run(tight, /*confirm=*/false);  // this is the confirmation run
-      ++*confirmation_simulations;
-      e.confirm_measure = Value(spec, c.summary, c.checks);
-    }
-    e.confirmed = e.confirm_measure > spec.threshold;
+  e.ratio_certified = r.checks.certified.ratio;
+  e.ratio_certified_after_transient = r.checks.certified.ratio_after_transient;
+  e.ratio_empirical = r.checks.empirical.ratio;
+  e.cls = r.cls;
+  e.measure = Value(spec, r);
+  confirmation_simulations[0] += (r.rerun ? 1 : 0) + (r.third ? 1 : 0);
+  e.candidate = r.checks.cls != RunClass::kAssumptionNotMet && e.measure > spec.threshold;
+  if (!e.candidate) return e;
+  if (spec.bound_scale == 1.0 &&
+      (spec.measure == Measure::kRatioCertified || spec.measure == Measure::kRatioEmpirical)) {
+    // Exactly the study's verdict: the decision table's class.
+    e.confirmed = spec.measure == Measure::kRatioCertified
+                      ? r.cls == RunClass::kViolatesCertified
+                      : (r.cls == RunClass::kViolatesCertified || r.cls == RunClass::kViolatesEmpiricalOnly);
+    e.confirm_measure = r.rerun ? Value(spec, SampleResult{.summary = r.rerun_summary, .checks = r.rerun_checks}) : kNaN;
+    return e;
+  }
+  // A second integration at 100x tighter tolerances: the study's own rerun when it made one,
+  // else one made here.
+  SampleResult second;
+  if (r.rerun) {
+    second.summary = r.rerun_summary;
+    second.checks = r.rerun_checks;
+  } else {
+    StudySpec tight = s;
+    tight.simulation = ConfirmationOptions(s.simulation);
+    const SampleResult c = run(tight, /*confirm=*/false);
+    ++*confirmation_simulations;
+    second.summary = c.summary;
+    second.checks = c.checks;
+  }
+  e.confirm_measure = Value(spec, second);
+  if (IsReadingOf34(spec.measure)) {
+    e.confirmed = Violates(s, spec, r.summary, r.checks, nullptr) &&
+                  Violates(s, spec, second.summary, second.checks, &r.summary.grid_e_norm);
+  } else {
+    e.confirmed = e.confirm_measure > spec.threshold &&
+                  r.summary.trajectory.broken == InvariantBreak::kNone &&
+                  second.summary.trajectory.broken == InvariantBreak::kNone;
   }
   return e;
 }
@@ -309,7 +343,10 @@ std::string PackRun(const FalsifyRun& r) {
   p.Put<std::uint64_t>(r.history.size());
   for (const FalsifyEvaluation& e : r.history) {
     p.PutDoubles(e.x);
-    for (double v : {e.measure, e.ratio_certified, e.ratio_printed, e.confirm_measure}) p.Put(v);
+    for (double v : {e.measure, e.ratio_certified, e.ratio_certified_after_transient, e.ratio_empirical,
+                     e.confirm_measure}) {
+      p.Put(v);
+    }
     p.Put(static_cast<int>(e.cls));
     p.Put(e.candidate);
     p.Put(e.confirmed);
@@ -334,7 +371,8 @@ FalsifyRun UnpackRun(const std::string& bytes) {
   r.history.resize(static_cast<std::size_t>(u.Get<std::uint64_t>()));
   for (FalsifyEvaluation& e : r.history) {
     e.x = u.GetDoubles();
-    for (double* v : {&e.measure, &e.ratio_certified, &e.ratio_printed, &e.confirm_measure}) {
+    for (double* v : {&e.measure, &e.ratio_certified, &e.ratio_certified_after_transient, &e.ratio_empirical,
+                      &e.confirm_measure}) {
       *v = u.Get<double>();
     }
     e.cls = static_cast<RunClass>(u.Get<int>());

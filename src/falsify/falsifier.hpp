@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "study/checks.hpp"
+#include "study/verdict.hpp"
 #include "study/distribute.hpp"
 #include "study/study.hpp"
 #include "tune/optimizer.hpp"
@@ -25,18 +25,28 @@ struct SearchBox {
 // Throws InvalidInput if the study has no uncertain parameter or a range is empty.
 SearchBox MakeSearchBox(const StudySpec& study, double tail = 1e-3);
 
-// Robustness measures. The two bound ratios use (34) with:
-//   certified  θ from the certified d0 of NOTES.md §4;
-//   printed    θ from d0 as (18) defines it (the sup over the simulated run).
-// theta_tilde_ratio and v_ratio are the ratios of (35) and (36); the rest are run metrics.
+// Robustness measures, named as the metrics of study/metrics.hpp. The readings of (34) use θ from
+//   ratio_certified[_after_transient]  the certified d0 (docs/theory.md), known before simulating;
+//   ratio_empirical[_after_transient]  the sup of |D| + |x_d^{(n)}| over the simulated horizon, a
+//                                      lower estimate of (18)'s d0: a violation is only suspected;
+// the _after_transient ones over t ≥ transient only, where (34) can be tight (at t = 0 it holds
+// by construction). theta_tilde_ratio and v_ratio are the ratios of (35) and (36); the rest are
+// run metrics, which need a threshold.
 enum class Measure {
-  kRatioCertified, kRatioPrinted, kThetaTildeRatio, kVRatio,
+  kRatioCertified, kRatioCertifiedAfterTransient, kRatioEmpirical, kRatioEmpiricalAfterTransient,
+  kThetaTildeRatio, kVRatio,
   kENormMaxAfterTransient, kENormFinal, kItae, kRms, kVAbsMax, kUAbsMax,
 };
 std::optional<Measure> ParseMeasure(const std::string& name);
-std::string ToString(Measure m);
-std::string MeasureNames();  // "ratio_certified, ratio_printed, ..., u_abs_max", for messages
+std::string ToString(Measure m);  // its metric name
+std::string MeasureNames();  // "ratio_certified, ..., u_abs_max", for messages
 bool IsBoundRatio(Measure m);  // a falsifying value is > 1 (the bound broken)
+bool IsReadingOf34(Measure m);  // one of the four readings of (34)
+// What a confirmed falsifying point is, and the name of the study file written for it:
+//   "counterexample"  a certified reading of (34) at bound_scale 1: it contradicts Theorem 1;
+//   "suspected"       an empirical reading at bound_scale 1: d0 was only estimated;
+//   "falsified"       anything else (a planted bound, (35), (36), a run metric's threshold).
+std::string FalsifiedKind(Measure m, double bound_scale);
 
 // CRS2 (seeded, so repeats differ) then Sbplx with 60% of the budget: on the planted problem of
 // docs/falsification.md this found the violation in 20 of 20 repeats, 0.3 in 19.
@@ -67,10 +77,15 @@ struct FalsifySpec {
 struct FalsifyEvaluation {
   std::vector<double> x;       // parameter values, SearchBox order
   double measure = 0.0;        // the searched value (bound ratios already divided by bound_scale)
-  double ratio_certified = kNaN, ratio_printed = kNaN;  // unscaled
-  RunClass cls = RunClass::kHolds;
+  double ratio_certified = kNaN, ratio_certified_after_transient = kNaN;  // unscaled
+  double ratio_empirical = kNaN;
+  RunClass cls = RunClass::kHolds;  // the point's class, as a study sample's
   bool candidate = false;      // measure > threshold with Theorem 1's assumptions met
-  bool confirmed = false;      // and again > threshold with BDF at 100x tighter tolerances
+  // and confirmed by a second integration at 100x tighter tolerances: for a reading of (34) both
+  // runs violate bound_scale · B beyond their resolution floors (the study's decision table at
+  // bound_scale 1 for the whole-horizon readings); otherwise the rerun exceeds the threshold too;
+  // never when either run broke an invariant.
+  bool confirmed = false;
   double confirm_measure = kNaN;
   std::string phase;           // "warm", "global", "local" or "random"
 };

@@ -24,7 +24,8 @@ nlohmann::json PointJson(const SearchBox& box, const FalsifyEvaluation& e) {
   for (std::size_t i = 0; i < box.names.size() && i < e.x.size(); ++i) p[box.names[i]] = e.x[i];
   return {{"measure", Finite(e.measure)},
           {"ratio_certified", Finite(e.ratio_certified)},
-          {"ratio_printed", Finite(e.ratio_printed)},
+          {"ratio_certified_after_transient", Finite(e.ratio_certified_after_transient)},
+          {"ratio_empirical", Finite(e.ratio_empirical)},
           {"class", ToString(e.cls)},
           {"candidate", e.candidate},
           {"confirmed", e.confirmed},
@@ -64,7 +65,7 @@ int PhaseCode(const std::string& phase) {
 }
 
 void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<FalsifyRun>& runs) {
-  std::vector<double> repeat, simulation, phase, measure, rc, rp, cls, candidate, confirmed, cm, best;
+  std::vector<double> repeat, simulation, phase, measure, rc, rct, rp, cls, candidate, confirmed, cm, best;
   std::vector<std::vector<double>> x(box.names.size());
   for (const FalsifyRun& r : runs) {
     double running = -std::numeric_limits<double>::infinity();
@@ -75,7 +76,8 @@ void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<Falsi
       phase.push_back(PhaseCode(e.phase));
       measure.push_back(e.measure);
       rc.push_back(e.ratio_certified);
-      rp.push_back(e.ratio_printed);
+      rct.push_back(e.ratio_certified_after_transient);
+      rp.push_back(e.ratio_empirical);
       cls.push_back(static_cast<int>(e.cls));
       candidate.push_back(e.candidate ? 1.0 : 0.0);
       confirmed.push_back(e.confirmed ? 1.0 : 0.0);
@@ -90,11 +92,12 @@ void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<Falsi
   g.WriteDataset("phase", phase, "code", "0 warm start, 1 global search, 2 local polish, 3 random sampling");
   g.WriteDataset("measure", measure, "", "the searched measure (bound ratios against bound_scale * B)");
   g.WriteDataset("best_so_far", best, "", "largest measure so far in this repeat");
-  g.WriteDataset("ratio_certified", rc, "1", "max ||e||/B, (34) with the certified d0");
-  g.WriteDataset("ratio_printed", rp, "1", "max ||e||/B, (34) with d0 of (18) over the run");
-  g.WriteDataset("class", cls, "code", "0 holds, 1 violates_certified, 2 violates_empirical_only, 3 assumption_not_met, 4 numerical_failure");
+  g.WriteDataset("ratio_certified", rc, "1", "max over the trajectory of ||e||/B, (34) with the certified d0");
+  g.WriteDataset("ratio_certified_after_transient", rct, "1", "the same over t >= transient");
+  g.WriteDataset("ratio_empirical", rp, "1", "max over the trajectory of ||e||/B, (34) with the empirical d0 (a lower estimate of (18)'s)");
+  g.WriteDataset("class", cls, "code", "class of the point as a study sample's: 0 holds, 1 violates_certified, 2 violates_empirical_only, 3 assumption_not_met, 4 numerical_failure, 5 inaccurate, 6 inconclusive");
   g.WriteDataset("candidate", candidate, "0/1", "measure > threshold with the assumptions met");
-  g.WriteDataset("confirmed", confirmed, "0/1", "still > threshold with BDF at 100x tighter tolerances");
+  g.WriteDataset("confirmed", confirmed, "0/1", "reproduced by a second integration at 100x tighter tolerances (docs/falsification.md)");
   g.WriteDataset("confirm_measure", cm, "", "the measure of the confirmation run (NaN: none)");
   for (std::size_t j = 0; j < x.size(); ++j) {
     g.WriteDataset(box.names[j], x[j], "", "uncertain parameter " + box.names[j] + " of the point");
@@ -126,24 +129,24 @@ void SetAt(toml::table& root, const std::string& key, double x) {
     const auto& [name, index] = path[s];
     const bool last = s + 1 == path.size();
     toml::node* node = table->get(name);
-    if (node == nullptr) throw InvalidInput("counterexample: study has no key '" + key + "'");
+    if (node == nullptr) throw InvalidInput("point file: study has no key '" + key + "'");
     if (index) {
       if (toml::array* a = node->as_array()) {
-        if (*index >= a->size()) throw InvalidInput("counterexample: index out of range in '" + key + "'");
+        if (*index >= a->size()) throw InvalidInput("point file: index out of range in '" + key + "'");
         if (last) {
           a->replace(a->cbegin() + static_cast<std::ptrdiff_t>(*index), x);
           return;
         }
         node = a->get(*index);
       } else if (!(node->is_table() && *index == 0)) {
-        throw InvalidInput("counterexample: '" + key + "' is not an array");
+        throw InvalidInput("point file: '" + key + "' is not an array");
       }
     } else if (last) {
       table->insert_or_assign(name, x);
       return;
     }
     table = node->as_table();
-    if (table == nullptr) throw InvalidInput("counterexample: '" + key + "' is not a table path");
+    if (table == nullptr) throw InvalidInput("point file: '" + key + "' is not a table path");
   }
 }
 }  // namespace
@@ -169,7 +172,8 @@ nlohmann::json FalsifyJson(const StudySpec& study, const FalsifySpec& spec, cons
   if (spec.random_baseline) j["random"] = MethodJson(o.box, o.random, o.random_stats);
   j["best_method"] = o.best_method;
   j["best"] = PointJson(o.box, o.best);
-  j["counterexample_confirmed"] = o.best.confirmed;
+  j["best_confirmed"] = o.best.confirmed;
+  j["falsified_kind"] = FalsifiedKind(spec.measure, spec.bound_scale);
   long sims = 0, confirm = 0;
   for (const auto* runs : {&o.search, &o.random}) {
     for (const FalsifyRun& r : *runs) {
@@ -197,8 +201,8 @@ void WriteFalsifyFile(const std::string& path, const StudySpec& study, const Fal
   });
 }
 
-std::string CounterexampleToml(const StudySpec& study, const SearchBox& box, const FalsifyEvaluation& point,
-                               const std::string& note) {
+std::string PointToml(const StudySpec& study, const SearchBox& box, const FalsifyEvaluation& point,
+                      const std::string& note, const std::string& kind) {
   toml::table root = toml::parse(study.source_text, study.name);
   for (std::size_t i = 0; i < box.names.size(); ++i) {
     const std::string& name = box.names[i];
@@ -209,15 +213,15 @@ std::string CounterexampleToml(const StudySpec& study, const SearchBox& box, con
     const auto p = std::find_if(study.parameters.begin(), study.parameters.end(),
                                 [&](const UncertainParameter& q) { return q.name == name; });
     if (p == study.parameters.end() || p->key.empty()) {
-      throw InvalidInput("counterexample: no study key for parameter '" + name + "'");
+      throw InvalidInput("point file: no study key for parameter '" + name + "'");
     }
     SetAt(root, p->key, point.x[i]);
   }
   if (toml::table* s = root["study"].as_table()) {
-    s->insert_or_assign("name", study.name + "_counterexample");
+    s->insert_or_assign("name", study.name + "_" + kind);
     s->insert_or_assign("samples", 1);
   } else {
-    root.insert_or_assign("study", toml::table{{"name", study.name + "_counterexample"}, {"samples", 1}});
+    root.insert_or_assign("study", toml::table{{"name", study.name + "_" + kind}, {"samples", 1}});
   }
   root.erase("tune");
   root.erase("falsify");
@@ -229,8 +233,8 @@ std::string CounterexampleToml(const StudySpec& study, const SearchBox& box, con
   os << "# Reproduce it with:  trackbound simulate THIS_FILE --json   (or: trackbound run THIS_FILE)\n\n";
   os << toml::toml_formatter(root) << "\n";
   // The file must reproduce the point exactly: read it back and compare every value.
-  const StudySpec back = ParseStudy(os.str(), "counterexample");
-  if (back.dims() != 0) throw InvalidInput("counterexample: the written study still has uncertain quantities");
+  const StudySpec back = ParseStudy(os.str(), kind);
+  if (back.dims() != 0) throw InvalidInput(kind + ": the written study still has uncertain quantities");
   return os.str();
 }
 

@@ -15,10 +15,11 @@ void WriteFalsifyFile(const std::string& path, const StudySpec& study, const Fal
                       const FalsifyOutcome& outcome, const nlohmann::json& summary);
 
 // The study file of one point of the box: the study's own text with every uncertain quantity
-// replaced by its value at x (SearchBox order), one sample, and no [tune] or [falsify] section.
+// replaced by its value at x (SearchBox order), one sample named <study>_<kind> ("worst",
+// "counterexample", "suspected", "falsified"), and no [tune] or [falsify] section.
 // `simulate FILE` (its nominal point) and `run FILE` (its sample 0) reproduce the point.
-std::string CounterexampleToml(const StudySpec& study, const SearchBox& box, const FalsifyEvaluation& point,
-                               const std::string& note);
+std::string PointToml(const StudySpec& study, const SearchBox& box, const FalsifyEvaluation& point,
+                      const std::string& note, const std::string& kind);
 // Writes text to path through CommitThroughPartial (InvalidInput if that fails).
 void WriteTextAtomically(const std::string& path, const std::string& text);
 

@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "io/h5.hpp"
+#include "study/metrics.hpp"
 
 namespace trackbound::io {
 
@@ -80,7 +81,7 @@ void WriteParametersGroup(const h5::Group& g, const ClosedLoop& loop) {
   g.SetAttribute("h_i", p.h_i);
   g.SetAttribute("h", p.h);
   g.SetAttribute("theta_hat0", p.theta_hat0);
-  g.SetAttribute("control_sign", p.sign == ControlSign::kCorrected ? "corrected" : "printed");
+  g.SetAttribute("control_sign", p.sign == ControlSign::kMinus ? "minus" : "printed");
   g.SetAttribute("reference_offset", c.reference.offset);
   g.SetAttribute("reference_amplitude", Terms(c.reference.terms, &Sinusoid::amplitude));
   g.SetAttribute("reference_omega", Terms(c.reference.terms, &Sinusoid::omega));
@@ -117,36 +118,45 @@ namespace {
 
 }  // namespace
 
-nlohmann::json SummaryJson(const RunSummary& s, const TheoremBound& bound) {
+nlohmann::json RunJson(const SampleResult& r, const TheoremBound& bound) {
   nlohmann::json j;
-  j["status"] = ToString(s.status.code);
-  j["status_message"] = s.status.message;
-  j["t_reached"] = s.status.t_reached;
-  j["e_norm_final"] = NumberOrNull(s.e_norm_final);
-  j["e_norm_max_after_1s"] = NumberOrNull(s.e_norm_max_after_transient);
-  j["theta_hat_final"] = NumberOrNull(s.theta_hat_final);
-  j["v_abs_max"] = s.v_abs_max;
-  j["u_abs_max"] = s.u_abs_max;
-  j["bound_ratio_max"] = s.bound_ratio_max;
-  j["bound_ratio_argmax_t"] = s.bound_ratio_argmax_t;
-  j["theta_tilde_ratio_max"] = s.theta_tilde_ratio_max;
-  j["v_bound_ratio_max"] = s.v_bound_ratio_max;
-  j["d0_certified"] = bound.d0;
-  j["d0_empirical"] = s.d0_empirical;
+  const auto class_name = [](double code) {
+    return std::isfinite(code) ? nlohmann::json(ToString(static_cast<RunClass>(static_cast<int>(code))))
+                               : nlohmann::json(nullptr);
+  };
+  const auto status_name = [](double code) {
+    return std::isfinite(code) ? nlohmann::json(ToString(static_cast<SimStatusCode>(static_cast<int>(code))))
+                               : nlohmann::json(nullptr);
+  };
+  for (const Metric& m : SampleMetrics()) {
+    const std::string name = m.name;
+    if (name == "index") continue;  // a point, not a sample
+    const double v = m.get(r);
+    if (name == "class" || name == "first_class" || name == "rerun_class" || name == "third_class") {
+      j[name] = class_name(v);
+    } else if (name == "status" || name == "rerun_status") {
+      j[name] = status_name(v);
+    } else if (name == "invariant_break") {
+      j[name] = ToString(r.summary.trajectory.broken);
+    } else {
+      j[name] = NumberOrNull(v);
+    }
+  }
+  j["status_message"] = r.summary.status.message;
+  j["invariant_message"] = r.summary.trajectory.broken_message;
+  j["decision_text"] = Describe(r.decision);
   j["theta"] = bound.theta;
+  j["theta_star"] = bound.theta_star;
   j["rho"] = bound.rho;
-  j["t_switching"] = NumberOrNull(s.t_switching);
-  j["rhs_evals"] = s.stats.rhs_evals;
-  j["steps"] = s.stats.steps;
-  j["jacobian_evals"] = s.stats.jacobian_evals;
-  j["error_test_failures"] = s.stats.error_test_failures;
-  j["wall_s"] = s.stats.wall_s;
+  j["jacobian_evals"] = r.summary.stats.jacobian_evals;
+  j["error_test_failures"] = r.summary.stats.error_test_failures;
+  j["wall_s"] = r.summary.stats.wall_s;
   return j;
 }
 
 void WriteSimulationFile(const std::string& path, const ClosedLoop& loop,
                          const TheoremBound& bound, const SimulationOptions& options,
-                         const RunSummary& summary, const Trace& trace) {
+                         const SampleResult& result, const Trace& trace) {
   WriteAtomically(path, [&](h5::File& file) {
     WriteProvenance(file, "trackbound/simulate");
     file.SetAttribute("horizon", options.horizon);
@@ -159,7 +169,7 @@ void WriteSimulationFile(const std::string& path, const ClosedLoop& loop,
 
     WriteParametersGroup(file.CreateGroup("parameters"), loop);
     WriteTheoremGroup(file.CreateGroup("theorem"), loop, bound);
-    WriteSummaryAttributes(file.CreateGroup("summary"), SummaryJson(summary, bound));
+    WriteSummaryAttributes(file.CreateGroup("summary"), RunJson(result, bound));
     WriteTracesGroup(file.CreateGroup("traces"), trace);
   });
 }
@@ -205,9 +215,11 @@ void WriteTracesGroup(const h5::Group& tg, const Trace& trace) {
   tg.WriteDataset("v", trace.v, "v", "designed control v of (21), with the minus sign");
   tg.WriteDataset("v_rate", trace.v_rate, "v/s", "dv/dt along the flow (forward mode)");
   tg.WriteDataset("u", trace.u, "u", "actuator output u = N(v), (2) or (3)");
+  tg.WriteDataset("deviation", trace.deviation, "u",
+                  "u - c v (hysteresis, Lemma 1) or N(v) - m v (dead zone, Lemma 2); 0 without an actuator");
   tg.WriteDataset("D", trace.D, "x^(n)", "lumped disturbance D(t) of (9)-(10): b u - rho v + d(t)");
   tg.WriteDataset("B", trace.bound, "x",
-                  "bound (34) on ||e(t)|| with theta from the certified d0 (NOTES.md 4-5)");
+                  "bound (34) on ||e(t)|| with theta from the certified d0 (docs/theory.md)");
   tg.WriteDataset("epsilon", trace.epsilon, "x", "boundary layer l exp(-2 sigma2 t) of (21)");
 }
 

@@ -8,6 +8,7 @@
 #include "core/bounds.hpp"
 #include "io/h5.hpp"
 #include "sim/simulate.hpp"
+#include "study/runner.hpp"
 
 namespace trackbound::io {
 
@@ -15,8 +16,11 @@ namespace trackbound::io {
 std::string ToolVersion();
 std::string GitRevision();
 
-// The JSON object printed by `simulate --json` (keys documented in docs/hdf5-schema.md).
-nlohmann::json SummaryJson(const RunSummary& summary, const TheoremBound& bound);
+// The JSON object of one simulated point, printed by `simulate --json` and stored as a simulate
+// file's /summary: every metric of study/metrics.hpp under its name (the same keys as a study's
+// per-sample datasets; classes and statuses by name), the theorem's constants and the solver's
+// statistics. Documented in docs/hdf5-schema.md.
+nlohmann::json RunJson(const SampleResult& result, const TheoremBound& bound);
 
 // The groups a simulate file consists of, reused for the traces kept in a study file.
 void WriteParametersGroup(const h5::Group& g, const ClosedLoop& loop);
@@ -35,7 +39,7 @@ void WriteAtomically(const std::string& path, const std::function<void(h5::File&
 // and renamed on success, so no half-written file carries the final name.
 void WriteSimulationFile(const std::string& path, const ClosedLoop& loop,
                          const TheoremBound& bound, const SimulationOptions& options,
-                         const RunSummary& summary, const Trace& trace);
+                         const SampleResult& result, const Trace& trace);
 
 // The Fig. 1 demonstration: hysteresis (2) driven by v(t), with Lemma 1's closed form beside it.
 struct HysteresisTrace {

@@ -748,17 +748,17 @@ std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& sou
   }
   if (const toml::node* v = t->get("objective")) {
     const std::string o = r.String(*v, "tune.objective");
-    if (o == "max_error_after_transient") spec.metric = TuneMetric::kMaxErrorAfterTransient;
+    if (o == "e_norm_max_after_transient") spec.metric = TuneMetric::kMaxErrorAfterTransient;
     else if (o == "itae") spec.metric = TuneMetric::kItae;
     else if (o == "rms") spec.metric = TuneMetric::kRms;
-    else r.Fail(v, "tune.objective", "'" + o + "' is not one of max_error_after_transient, itae, rms");
+    else r.Fail(v, "tune.objective", "'" + o + "' is not one of e_norm_max_after_transient, itae, rms");
   }
   if (const toml::node* v = t->get("effort")) {
     const std::string e = r.String(*v, "tune.effort");
     if (e == "none") spec.effort = EffortMetric::kNone;
-    else if (e == "max_v") spec.effort = EffortMetric::kMaxV;
+    else if (e == "v_abs_max") spec.effort = EffortMetric::kMaxV;
     else if (e == "v2_integral") spec.effort = EffortMetric::kV2Integral;
-    else r.Fail(v, "tune.effort", "'" + e + "' is not one of none, max_v, v2_integral");
+    else r.Fail(v, "tune.effort", "'" + e + "' is not one of none, v_abs_max, v2_integral");
   }
   if (const toml::node* v = t->get("effort_weight")) {
     spec.effort_weight = r.Number(*v, "tune.effort_weight");

@@ -26,49 +26,7 @@ constexpr std::size_t kEnvelopeCache = 1u << 20;
 namespace {
 // The nominal point is not a sample; its noise phases are those of sample 0.
 constexpr std::uint64_t kNominalIndex = ~std::uint64_t{0};
-double Flag(bool b) { return b ? 1.0 : 0.0; }
-double Code(SimStatusCode c) { return static_cast<double>(static_cast<int>(c)); }
-double ClassCode(RunClass c) { return static_cast<double>(static_cast<int>(c)); }
 }  // namespace
-
-const std::vector<SampleColumn>& SampleColumns() {
-  static const std::vector<SampleColumn> columns = {
-      {"index", "1", "sample index", [](const SampleResult& r) { return static_cast<double>(r.index); }},
-      {"class", "code", "0 holds, 1 violates_certified, 2 violates_empirical_only, 3 assumption_not_met, 4 numerical_failure",
-       [](const SampleResult& r) { return ClassCode(r.checks.cls); }},
-      {"status", "code", "0 reached_end, 1 step_size_underflow, 2 non_finite_state, 3 max_steps_exceeded, 4 solver_failure",
-       [](const SampleResult& r) { return Code(r.summary.status.code); }},
-      {"assumptions_met", "0/1", "1 if every assumption of Theorem 1 holds for this sample",
-       [](const SampleResult& r) { return Flag(r.checks.assumptions.empty()); }},
-      {"t_reached", "s", "last time the solution is valid at", [](const SampleResult& r) { return r.summary.status.t_reached; }},
-      {"ratio_certified", "1", "max_t ||e||/B(t), (34) with theta from the certified d0", [](const SampleResult& r) { return r.checks.ratio_certified; }},
-      {"ratio_empirical", "1", "max_t ||e||/B(t), (34) with theta from the empirical d0", [](const SampleResult& r) { return r.checks.ratio_empirical; }},
-      {"ratio_argmax_t", "s", "time of the largest ||e(t)|| exp(sigma1 t), where both ratios peak", [](const SampleResult& r) { return r.summary.e_scaled_argmax_t; }},
-      {"bound0_certified", "x", "B(0) of (34), certified theta", [](const SampleResult& r) { return r.checks.bound0_certified; }},
-      {"d0_certified", "x^(n)", "certified d0 (NOTES.md 4)", [](const SampleResult& r) { return r.checks.d0_certified; }},
-      {"d0_empirical", "x^(n)", "sup over the run of |D(t)| + |x_d^(n)(t)|", [](const SampleResult& r) { return r.checks.d0_empirical; }},
-      {"theta_tilde_ratio", "1", "max |theta* - theta_hat| / bound (35), certified theta", [](const SampleResult& r) { return r.checks.theta_tilde_ratio; }},
-      {"v_ratio", "1", "max |v| / (theta_hat f + 0.2785 theta_hat^2 f^2), (36)", [](const SampleResult& r) { return r.checks.v_ratio; }},
-      {"decay_rate", "1/s", "empirical decay rate of ||e|| (fit to the log of its running envelope), compare sigma1", [](const SampleResult& r) { return r.summary.decay_rate; }},
-      {"e_norm_max_after_transient", "x", "max ||e(t)|| for t >= transient", [](const SampleResult& r) { return r.summary.e_norm_max_after_transient; }},
-      {"e_norm_final", "x", "||e(T)||", [](const SampleResult& r) { return r.summary.e_norm_final; }},
-      {"rms", "x", "RMS of ||e|| over the run", [](const SampleResult& r) { return r.summary.rms; }},
-      {"itae", "x s^2", "integral of t ||e(t)|| dt", [](const SampleResult& r) { return r.summary.itae; }},
-      {"v_abs_max", "v", "max |v|", [](const SampleResult& r) { return r.summary.v_abs_max; }},
-      {"u_abs_max", "u", "max |u|", [](const SampleResult& r) { return r.summary.u_abs_max; }},
-      {"theta_hat_final", "1", "theta_hat(T)", [](const SampleResult& r) { return r.summary.theta_hat_final; }},
-      {"rhs_evals", "1", "right-hand-side evaluations", [](const SampleResult& r) { return static_cast<double>(r.summary.stats.rhs_evals); }},
-      {"steps", "1", "accepted steps", [](const SampleResult& r) { return static_cast<double>(r.summary.stats.steps); }},
-      {"rerun", "0/1", "1 if re-simulated with BDF at 100x tighter tolerances (a violation or a numerical failure)", [](const SampleResult& r) { return Flag(r.rerun); }},
-      {"confirmed", "0/1", "1 if the rerun violates too (violations) or fails too (numerical failures)", [](const SampleResult& r) { return Flag(r.confirmed); }},
-      {"confirm_class", "code", "class of the rerun (NaN if none)", [](const SampleResult& r) { return r.rerun ? ClassCode(r.confirm_checks.cls) : kNaN; }},
-      {"confirm_status", "code", "status of the rerun (NaN if none)", [](const SampleResult& r) { return r.rerun ? Code(r.confirm_summary.status.code) : kNaN; }},
-      {"confirm_ratio_certified", "1", "ratio_certified of the rerun", [](const SampleResult& r) { return r.rerun ? r.confirm_checks.ratio_certified : kNaN; }},
-      {"confirm_ratio_empirical", "1", "ratio_empirical of the rerun", [](const SampleResult& r) { return r.rerun ? r.confirm_checks.ratio_empirical : kNaN; }},
-      {"confirm_rhs_evals", "1", "RHS evaluations of the rerun", [](const SampleResult& r) { return r.rerun ? static_cast<double>(r.confirm_summary.stats.rhs_evals) : kNaN; }},
-  };
-  return columns;
-}
 
 std::vector<std::pair<std::string, double>> SampleRow(const StudySpec& spec, const SampleResult& r) {
   std::vector<std::pair<std::string, double>> row;
@@ -76,7 +34,7 @@ std::vector<std::pair<std::string, double>> SampleRow(const StudySpec& spec, con
   for (std::size_t i = 0; i < names.size(); ++i) {
     row.emplace_back(names[i], i < r.values.size() ? r.values[i] : kNaN);
   }
-  for (const SampleColumn& c : SampleColumns()) row.emplace_back(c.name, c.get(r));
+  for (const Metric& c : SampleMetrics()) row.emplace_back(c.name, c.get(r));
   return row;
 }
 
@@ -167,7 +125,7 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
     }
   };
   for (std::size_t p = 0; p < parameter_names.size(); ++p) copy(os, parameter_names[p], parameter_sets[p]);
-  for (std::size_t c = 0; c < SampleColumns().size(); ++c) copy(os, SampleColumns()[c].name, column_sets[c]);
+  for (std::size_t c = 0; c < SampleMetrics().size(); ++c) copy(os, SampleMetrics()[c].name, column_sets[c]);
   copy(old.OpenGroup("timing"), "wall_s", wall_set);
   const h5::Group env = old.OpenGroup("envelope");
   for (std::uint64_t r = 0; r < k; r += 512) {
@@ -208,7 +166,7 @@ StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int thr
                                  : "sampled noise rms " + Describe(spec.noise.rms);
     m.parameter_sets.push_back(m.samples.CreateDataset(m.parameter_names[i], n, 0, "", desc, 1024, 0, kColumnCache));
   }
-  for (const SampleColumn& c : SampleColumns()) {
+  for (const Metric& c : SampleMetrics()) {
     m.column_sets.push_back(m.samples.CreateDataset(c.name, n, 0, c.units, c.description, 1024, 0, kColumnCache));
   }
   const h5::Group env = m.file.CreateGroup("envelope");
@@ -235,7 +193,7 @@ StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int thr
   m.file.StartSwmrWrite();
   m.samples = m.file.OpenGroup("samples");
   for (const std::string& name : m.parameter_names) m.parameter_sets.push_back(m.samples.OpenDataset(name, kColumnCache));
-  for (const SampleColumn& c : SampleColumns()) m.column_sets.push_back(m.samples.OpenDataset(c.name, kColumnCache));
+  for (const Metric& c : SampleMetrics()) m.column_sets.push_back(m.samples.OpenDataset(c.name, kColumnCache));
   m.envelope_set = m.file.OpenGroup("envelope").OpenDataset("e_norm_samples", kEnvelopeCache);
   m.wall_set = m.file.OpenGroup("timing").OpenDataset("wall_s", kColumnCache);
 }
@@ -260,7 +218,7 @@ void StudyWriter::Write(std::span<const SampleResult> batch) {
     }
     h5::Group::WriteRows(m.parameter_sets[p], first, col);
   }
-  const std::vector<SampleColumn>& cols = SampleColumns();
+  const std::vector<Metric>& cols = SampleMetrics();
   for (std::size_t c = 0; c < cols.size(); ++c) {
     for (std::size_t k = 0; k < batch.size(); ++k) col[k] = cols[c].get(batch[k]);
     h5::Group::WriteRows(m.column_sets[c], first, col);
@@ -314,8 +272,9 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
     const SampleResult r = RunLoop(spec, config, index, values, &trace);
     if (index == kNominalIndex) g.SetAttribute("sample", "nominal");
     else g.SetAttribute("sample", static_cast<long>(index));
-    g.SetAttribute("class", ToString(r.checks.cls));
-    g.SetAttribute("ratio_certified", r.checks.ratio_certified);
+    g.SetAttribute("class", ToString(r.cls));
+    g.SetAttribute("ratio_certified", r.checks.certified.ratio);
+    g.SetAttribute("ratio_certified_after_transient", r.checks.certified.ratio_after_transient);
     g.SetAttribute("status", ToString(r.summary.status.code));
     const std::vector<std::string> names = ParameterNames(spec);
     for (std::size_t i = 0; i < names.size() && i < r.values.size(); ++i) g.SetAttribute(names[i], r.values[i]);
@@ -332,28 +291,42 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   const ClosedLoopConfig nominal = NominalConfig(spec, &nominal_values);
   const SampleResult nominal_result =
       write_run(m.file.CreateGroup("nominal"), nominal, kNominalIndex, nominal_values);
-  // The K worst by ratio_certified over all rows (also those copied on a resume); ties by index.
-  std::vector<std::uint64_t> worst_index;
-  {
-    WorstRuns ranked(static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
-    const std::vector<double> ratio = m.samples.ReadDataset("ratio_certified");
-    for (std::size_t i = 0; i < ratio.size(); ++i) ranked.Add(ratio[i], i);
-    worst_index = ranked.Indices();
-  }
+  // Per-sample columns read back once (also the rows copied on a resume).
+  const std::vector<double> cls = m.samples.ReadDataset("class");
+  const std::vector<double> ratio = m.samples.ReadDataset("ratio_certified");
+  const auto group_of = [&](std::size_t i) {
+    return std::isfinite(cls[i]) ? static_cast<int>(GroupOf(static_cast<RunClass>(static_cast<int>(cls[i])))) : -1;
+  };
+  // The K worst by ratio_certified among the samples the theorem covers (ties by index); the
+  // others are ranked apart in the summary, without traces.
+  const auto worst_of = [&](int group, std::size_t k) {
+    WorstRuns ranked(k);
+    for (std::size_t i = 0; i < ratio.size(); ++i) {
+      if (group_of(i) == group) ranked.Add(ratio[i], i);
+    }
+    return ranked.Indices();
+  };
+  const std::size_t keep = static_cast<std::size_t>(std::max(spec.keep_worst, 0));
+  const std::vector<std::uint64_t> worst_index = worst_of(static_cast<int>(ClassGroup::kTheoremApplies), keep);
   const h5::Group worst = m.file.CreateGroup("worst");
   const Design design = MakeDesign(spec);
+  const std::vector<std::string> names = ParameterNames(spec);
+  const auto sample_json = [&](std::uint64_t i) {
+    nlohmann::json w = {{"sample", i}};
+    for (const char* metric : {"class", "ratio_certified", "ratio_certified_after_transient", "ratio_empirical"}) {
+      const double v = m.samples.ReadRows(metric, static_cast<std::size_t>(i), 1)[0];
+      if (std::string(metric) == "class") w["class"] = ToString(static_cast<RunClass>(static_cast<int>(v)));
+      else w[metric] = v;
+    }
+    for (const std::string& name : names) w["parameters"][name] = m.samples.ReadRows(name, static_cast<std::size_t>(i), 1)[0];
+    return w;
+  };
   nlohmann::json worst_json = nlohmann::json::array();
   for (std::size_t k = 0; k < worst_index.size(); ++k) {
     std::vector<double> values;
     const ClosedLoopConfig c = SampleConfig(spec, design, worst_index[k], &values);
-    const SampleResult r = write_run(worst.CreateGroup("rank_" + std::to_string(k + 1)), c,
-                                     worst_index[k], values);
-    nlohmann::json w = {{"sample", worst_index[k]}, {"class", ToString(r.checks.cls)},
-                        {"ratio_certified", r.checks.ratio_certified},
-                        {"ratio_empirical", r.checks.ratio_empirical}};
-    const std::vector<std::string> names = ParameterNames(spec);
-    for (std::size_t i = 0; i < names.size() && i < values.size(); ++i) w["parameters"][names[i]] = values[i];
-    worst_json.push_back(w);
+    write_run(worst.CreateGroup("rank_" + std::to_string(k + 1)), c, worst_index[k], values);
+    worst_json.push_back(sample_json(worst_index[k]));
   }
 
   // Envelope quantiles from the streaming histograms (exact min and max).
@@ -379,74 +352,135 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   std::vector<double> b_min(g), b_nominal(g);
   for (std::size_t i = 0; i < g; ++i) {
     b_min[i] = b0_min * std::exp(-sigma1 * env_t[i]);
-    b_nominal[i] = nominal_result.checks.bound0_certified * std::exp(-sigma1 * env_t[i]);
+    b_nominal[i] = nominal_result.checks.certified.bound0 * std::exp(-sigma1 * env_t[i]);
   }
   env.WriteDataset("B_min", b_min, "x", "smallest certified bound (34) over the samples");
   env.WriteDataset("B_nominal", b_nominal, "x", "certified bound (34) of the nominal run");
 
-  // Summary: counts, Clopper-Pearson bounds, quantiles, worst runs.
+  // Summary: the decision table's counts, Clopper-Pearson bounds, statistics per class group.
   nlohmann::json s;
   s["study"] = spec.name;
   s["samples"] = spec.samples;
   s["seed"] = spec.seed;
   s["design"] = ToString(spec.design);
-  std::vector<std::uint64_t> count(kNumRunClasses, 0), confirmed_count(kNumRunClasses, 0);
-  std::uint64_t missing = 0;
+  std::vector<std::uint64_t> count(kNumRunClasses, 0), first_count(kNumRunClasses, 0);
+  std::vector<std::uint64_t> row_count(kNumDecisionRows, 0), third_row_count(kNumDecisionRows, 0);
+  std::uint64_t missing = 0, reruns = 0, third_runs = 0, breaks = 0, d0_above = 0;
   {
-    const std::vector<double> cls = m.samples.ReadDataset("class");
-    const std::vector<double> confirmed = m.samples.ReadDataset("confirmed");
+    const std::vector<double> first = m.samples.ReadDataset("first_class");
+    const std::vector<double> row = m.samples.ReadDataset("decision");
+    const std::vector<double> row3 = m.samples.ReadDataset("decision_third");
+    const std::vector<double> rerun = m.samples.ReadDataset("rerun");
+    const std::vector<double> third = m.samples.ReadDataset("third_class");
+    const std::vector<double> broken = m.samples.ReadDataset("invariant_break");
+    const std::vector<double> d0e = m.samples.ReadDataset("d0_empirical");
+    const std::vector<double> d0c = m.samples.ReadDataset("d0_certified");
+    const std::vector<double> met = m.samples.ReadDataset("assumptions_met");
     for (std::size_t i = 0; i < n; ++i) {
       if (!std::isfinite(cls[i])) {
         ++missing;
         continue;
       }
-      const auto c = static_cast<std::size_t>(cls[i]);
-      ++count[c];
-      if (confirmed[i] == 1.0) ++confirmed_count[c];
+      ++count[static_cast<std::size_t>(cls[i])];
+      ++first_count[static_cast<std::size_t>(first[i])];
+      if (std::isfinite(row[i])) ++row_count[static_cast<std::size_t>(row[i])];
+      if (std::isfinite(row3[i])) ++third_row_count[static_cast<std::size_t>(row3[i])];
+      if (rerun[i] == 1.0) ++reruns;
+      if (std::isfinite(third[i])) ++third_runs;
+      if (broken[i] != 0.0 && met[i] == 1.0) ++breaks;
+      if (met[i] == 1.0 && d0e[i] > d0c[i]) ++d0_above;
     }
   }
   for (int c = 0; c < kNumRunClasses; ++c) {
     s["classes"][ToString(static_cast<RunClass>(c))] = count[static_cast<std::size_t>(c)];
+    s["first_run_classes"][ToString(static_cast<RunClass>(c))] = first_count[static_cast<std::size_t>(c)];
   }
-  // Rates are over the conclusive runs: those that could have shown a violation. A numerical
-  // failure or an unmet assumption is neither a pass nor a violation, and is reported apart.
+  nlohmann::json table = nlohmann::json::array();
+  for (const DecisionRowInfo& info : DecisionTable()) {
+    const auto k = static_cast<std::size_t>(info.row);
+    nlohmann::json row = {{"row", k}, {"first", info.first}, {"rerun", info.rerun},
+                          {"final", info.final_class}, {"counted", info.counted}, {"count", row_count[k]}};
+    if (info.row == DecisionRow::kThirdRun) {
+      row["by_row_of_rerun_and_third_run"] = nlohmann::json::object();
+      for (int r = 0; r < kNumDecisionRows; ++r) {
+        if (third_row_count[static_cast<std::size_t>(r)] > 0) {
+          row["by_row_of_rerun_and_third_run"][std::to_string(r)] = third_row_count[static_cast<std::size_t>(r)];
+        }
+      }
+    }
+    table.push_back(row);
+  }
+  s["decision_table"] = table;
+  s["reruns"] = reruns;
+  s["third_runs"] = third_runs;
+  s["missing_rows"] = missing;
+  // Sanity counters of the first runs the theorem covers: a correct simulation has neither.
+  s["first_runs_with_invariant_break"] = breaks;
+  s["first_runs_with_d0_empirical_above_certified"] = d0_above;
+  // Rates are over the conclusive runs: those the theorem covers and that were decided.
   const auto at = [&](RunClass c) { return count[static_cast<std::size_t>(c)]; };
   const std::uint64_t trials =
       at(RunClass::kHolds) + at(RunClass::kViolatesCertified) + at(RunClass::kViolatesEmpiricalOnly);
   s["conclusive_runs"] = trials;
-  const std::uint64_t failures = at(RunClass::kNumericalFailure);
-  const std::uint64_t failed_again = confirmed_count[static_cast<std::size_t>(RunClass::kNumericalFailure)];
-  s["numerical_failures"] = {{"count", failures},
-                             {"failed_again_at_100x_tighter", failed_again},
-                             {"completed_at_100x_tighter", failures - failed_again}};
-  s["missing_rows"] = missing;
-  const std::string excluded = " (excluded: " + std::to_string(at(RunClass::kNumericalFailure)) +
-                               " numerical failures, " + std::to_string(at(RunClass::kAssumptionNotMet)) +
-                               " with an assumption not met)";
-  for (RunClass c : {RunClass::kViolatesCertified, RunClass::kViolatesEmpiricalOnly}) {
-    const std::uint64_t k = confirmed_count[static_cast<std::size_t>(c)];
+  nlohmann::json excluded = nlohmann::json::object();
+  std::string excluded_text;
+  for (RunClass c : {RunClass::kAssumptionNotMet, RunClass::kNumericalFailure, RunClass::kInaccurate,
+                     RunClass::kInconclusive}) {
+    excluded[ToString(c)] = at(c);
+    excluded_text += (excluded_text.empty() ? "" : ", ") + std::to_string(at(c)) + " " + ToString(c);
+  }
+  s["excluded"] = excluded;
+  const auto rate = [&](const std::string& what, std::uint64_t k) {
     const double upper = ClopperPearsonUpper(k, trials, 0.95);
-    s["violations"][ToString(c)] = {
-        {"observed", at(c)},
-        {"confirmed", k},
+    return nlohmann::json{
+        {"count", k},
         {"rate", trials ? static_cast<double>(k) / static_cast<double>(trials) : 0.0},
         {"clopper_pearson_upper_95", upper},
-        {"statement", (k == 0 ? "no confirmed violation in " + std::to_string(trials) + " conclusive runs"
-                              : std::to_string(k) + " confirmed violations in " + std::to_string(trials) +
-                                    " conclusive runs") +
-                          excluded + "; rate below " + FormatValue(upper) +
+        {"statement", (k == 0 ? "no " + what + " in " : std::to_string(k) + " " + what + " in ") +
+                          std::to_string(trials) + " conclusive runs (excluded: " + excluded_text +
+                          "); rate below " + FormatValue(upper) +
                           " with 95% confidence (exact one-sided Clopper-Pearson)"}};
+  };
+  s["violations"]["certified"] =
+      rate("confirmed violation of the certified bound (34)", at(RunClass::kViolatesCertified));
+  // A certified violation breaks the empirical reading too (its bound is smaller).
+  s["violations"]["empirical"] =
+      rate("confirmed violation of the empirical reading (suspected only)",
+           at(RunClass::kViolatesCertified) + at(RunClass::kViolatesEmpiricalOnly));
+  // Statistics per class group.
+  for (int grp = 0; grp < 3; ++grp) {
+    nlohmann::json gj;
+    std::uint64_t members = 0;
+    for (int c = 0; c < kNumRunClasses; ++c) {
+      if (static_cast<int>(GroupOf(static_cast<RunClass>(c))) == grp) {
+        gj["classes"].push_back(ToString(static_cast<RunClass>(c)));
+        members += count[static_cast<std::size_t>(c)];
+      }
+    }
+    gj["count"] = members;
+    for (const Metric& metric : SampleMetrics()) {
+      if (!metric.summarised) continue;
+      const std::vector<double> all = m.samples.ReadDataset(metric.name);
+      std::vector<double> mine;
+      for (std::size_t i = 0; i < all.size(); ++i) {
+        if (group_of(i) == grp) mine.push_back(all[i]);
+      }
+      gj["quantiles"][metric.name] = QuantileJson(std::move(mine));
+    }
+    nlohmann::json w = nlohmann::json::array();
+    if (grp == static_cast<int>(ClassGroup::kTheoremApplies)) {
+      w = worst_json;
+    } else {
+      for (std::uint64_t i : worst_of(grp, keep)) w.push_back(sample_json(i));
+    }
+    gj["worst"] = w;
+    s["groups"][ToString(static_cast<ClassGroup>(grp))] = gj;
   }
-  s["bound_ratio_max"] = NumberOrNull(Quantile(m.samples.ReadDataset("ratio_certified"), 1.0));
-  for (const char* metric : {"ratio_certified", "ratio_empirical", "theta_tilde_ratio", "v_ratio", "decay_rate", "e_norm_max_after_transient",
-                             "e_norm_final", "rms", "itae", "v_abs_max", "u_abs_max",
-                             "theta_hat_final", "rhs_evals", "steps"}) {
-    s["quantiles"][metric] = QuantileJson(m.samples.ReadDataset(metric));
-  }
-  s["sigma1"] = sigma1;
   s["worst"] = worst_json;
-  s["nominal"] = {{"ratio_certified", nominal_result.checks.ratio_certified},
-                  {"class", ToString(nominal_result.checks.cls)}};
+  s["nominal"] = {{"ratio_certified", nominal_result.checks.certified.ratio},
+                  {"ratio_certified_after_transient", nominal_result.checks.certified.ratio_after_transient},
+                  {"class", ToString(nominal_result.cls)}};
+  s["sigma1"] = sigma1;
   s["threads"] = m.threads;
   s["wall_s"] = outcome.wall_s;
   s["write_s"] = m.write_s;  // of wall_s, the time spent writing the per-sample rows
@@ -478,6 +512,7 @@ nlohmann::json ReadStudySummary(const std::string& path) {
 std::string FormatStudySummary(const nlohmann::json& s) {
   std::ostringstream os;
   os.precision(4);
+  const auto num = [](const nlohmann::json& v) { return v.is_null() ? std::nan("") : v.get<double>(); };
   os << "study " << s["study"].get<std::string>() << ": " << s["samples"] << " samples ("
      << s["design"].get<std::string>() << ", seed " << s["seed"] << "), " << s["threads"]
      << " threads, " << s["wall_s"].get<double>() << " s, " << s["runs_per_s"].get<double>()
@@ -485,33 +520,50 @@ std::string FormatStudySummary(const nlohmann::json& s) {
   os << "  classes:";
   for (const auto& [k, v] : s["classes"].items()) os << "  " << k << " " << v;
   os << "\n";
-  if (s.contains("numerical_failures") && s["numerical_failures"]["count"].get<std::uint64_t>() > 0) {
-    const auto& nf = s["numerical_failures"];
-    os << "  numerical_failure: " << nf["count"] << " runs ended early; at 100x tighter tolerances "
-       << nf["completed_at_100x_tighter"] << " reached the end, " << nf["failed_again_at_100x_tighter"]
-       << " failed again\n";
-  }
-  for (const auto& [k, v] : s["violations"].items()) {
-    os << "  " << k << ": " << v["observed"] << " observed, " << v["confirmed"]
-       << " confirmed at 100x tighter tolerances;\n    " << v["statement"].get<std::string>() << "\n";
-  }
-  os << "  quantiles            min        5%        50%        95%        max\n";
-  for (const auto& item : s["quantiles"].items()) {
-    const std::string& k = item.key();
-    const nlohmann::json& q = item.value();
-    char line[200];
-    const auto num = [&](const char* key) { return q[key].is_null() ? std::nan("") : q[key].get<double>(); };
-    std::snprintf(line, sizeof line, "  %-26s %10.4g %10.4g %10.4g %10.4g %10.4g\n", k.c_str(),
-                  num("min"), num("q05"), num("q50"), num("q95"), num("max"));
+  os << "  decision table (first run, rerun at 100x tighter tolerances -> class): " << s["reruns"]
+     << " reruns, " << s["third_runs"] << " third runs\n";
+  for (const auto& row : s["decision_table"]) {
+    char line[320];
+    std::snprintf(line, sizeof line, "    %2d  %-44s %-36s -> %-24s %8llu  (%s)\n", row["row"].get<int>(),
+                  row["first"].get<std::string>().c_str(), row["rerun"].get<std::string>().c_str(),
+                  row["final"].get<std::string>().c_str(),
+                  static_cast<unsigned long long>(row["count"].get<std::uint64_t>()),
+                  row["counted"].get<std::string>().c_str());
     os << line;
-  }
-  os << "  worst runs (largest ||e||/B, certified):\n";
-  for (const auto& w : s["worst"]) {
-    os << "    sample " << w["sample"] << ": ratio " << w["ratio_certified"] << " (" << w["class"].get<std::string>() << ")";
-    if (w.contains("parameters")) {
-      for (const auto& [k, v] : w["parameters"].items()) os << " " << k << "=" << v;
+    if (row.contains("by_row_of_rerun_and_third_run")) {
+      for (const auto& [r, c] : row["by_row_of_rerun_and_third_run"].items()) {
+        os << "          of which by row " << r << " on (rerun, third run): " << c << "\n";
+      }
     }
-    os << "\n";
+  }
+  for (const char* reading : {"certified", "empirical"}) {
+    os << "  " << reading << ": " << s["violations"][reading]["statement"].get<std::string>() << "\n";
+  }
+  os << "  first runs (theorem applies) breaking an invariant: " << s["first_runs_with_invariant_break"]
+     << "; with d0_empirical > d0_certified: " << s["first_runs_with_d0_empirical_above_certified"] << "\n";
+  for (const auto& [name, g] : s["groups"].items()) {
+    os << "  " << name << " (" << g["count"] << " samples:";
+    for (const auto& c : g["classes"]) os << " " << c.get<std::string>();
+    os << ")\n";
+    if (g["count"].get<std::uint64_t>() == 0) continue;
+    os << "    quantiles                          min         5%        50%        95%        max\n";
+    for (const auto& item : g["quantiles"].items()) {
+      const nlohmann::json& q = item.value();
+      char line[240];
+      std::snprintf(line, sizeof line, "    %-32s %10.4g %10.4g %10.4g %10.4g %10.4g\n", item.key().c_str(),
+                    num(q["min"]), num(q["q05"]), num(q["q50"]), num(q["q95"]), num(q["max"]));
+      os << line;
+    }
+    os << "    worst runs (largest ratio_certified):\n";
+    for (const auto& w : g["worst"]) {
+      os << "      sample " << w["sample"] << ": ratio_certified " << num(w["ratio_certified"])
+         << ", after the transient " << num(w["ratio_certified_after_transient"]) << " ("
+         << w["class"].get<std::string>() << ")";
+      if (w.contains("parameters")) {
+        for (const auto& [k, v] : w["parameters"].items()) os << " " << k << "=" << num(v);
+      }
+      os << "\n";
+    }
   }
   return os.str();
 }
@@ -529,7 +581,7 @@ StoredSample ReadStoredSample(const std::string& path, std::uint64_t i) {
   const h5::Group g = f.OpenGroup("samples");
   const StudySpec spec = ParseStudy(out.study_text, out.study_name + " (stored in " + path + ")");
   for (const std::string& name : ParameterNames(spec)) out.values.emplace_back(name, g.ReadDataset(name)[i]);
-  for (const SampleColumn& c : SampleColumns()) out.values.emplace_back(c.name, g.ReadDataset(c.name)[i]);
+  for (const Metric& c : SampleMetrics()) out.values.emplace_back(c.name, g.ReadDataset(c.name)[i]);
   return out;
 }
 

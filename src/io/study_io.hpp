@@ -9,18 +9,13 @@
 #include <vector>
 
 #include "io/h5.hpp"
+#include "study/metrics.hpp"
 #include "study/runner.hpp"
 
 namespace trackbound::io {
 
-// One per-sample dataset under /samples (besides the parameters).
-struct SampleColumn {
-  const char* name;
-  const char* units;
-  const char* description;
-  double (*get)(const SampleResult&);
-};
-const std::vector<SampleColumn>& SampleColumns();
+// The per-sample datasets under /samples are the parameters and the metrics of
+// study/metrics.hpp (SampleMetrics), under their names.
 
 class StudyWriter : public StudySink {
  public:

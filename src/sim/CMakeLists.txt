@@ -2,7 +2,8 @@
 add_library(trackbound_sim
   hysteresis_demo.cpp
   integrator.cpp
-  simulate.cpp)
+  simulate.cpp
+  trajectory.cpp)
 target_link_libraries(trackbound_sim
   PUBLIC trackbound_core
   PRIVATE SUNDIALS::cvode_shared SUNDIALS::arkode_shared SUNDIALS::nvecserial_shared

@@ -53,6 +53,9 @@ void IntegratorOptions::Validate() const {
   if (max_error_test_failures < 1) {
     ThrowViolation("integrator.max_error_test_failures", max_error_test_failures, ">= 1");
   }
+  if (!(newton_coefficient > 0.0 && newton_coefficient <= 1.0)) {
+    ThrowViolation("integrator.newton_coefficient", newton_coefficient, "0 < newton_coefficient <= 1");
+  }
   if (!(max_step >= 0.0) || !std::isfinite(max_step)) {
     ThrowViolation("integrator.max_step", max_step, "max_step >= 0 (0: no limit)");
   }
@@ -152,6 +155,7 @@ class CvodeStepper : public Stepper {
     if (o.initial_step > 0.0) CVodeSetInitStep(mem_, o.initial_step);
     CVodeSetMaxHnilWarns(mem_, -1);
     CVodeSetMaxErrTestFails(mem_, o.max_error_test_failures);
+    CVodeSetNonlinConvCoef(mem_, o.newton_coefficient);
     out_.reset(N_VNew_Serial(n, ctx));
   }
   ~CvodeStepper() override { CVodeFree(&mem_); }

@@ -21,10 +21,17 @@ std::optional<Method> ParseMethod(std::string_view name);  // "bdf", "dopri5"
 
 struct IntegratorOptions {
   Method method = Method::kBdf;
-  // Defaults chosen by measurement (docs/performance.md): θ̂(20 s) of both paper examples within
-  // 2e-5 relative of a 1000x tighter reference, at the lowest cost among the tolerances tried.
-  double rtol = 1e-7;         // relative tolerance, > 0
-  double atol = 1e-10;        // absolute tolerance, > 0, for every state
+  // Defaults chosen by measurement (docs/performance.md). The loop is integrated in the error
+  // coordinates e (ClosedLoop), so atol bounds the error of e itself. At these values θ̂(20 s) of
+  // Example 1 is within 2.5e-6 and of Example 2 within 2.7e-7 of a reference at rtol 1e-11, at
+  // the cost per run the previous defaults (1e-7, 1e-10 in X coordinates) had.
+  double rtol = 1e-6;         // relative tolerance, > 0
+  double atol = 1e-9;         // absolute tolerance, > 0, for every state
+  // CVODE's Newton iteration stops when its estimated error is below this fraction of the error
+  // test's (CVodeSetNonlinConvCoef). CVODE's 0.1 let the corrector stop before the hysteresis
+  // deviation w had converged: w then drifted through Lemma 1's band by up to 0.9% in the
+  // Example 1 study; with 1e-3 by at most 4.4e-5 of it, at the same cost (docs/performance.md).
+  double newton_coefficient = 1e-3;  // (0, 1]; BDF only
   long max_steps = 2'000'000; // total step budget over the whole run, ≥ 1
   double max_step = 0.0;      // largest step size (s); 0 means no limit
   double initial_step = 0.0;  // first step size (s); 0 lets the solver choose

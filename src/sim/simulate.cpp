@@ -22,8 +22,9 @@ void SimulationOptions::Validate() const {
 SimulationOptions ConfirmationOptions(const SimulationOptions& options) {
   SimulationOptions tight = options;
   tight.integrator.method = Method::kBdf;
-  tight.integrator.rtol /= 100.0;
-  tight.integrator.atol /= 100.0;
+  // 100x tighter, but not below what double precision can deliver (IntegratorOptions::Validate).
+  tight.integrator.rtol = std::max(options.integrator.rtol / 100.0, 1e-14);
+  tight.integrator.atol = std::max(options.integrator.atol / 100.0, 1e-300);
   tight.envelope_points = 0;
   return tight;
 }
@@ -73,74 +74,116 @@ double DecayRate(const std::vector<double>& t, const std::vector<double>& e, dou
 }
 }  // namespace
 
-RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
-                    const SimulationOptions& options, Trace* trace) {
-  constexpr double kKappa = 0.2785;  // (36)
-  RunSummary sum;
-  const int n = loop.order();
-  const double pb_norm = loop.controller().PB().norm();
-  if (trace != nullptr) {
-    *trace = Trace{};
-    trace->n = n;
+void RunSummary::DropGrids() {
+  grid_e_norm = {};
+  grid_t = {};
+  trajectory.window_max = {};
+  trajectory.window_max_floor = {};
+  trajectory.window_upper = {};
+}
+
+double RunSummary::e_norm_max_after_transient() const {
+  return std::isnan(trajectory.e_norm_after_transient.t) ? kNaN : trajectory.e_norm_after_transient.value;
+}
+
+namespace {
+
+// Sees every accepted step: the trajectory checks on each piece of it between output times (and
+// t = transient), and the signals at the output times for the traces and the grid metrics.
+class SimulationObserver : public StepObserver {
+ public:
+  SimulationObserver(const ClosedLoop& loop, const TheoremBound& bound,
+                     const SimulationOptions& options, const std::vector<double>& grid,
+                     TrajectoryChecker& checker, RunSummary& sum, Trace* trace)
+      : loop_(loop), bound_(bound), options_(options), grid_(grid), checker_(checker), sum_(sum),
+        trace_(trace), n_(loop.order()), z_(static_cast<std::size_t>(loop.state_size())),
+        z_dot_(static_cast<std::size_t>(loop.state_size())) {
+    sum_.grid_e_norm.assign(grid.size(), kNaN);
+    pb_norm_ = loop.controller().PB().norm();
   }
 
-  const double sigma1 = loop.config().controller.sigma1;
-  std::vector<double> ts, es;  // ‖e‖ on the grid, for the decay fit and the envelope
-  double prev_t = 0.0, prev_e = 0.0, prev_v = 0.0, int_te = 0.0, int_e2 = 0.0, int_v2 = 0.0;
-  const auto observe = [&](double t, const double* z) {
-    const LoopSignals sig = loop.Evaluate(t, z);
-    if (!ts.empty()) {
-      const double dt = t - prev_t;
-      int_te += 0.5 * dt * (prev_t * prev_e + t * sig.e_norm);
-      int_e2 += 0.5 * dt * (prev_e * prev_e + sig.e_norm * sig.e_norm);
-      int_v2 += 0.5 * dt * (prev_v * prev_v + sig.v * sig.v);
+  void OnStart(double t0, const double* z0) override {
+    loop_.Rhs(t0, z0, z_dot_.data());  // exact dz/dt at the start
+    checker_.Start(loop_.Check(t0, z0, z_dot_.data()));
+    Output(0, z0);
+    next_ = 1;
+  }
+
+  void OnStep(double t_left, double t_right, const double* z, const DenseOutput& dense) override {
+    const auto at = [&](double t) {
+      dense.At(t, 0, z_.data());
+      dense.At(t, 1, z_dot_.data());
+      return loop_.Check(t, z_.data(), z_dot_.data());
+    };
+    // The pieces end at each output time inside the step, at t = transient, and at t_right.
+    double cut = t_left;
+    std::size_t g = next_;
+    for (;;) {
+      double b = t_right;
+      if (g < grid_.size() && grid_[g] < b) b = grid_[g];
+      if (options_.transient > cut && options_.transient < b) b = options_.transient;
+      CheckPoint pb;
+      if (b == t_right) {
+        dense.At(t_right, 1, z_dot_.data());
+        pb = loop_.Check(t_right, z, z_dot_.data());
+      } else {
+        pb = at(b);
+      }
+      checker_.Segment(pb, at);
+      cut = b;
+      if (g < grid_.size() && grid_[g] == b) ++g;
+      if (b == t_right) break;
     }
-    prev_v = sig.v;
-    prev_t = t;
-    prev_e = sig.e_norm;
-    ts.push_back(t);
-    es.push_back(sig.e_norm);
-    const double scaled = sig.e_norm * std::exp(sigma1 * t);
-    if (scaled > sum.e_scaled_max) {
-      sum.e_scaled_max = scaled;
-      sum.e_scaled_argmax_t = t;
+    checker_.AcceptedStep();
+    // Output times in (t_left, t_right].
+    while (next_ < grid_.size() && grid_[next_] <= t_right) {
+      if (grid_[next_] == t_right) {
+        Output(next_, z);
+      } else {
+        dense.At(grid_[next_], 0, z_.data());
+        Output(next_, z_.data());
+      }
+      ++next_;
     }
-    sum.theta_hat_min = std::isnan(sum.theta_hat_min) ? sig.theta_hat : std::min(sum.theta_hat_min, sig.theta_hat);
-    sum.theta_hat_max = std::isnan(sum.theta_hat_max) ? sig.theta_hat : std::max(sum.theta_hat_max, sig.theta_hat);
-    sum.e_norm_final = sig.e_norm;
-    sum.theta_hat_final = sig.theta_hat;
-    if (t >= options.transient) {
-      sum.e_norm_max_after_transient = std::isnan(sum.e_norm_max_after_transient)
-                                           ? sig.e_norm
-                                           : std::max(sum.e_norm_max_after_transient, sig.e_norm);
+  }
+
+  double last_output_time() const { return prev_t_; }
+  const std::vector<double>& grid_t() const { return ts_; }
+  const std::vector<double>& grid_e() const { return es_; }
+  double int_te = 0.0, int_e2 = 0.0, int_v2 = 0.0;
+
+ private:
+  void Output(std::size_t i, const double* z) {
+    const double t = grid_[i];
+    const LoopSignals sig = loop_.Evaluate(t, z);
+    if (!ts_.empty()) {
+      const double dt = t - prev_t_;
+      int_te += 0.5 * dt * (prev_t_ * prev_e_ + t * sig.e_norm);
+      int_e2 += 0.5 * dt * (prev_e_ * prev_e_ + sig.e_norm * sig.e_norm);
+      int_v2 += 0.5 * dt * (prev_v_ * prev_v_ + sig.v * sig.v);
     }
-    sum.v_abs_max = std::max(sum.v_abs_max, std::abs(sig.v));
-    sum.u_abs_max = std::max(sum.u_abs_max, std::abs(sig.u));
-    const double B = bound.ErrorBound(t);  // (34)
-    const double ratio = sig.e_norm / B;
-    if (ratio > sum.bound_ratio_max) {
-      sum.bound_ratio_max = ratio;
-      sum.bound_ratio_argmax_t = t;
+    prev_v_ = sig.v;
+    prev_t_ = t;
+    prev_e_ = sig.e_norm;
+    ts_.push_back(t);
+    es_.push_back(sig.e_norm);
+    sum_.grid_e_norm[i] = sig.e_norm;
+    if (std::isnan(sum_.t_switching)) {
+      // The integrator resolves s = PB·e only to ‖PB‖ times its per-step allowance of e.
+      double allowance = 0.0;
+      for (int k = 0; k < n_; ++k) {
+        const double a = options_.integrator.rtol * std::abs(sig.e[k]) + options_.integrator.atol;
+        allowance += a * a;
+      }
+      if (sig.epsilon < pb_norm_ * std::sqrt(allowance)) sum_.t_switching = t;
     }
-    const double theta_tilde = bound.theta_star - sig.theta_hat;  // (25)
-    sum.theta_tilde_ratio_max =
-        std::max(sum.theta_tilde_ratio_max, std::abs(theta_tilde) / bound.theta_tilde_bound);
-    const double a = sig.theta_hat * sig.f;
-    const double v_cap = a + kKappa * a * a;  // (36)
-    if (v_cap > 0.0) sum.v_bound_ratio_max = std::max(sum.v_bound_ratio_max, std::abs(sig.v) / v_cap);
-    sum.d0_empirical = std::max(sum.d0_empirical, std::abs(sig.D) + std::abs(sig.x_d_n));
-    if (std::isnan(sum.t_switching)) {
-      const double resolution =
-          std::numeric_limits<double>::epsilon() * pb_norm * std::max(sig.X.norm(), sig.X_d.norm());
-      if (sig.epsilon < resolution) sum.t_switching = t;
-    }
-    if (trace != nullptr) {
-      Trace& tr = *trace;
+    if (trace_ != nullptr) {
+      Trace& tr = *trace_;
       tr.t.push_back(t);
-      for (int i = 0; i < n; ++i) {
-        tr.X.push_back(sig.X[i]);
-        tr.X_d.push_back(sig.X_d[i]);
-        tr.e.push_back(sig.e[i]);
+      for (int k = 0; k < n_; ++k) {
+        tr.X.push_back(sig.X[k]);
+        tr.X_d.push_back(sig.X_d[k]);
+        tr.e.push_back(sig.e[k]);
       }
       tr.e_norm.push_back(sig.e_norm);
       tr.s.push_back(sig.s);
@@ -149,24 +192,64 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
       tr.v.push_back(sig.v);
       tr.v_rate.push_back(sig.v_rate);
       tr.u.push_back(sig.u);
+      tr.deviation.push_back(sig.deviation);
       tr.D.push_back(sig.D);
-      tr.bound.push_back(B);
+      tr.bound.push_back(bound_.ErrorBound(t));
       tr.epsilon.push_back(sig.epsilon);
     }
-  };
+  }
 
+  const ClosedLoop& loop_;
+  const TheoremBound& bound_;
+  const SimulationOptions& options_;
+  const std::vector<double>& grid_;
+  TrajectoryChecker& checker_;
+  RunSummary& sum_;
+  Trace* trace_;
+  int n_;
+  double pb_norm_ = 0.0;
+  std::vector<double> z_, z_dot_;
+  std::size_t next_ = 1;
+  std::vector<double> ts_, es_;
+  double prev_t_ = 0.0, prev_e_ = 0.0, prev_v_ = 0.0;
+};
+
+}  // namespace
+
+RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
+                    const SimulationOptions& options, Trace* trace) {
+  RunSummary sum;
+  if (trace != nullptr) {
+    *trace = Trace{};
+    trace->n = loop.order();
+  }
   const std::vector<double> grid = OutputGrid(options.horizon, options.output_dt);
+  TrajectorySettings settings;
+  settings.sigma1 = loop.config().controller.sigma1;
+  settings.transient = options.transient;
+  settings.rtol = options.integrator.rtol;
+  settings.atol = options.integrator.atol;
+  settings.deviation_band = loop.DeviationBand();
+  settings.hysteresis = loop.config().actuator.kind == ActuatorKind::kBacklashHysteresis;
+  settings.windows = grid;
+  TrajectoryChecker checker(std::move(settings));
+  SimulationObserver observer(loop, bound, options, grid, checker, sum, trace);
   const ClosedLoopSystem system(loop);
   const IntegrationResult r =
-      Integrate(system, loop.InitialState(), grid, options.integrator, observe);
+      IntegrateSteps(system, loop.InitialState(), grid.front(), grid.back(), options.integrator, observer);
   sum.status = r.status;
   sum.stats = r.stats;
-  sum.itae = int_te;
-  sum.v2_integral = int_v2;
-  sum.rms = prev_t > 0.0 ? std::sqrt(int_e2 / prev_t) : 0.0;
-  sum.decay_rate = DecayRate(ts, es, options.transient);
+  sum.trajectory = checker.record();
+  sum.grid_t = grid;
+  sum.e_norm_final = sum.trajectory.e_norm_last;
+  sum.theta_hat_final = sum.trajectory.theta_hat_last;
+  sum.itae = observer.int_te;
+  sum.v2_integral = observer.int_v2;
+  const double t_last = observer.last_output_time();
+  sum.rms = t_last > 0.0 ? std::sqrt(observer.int_e2 / t_last) : 0.0;
+  sum.decay_rate = DecayRate(observer.grid_t(), observer.grid_e(), options.transient);
   for (std::size_t i : EnvelopeIndices(grid.size(), options.envelope_points)) {
-    sum.envelope.push_back(i < es.size() ? es[i] : kNaN);
+    sum.envelope.push_back(sum.grid_e_norm[i]);
   }
   return sum;
 }

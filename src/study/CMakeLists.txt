@@ -1,6 +1,7 @@
 # Studies: distributions, sampling designs, the parallel runner (oneTBB), bound checks, statistics.
 add_library(trackbound_study
-  checks.cpp
+  verdict.cpp
+  metrics.cpp
   design.cpp
   distribute.cpp
   distribution.cpp

@@ -45,10 +45,23 @@ void Fail(SampleResult& r, SimStatusCode code, RunClass cls, const std::string& 
   r.summary.status.message = message;
   r.checks.cls = cls;
   r.checks.assumptions = cls == RunClass::kAssumptionNotMet ? message : "";
+  r.cls = cls;
+  r.decision = cls == RunClass::kAssumptionNotMet ? DecisionRow::kAssumptionNotMet : DecisionRow::kNone;
 }
-}  // namespace
 
-namespace {
+void PutSup(Packer& p, const Sup& s) {
+  p.Put(s.value);
+  p.Put(s.t);
+}
+Sup GetSup(Unpacker& u) {
+  Sup s;
+  s.value = u.Get<double>();
+  s.t = u.Get<double>();
+  return s;
+}
+
+// Everything but the grids and windows, which only the verdict needs (RunLoop decides it
+// before results are exchanged).
 void PutSummary(Packer& p, const RunSummary& s) {
   p.Put(static_cast<int>(s.status.code));
   p.Put(s.status.t_reached);
@@ -59,10 +72,20 @@ void PutSummary(Packer& p, const RunSummary& s) {
   p.Put(s.stats.error_test_failures);
   p.Put(s.stats.nonlinear_failures);
   p.Put(s.stats.wall_s);
-  for (double v : {s.e_norm_final, s.e_norm_max_after_transient, s.theta_hat_final, s.v_abs_max, s.u_abs_max,
-                   s.bound_ratio_max, s.bound_ratio_argmax_t, s.theta_tilde_ratio_max, s.v_bound_ratio_max,
-                   s.d0_empirical, s.e_scaled_max, s.e_scaled_argmax_t, s.theta_hat_min, s.theta_hat_max,
-                   s.itae, s.rms, s.v2_integral, s.decay_rate, s.t_switching}) {
+  const TrajectoryRecord& t = s.trajectory;
+  for (const Sup* sup : {&t.e_scaled, &t.e_scaled_after_transient, &t.e_norm_after_transient, &t.v_abs,
+                         &t.u_abs, &t.d0, &t.v_ratio}) {
+    PutSup(p, *sup);
+  }
+  for (double v : {t.theta_hat_min, t.theta_hat_max, t.deviation_max, t.deviation_band, t.theta_hat_drop_max,
+                   t.t_broken, t.floor_final, t.t_last, t.e_norm_last, t.theta_hat_last}) {
+    p.Put(v);
+  }
+  p.Put(static_cast<int>(t.broken));
+  p.PutString(t.broken_message);
+  p.Put(t.points);
+  p.Put(t.refinements);
+  for (double v : {s.e_norm_final, s.theta_hat_final, s.itae, s.rms, s.v2_integral, s.decay_rate, s.t_switching}) {
     p.Put(v);
   }
   p.PutDoubles(s.envelope);
@@ -79,32 +102,61 @@ RunSummary GetSummary(Unpacker& u) {
   s.stats.error_test_failures = u.Get<long>();
   s.stats.nonlinear_failures = u.Get<long>();
   s.stats.wall_s = u.Get<double>();
-  for (double* v : {&s.e_norm_final, &s.e_norm_max_after_transient, &s.theta_hat_final, &s.v_abs_max, &s.u_abs_max,
-                    &s.bound_ratio_max, &s.bound_ratio_argmax_t, &s.theta_tilde_ratio_max, &s.v_bound_ratio_max,
-                    &s.d0_empirical, &s.e_scaled_max, &s.e_scaled_argmax_t, &s.theta_hat_min,
-                    &s.theta_hat_max, &s.itae, &s.rms, &s.v2_integral, &s.decay_rate, &s.t_switching}) {
+  TrajectoryRecord& t = s.trajectory;
+  for (Sup* sup : {&t.e_scaled, &t.e_scaled_after_transient, &t.e_norm_after_transient, &t.v_abs, &t.u_abs,
+                   &t.d0, &t.v_ratio}) {
+    *sup = GetSup(u);
+  }
+  for (double* v : {&t.theta_hat_min, &t.theta_hat_max, &t.deviation_max, &t.deviation_band,
+                    &t.theta_hat_drop_max, &t.t_broken, &t.floor_final, &t.t_last, &t.e_norm_last,
+                    &t.theta_hat_last}) {
+    *v = u.Get<double>();
+  }
+  t.broken = static_cast<InvariantBreak>(u.Get<int>());
+  t.broken_message = u.GetString();
+  t.points = u.Get<long>();
+  t.refinements = u.Get<long>();
+  for (double* v : {&s.e_norm_final, &s.theta_hat_final, &s.itae, &s.rms, &s.v2_integral, &s.decay_rate,
+                    &s.t_switching}) {
     *v = u.Get<double>();
   }
   s.envelope = u.GetDoubles();
   return s;
 }
 
-void PutChecks(Packer& p, const RunChecks& c) {
-  p.PutString(c.assumptions);
-  for (double v : {c.d0_certified, c.d0_empirical, c.ratio_certified, c.ratio_empirical,
-                   c.bound0_certified, c.theta_tilde_ratio, c.v_ratio}) {
+void PutReading(Packer& p, const Reading& r) {
+  for (double v : {r.bound0, r.ratio, r.ratio_argmax_t, r.ratio_after_transient,
+                   r.ratio_after_transient_argmax_t, r.t_violation, r.t_unresolved}) {
     p.Put(v);
   }
+  p.Put(static_cast<int>(r.judgement));
+}
+Reading GetReading(Unpacker& u) {
+  Reading r;
+  for (double* v : {&r.bound0, &r.ratio, &r.ratio_argmax_t, &r.ratio_after_transient,
+                    &r.ratio_after_transient_argmax_t, &r.t_violation, &r.t_unresolved}) {
+    *v = u.Get<double>();
+  }
+  r.judgement = static_cast<Judgement>(u.Get<int>());
+  return r;
+}
+
+void PutChecks(Packer& p, const RunChecks& c) {
+  p.PutString(c.assumptions);
+  for (double v : {c.d0_certified, c.d0_empirical, c.theta_tilde_ratio, c.v_ratio, c.error_floor_final}) p.Put(v);
+  PutReading(p, c.certified);
+  PutReading(p, c.empirical);
   p.Put(static_cast<int>(c.cls));
 }
 
 RunChecks GetChecks(Unpacker& u) {
   RunChecks c;
   c.assumptions = u.GetString();
-  for (double* v : {&c.d0_certified, &c.d0_empirical, &c.ratio_certified, &c.ratio_empirical,
-                    &c.bound0_certified, &c.theta_tilde_ratio, &c.v_ratio}) {
+  for (double* v : {&c.d0_certified, &c.d0_empirical, &c.theta_tilde_ratio, &c.v_ratio, &c.error_floor_final}) {
     *v = u.Get<double>();
   }
+  c.certified = GetReading(u);
+  c.empirical = GetReading(u);
   c.cls = static_cast<RunClass>(u.Get<int>());
   return c;
 }
@@ -117,9 +169,14 @@ std::string Pack(const SampleResult& r) {
   PutSummary(p, r.summary);
   PutChecks(p, r.checks);
   p.Put(r.rerun);
-  PutSummary(p, r.confirm_summary);
-  PutChecks(p, r.confirm_checks);
-  p.Put(r.confirmed);
+  PutSummary(p, r.rerun_summary);
+  PutChecks(p, r.rerun_checks);
+  p.Put(r.third);
+  PutSummary(p, r.third_summary);
+  PutChecks(p, r.third_checks);
+  p.Put(static_cast<int>(r.cls));
+  p.Put(static_cast<int>(r.decision));
+  p.Put(static_cast<int>(r.decision_third));
   p.Put(r.wall_s);
   return std::move(p.bytes());
 }
@@ -132,16 +189,21 @@ SampleResult UnpackSampleResult(const std::string& bytes) {
   r.summary = GetSummary(u);
   r.checks = GetChecks(u);
   r.rerun = u.Get<bool>();
-  r.confirm_summary = GetSummary(u);
-  r.confirm_checks = GetChecks(u);
-  r.confirmed = u.Get<bool>();
+  r.rerun_summary = GetSummary(u);
+  r.rerun_checks = GetChecks(u);
+  r.third = u.Get<bool>();
+  r.third_summary = GetSummary(u);
+  r.third_checks = GetChecks(u);
+  r.cls = static_cast<RunClass>(u.Get<int>());
+  r.decision = static_cast<DecisionRow>(u.Get<int>());
+  r.decision_third = static_cast<DecisionRow>(u.Get<int>());
   r.wall_s = u.Get<double>();
   if (!u.done()) throw std::runtime_error("UnpackSampleResult: trailing bytes");
   return r;
 }
 
 SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
-                     std::vector<double> values, Trace* trace, bool confirm) {
+                     std::vector<double> values, Trace* trace, bool confirm, bool keep_grids) {
   const auto start = std::chrono::steady_clock::now();
   SampleResult r;
   r.index = index;
@@ -155,18 +217,31 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
     options.envelope_points = spec.envelope_points;
     r.summary = Simulate(loop, bound, options, trace);
     r.checks = CheckRun(loop, r.summary, d0, assumptions);
-    // A violation is confirmed, and a numerical failure is told apart from a loss of tracking, by
-    // the same rerun: BDF at 100x tighter tolerances.
-    if (confirm && (r.checks.cls == RunClass::kViolatesCertified ||
-                    r.checks.cls == RunClass::kViolatesEmpiricalOnly ||
-                    r.checks.cls == RunClass::kNumericalFailure)) {
+    if (spec.inject) spec.inject(index, 0, r.summary, r.checks);
+    r.cls = r.checks.cls;
+    if (r.cls == RunClass::kHolds) r.decision = DecisionRow::kHolds;
+    if (r.cls == RunClass::kAssumptionNotMet) r.decision = DecisionRow::kAssumptionNotMet;
+    if (confirm && NeedsRerun(r.checks.cls)) {
+      // The decision table (study/verdict.hpp): the rerun's class is the verdict, a violation
+      // needs two runs that show it, and a rerun that shows one the first run did not gets a
+      // third run to reproduce it.
+      const SimulationOptions tight = ConfirmationOptions(options);
       r.rerun = true;
-      r.confirm_summary = Simulate(loop, bound, ConfirmationOptions(options));
-      r.confirm_checks = CheckRun(loop, r.confirm_summary, d0, assumptions);
-      r.confirmed = (r.checks.cls == RunClass::kNumericalFailure)
-                        ? r.confirm_checks.cls == RunClass::kNumericalFailure
-                        : (r.confirm_checks.cls == RunClass::kViolatesCertified ||
-                           r.confirm_checks.cls == RunClass::kViolatesEmpiricalOnly);
+      r.rerun_summary = Simulate(loop, bound, tight);
+      r.rerun_checks = CheckRun(loop, r.rerun_summary, d0, assumptions, &r.summary.grid_e_norm);
+      if (spec.inject) spec.inject(index, 1, r.rerun_summary, r.rerun_checks);
+      const Decision d = Decide(r.checks, r.rerun_checks, r.rerun_summary.status.t_reached);
+      r.cls = d.cls;
+      r.decision = d.row;
+      if (d.needs_third_run) {
+        r.third = true;
+        r.third_summary = Simulate(loop, bound, ConfirmationOptions(tight));
+        r.third_checks = CheckRun(loop, r.third_summary, d0, assumptions, &r.rerun_summary.grid_e_norm);
+        if (spec.inject) spec.inject(index, 2, r.third_summary, r.third_checks);
+        const Decision d3 = Decide(r.rerun_checks, r.third_checks, r.third_summary.status.t_reached);
+        r.cls = d3.cls;
+        r.decision_third = d3.row;
+      }
     }
   } catch (const InvalidInput& e) {
     Fail(r, SimStatusCode::kSolverFailure, RunClass::kAssumptionNotMet,
@@ -174,6 +249,11 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
   } catch (const std::exception& e) {
     Fail(r, SimStatusCode::kSolverFailure, RunClass::kNumericalFailure,
          std::string("exception: ") + e.what());
+  }
+  if (!keep_grids) {
+    if (trace == nullptr) r.summary.DropGrids();
+    r.rerun_summary.DropGrids();
+    r.third_summary.DropGrids();
   }
   r.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return r;
@@ -225,7 +305,9 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
                [&](std::size_t j, const std::string& bytes) { batch[j] = UnpackSampleResult(bytes); });
     if (root) {
       sink.Write(batch);
-      for (const SampleResult& r : batch) worst.Add(r.checks.ratio_certified, r.index);
+      for (const SampleResult& r : batch) {
+        if (GroupOf(r.cls) == ClassGroup::kTheoremApplies) worst.Add(r.checks.certified.ratio, r.index);
+      }
     }
     out.done = last - options.first;
     out.next = last;

@@ -8,7 +8,7 @@
 #include <span>
 #include <vector>
 
-#include "study/checks.hpp"
+#include "study/verdict.hpp"
 #include "study/distribute.hpp"
 #include "study/study.hpp"
 
@@ -17,29 +17,36 @@ namespace trackbound {
 struct SampleResult {
   std::uint64_t index = 0;
   std::vector<double> values;  // uncertain parameters, in ParameterNames order
+  // The first run, at the study's settings: every metric of the sample comes from it.
   RunSummary summary;
   RunChecks checks;
-  // A violating or numerically failed run is simulated again with BDF at 100x tighter tolerances
-  // (both are kept); confirmed means the rerun is in a violating class too (for a violation) or
-  // fails too (for a numerical failure: otherwise it was a breakdown of the default tolerances,
-  // not of the loop).
+  // A first run that does not hold (and meets the assumptions) is simulated again with BDF at
+  // 100x tighter tolerances; if that rerun shows a violation the first run did not, a third run
+  // 100x tighter again decides (study/verdict.hpp, docs/study-files.md "Decision table").
   bool rerun = false;
-  RunSummary confirm_summary;
-  RunChecks confirm_checks;
-  bool confirmed = false;
-  double wall_s = 0.0;  // both runs; not deterministic, kept apart from the per-sample data
+  RunSummary rerun_summary;
+  RunChecks rerun_checks;
+  bool third = false;
+  RunSummary third_summary;
+  RunChecks third_checks;
+  RunClass cls = RunClass::kHolds;  // the sample's class: the decision table's verdict
+  DecisionRow decision = DecisionRow::kNone;
+  DecisionRow decision_third = DecisionRow::kNone;  // row 13: the row (rerun, third) fell in
+  double wall_s = 0.0;  // all runs; not deterministic, kept apart from the per-sample data
 };
 
 // Exact packing of a result for Distributor::Exchange (every field, doubles bit for bit).
 std::string Pack(const SampleResult& r);
 SampleResult UnpackSampleResult(const std::string& bytes);
 
-// Simulates and checks one loop; with confirm, a violation or numerical failure is rerun (see
-// SampleResult). A caller already running at the confirmation settings passes false. Never
-// throws: an ill-posed sample (e.g. α ≤ 0 drawn) becomes kAssumptionNotMet, any other exception
-// kNumericalFailure, with the reason in the status message.
+// Simulates and checks one loop; with confirm, a run that does not hold is rerun (see
+// SampleResult); without, the first run's own class is the sample's. Never throws: an ill-posed
+// sample (e.g. α ≤ 0 drawn) becomes kAssumptionNotMet, any other exception kNumericalFailure,
+// with the reason in the status message. The results keep no grids (RunSummary::DropGrids)
+// unless trace is given, in which case the first run keeps them.
 SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
-                     std::vector<double> values, Trace* trace = nullptr, bool confirm = true);
+                     std::vector<double> values, Trace* trace = nullptr, bool confirm = true,
+                     bool keep_grids = false);
 // Sample i of the study: a function of (study, i) only.
 SampleResult RunSample(const StudySpec& spec, const Design& design, std::uint64_t i);
 
@@ -68,7 +75,8 @@ struct StudyOutcome {
   std::uint64_t next = 0;         // first sample not run (samples when complete)
   bool interrupted = false;
   double wall_s = 0.0;
-  std::vector<std::uint64_t> worst;  // the keep_worst largest ratio_certified, largest first
+  std::vector<std::uint64_t> worst;  // the keep_worst largest ratio_certified among the samples
+                                     // the theorem covers, largest first
 };
 
 StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, StudySink& sink);

@@ -11,6 +11,7 @@
 #include "sim/simulate.hpp"
 #include "study/design.hpp"
 #include "study/distribution.hpp"
+#include "study/verdict.hpp"
 
 namespace trackbound {
 
@@ -44,6 +45,10 @@ struct StudySpec {
   int keep_worst = 5;          // full traces of the K worst runs
   int envelope_points = 201;   // common time grid of the ‖e(t)‖ envelope
   SimulationOptions simulation;
+  // Tests only (fault injection): called on every simulation of a sample right after its checks,
+  // with run 0 (first), 1 (rerun) or 2 (third run), so a test can give the decision table any
+  // outcome through the real runner and writer. Never set for a study read from a file.
+  std::function<void(std::uint64_t index, int run, RunSummary& summary, RunChecks& checks)> inject;
 
   int dims() const { return static_cast<int>(parameters.size()) + (noise.components > 0 && !IsFixed(noise.rms) ? 1 : 0); }
 };

@@ -15,7 +15,7 @@ namespace trackbound {
 
 std::string ToString(TuneMetric m) {
   switch (m) {
-    case TuneMetric::kMaxErrorAfterTransient: return "max_error_after_transient";
+    case TuneMetric::kMaxErrorAfterTransient: return "e_norm_max_after_transient";
     case TuneMetric::kItae: return "itae";
     case TuneMetric::kRms: return "rms";
   }
@@ -25,7 +25,7 @@ std::string ToString(TuneMetric m) {
 std::string ToString(EffortMetric e) {
   switch (e) {
     case EffortMetric::kNone: return "none";
-    case EffortMetric::kMaxV: return "max_v";
+    case EffortMetric::kMaxV: return "v_abs_max";
     case EffortMetric::kV2Integral: return "v2_integral";
   }
   return "?";
@@ -90,9 +90,11 @@ ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const Cl
     SimulationOptions options = study.simulation;
     if (spec.scenario_max_steps > 0) options.integrator.max_steps = spec.scenario_max_steps;
     RunSummary s = Simulate(loop, bound, options);
-    if (!s.status.ok() && s.status.code != SimStatusCode::kMaxStepsExceeded) {
-      // As in a study: a run that fails at the study's tolerances is retried with the
-      // confirmation settings before it counts as a failure (a breakdown of the tolerances).
+    const bool broken = s.trajectory.broken != InvariantBreak::kNone;
+    if ((!s.status.ok() && s.status.code != SimStatusCode::kMaxStepsExceeded) || broken) {
+      // As in a study: a run that fails, or breaks an invariant a correct simulation cannot
+      // break, at the study's tolerances is retried with the confirmation settings before it
+      // counts as a failure.
       s = Simulate(loop, bound, ConfirmationOptions(options));
     }
     if (!s.status.ok()) {
@@ -100,14 +102,19 @@ ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const Cl
       out.message = ToString(s.status.code) + ": " + s.status.message;
       return out;
     }
+    if (s.trajectory.broken != InvariantBreak::kNone) {
+      out.failed = true;
+      out.message = "inaccurate: " + s.trajectory.broken_message;
+      return out;
+    }
     switch (spec.metric) {
-      case TuneMetric::kMaxErrorAfterTransient: out.value = s.e_norm_max_after_transient; break;
+      case TuneMetric::kMaxErrorAfterTransient: out.value = s.e_norm_max_after_transient(); break;
       case TuneMetric::kItae: out.value = s.itae; break;
       case TuneMetric::kRms: out.value = s.rms; break;
     }
-    if (spec.effort == EffortMetric::kMaxV) out.value += spec.effort_weight * s.v_abs_max;
+    if (spec.effort == EffortMetric::kMaxV) out.value += spec.effort_weight * s.v_abs_max();
     if (spec.effort == EffortMetric::kV2Integral) out.value += spec.effort_weight * s.v2_integral;
-    out.v_abs_max = s.v_abs_max;
+    out.v_abs_max = s.v_abs_max();
     if (!std::isfinite(out.value)) {
       out.failed = true;
       out.message = "metric not finite";

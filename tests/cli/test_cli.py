@@ -16,8 +16,12 @@ import numpy as np
 EXE = None
 WORK = None
 
-REQUIRED_KEYS = {"e_norm_final", "e_norm_max_after_1s", "theta_hat_final", "v_abs_max",
-                 "bound_ratio_max", "rhs_evals", "steps", "status", "wall_s"}
+# One vocabulary: simulate --json uses the names of the study's per-sample datasets.
+REQUIRED_KEYS = {"e_norm_final", "e_norm_max_after_transient", "theta_hat_final", "v_abs_max",
+                 "ratio_certified", "ratio_certified_after_transient", "ratio_empirical", "v_ratio",
+                 "theta_tilde_ratio", "class", "first_class", "decision", "d0_certified", "d0_empirical",
+                 "deviation_max", "deviation_band", "error_floor_final", "rhs_evals", "steps", "status",
+                 "wall_s"}
 
 
 def run(*args):
@@ -39,8 +43,13 @@ class SimulateTest(unittest.TestCase):
                 self.assertTrue(REQUIRED_KEYS <= set(j), REQUIRED_KEYS - set(j))
                 self.assertEqual(j["status"], "reached_end")
                 self.assertLess(j["e_norm_final"], 1e-3)
-                self.assertLess(j["bound_ratio_max"], 1.0)
+                self.assertLess(j["ratio_certified"], 1.0)
+                self.assertEqual(j["class"], "holds")
+                self.assertLessEqual(j["d0_empirical"], j["d0_certified"])
                 self.assertGreater(j["rhs_evals"], 0)
+                # No reading built on the false premise of a gap in (30).
+                self.assertFalse([k for k in j if "corrected" in k or "r_bar" in k])
+                self.assertNotIn("corrected", p.stdout)
                 # 100x tighter tolerances, and the explicit integrator: 1e-4 relative.
                 _, tight = simulate_json("--example", example, "--rtol", "1e-9", "--atol", "1e-12",
                                          "--no-output")
@@ -67,11 +76,14 @@ class SimulateTest(unittest.TestCase):
             for name in ("t", "X", "X_d", "e", "e_norm", "theta_hat", "v", "u", "f", "B"):
                 self.assertIn("units", tr[name].attrs, name)
                 self.assertIn("description", tr[name].attrs, name)
+            # e is the integrated state and X = e + X_d: X − X_d gives e back to the rounding of X.
             e = tr["X"][:] - tr["X_d"][:]
-            np.testing.assert_allclose(tr["e"][:], e, rtol=0, atol=1e-12)
-            np.testing.assert_allclose(tr["e_norm"][:], np.linalg.norm(e, axis=1), rtol=1e-12)
+            np.testing.assert_allclose(tr["e"][:], e, rtol=0, atol=4 * np.finfo(float).eps * np.abs(tr["X"][:]).max())
+            np.testing.assert_allclose(tr["e_norm"][:], np.linalg.norm(tr["e"][:], axis=1), rtol=1e-14)
+            self.assertIn("deviation", tr)
             self.assertTrue(np.all(tr["e_norm"][:] <= tr["B"][:]))
             self.assertAlmostEqual(f["theorem"].attrs["d0_certified"], 3.1, places=12)
+            self.assertEqual(f["parameters"].attrs["control_sign"], "minus")
             P = f["theorem"]["P"][:]
             np.testing.assert_allclose(P, [[5.8617, 3.0586], [3.0586, 5.5584]], atol=5e-5)
 
@@ -80,7 +92,16 @@ class SimulateTest(unittest.TestCase):
                              "--max-steps", "20000")
         self.assertEqual(p.returncode, 1)
         self.assertNotEqual(j["status"], "reached_end")
-        self.assertGreater(j["bound_ratio_max"], 1.0)
+        self.assertGreater(j["ratio_certified"], 1.0)
+        self.assertNotEqual(j["class"], "holds")
+
+    def test_maxima_do_not_depend_on_the_output_grid(self):
+        # Acceptance: Example 1's max ratio with output_dt 0.05 within 0.2% of a 0.001 s grid.
+        _, coarse = simulate_json("--example", "1", "--output-dt", "0.05", "--no-output")
+        _, fine = simulate_json("--example", "1", "--output-dt", "0.001", "--no-output")
+        for key in ("ratio_certified", "ratio_certified_after_transient", "v_ratio", "d0_empirical", "v_abs_max"):
+            self.assertAlmostEqual(coarse[key] / fine[key], 1.0, delta=2e-3, msg=key)
+        self.assertGreater(coarse["ratio_certified"], 0.2795)  # the 0.05 s grid alone read 0.2740
 
     def test_bad_input_exits_2_and_writes_nothing(self):
         out = os.path.join(WORK, "must_not_exist.h5")
@@ -105,8 +126,8 @@ class SimulateTest(unittest.TestCase):
 
 
 STUDIES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "studies")
-STUDY_KEYS = {"samples", "classes", "bound_ratio_max", "runs_per_s", "wall_s", "violations",
-              "quantiles", "worst"}
+STUDY_KEYS = {"samples", "classes", "first_run_classes", "decision_table", "groups", "runs_per_s",
+              "wall_s", "violations", "worst", "excluded", "reruns"}
 
 
 class StudyTest(unittest.TestCase):
@@ -125,12 +146,19 @@ class StudyTest(unittest.TestCase):
         self.assertEqual(j["samples"], 40)
         self.assertEqual(sum(j["classes"].values()), 40)
         self.assertIn("progress: 40/40", self.p1.stderr)  # plain lines when not a terminal
-        up = j["violations"]["violates_certified"]["clopper_pearson_upper_95"]
+        up = j["violations"]["certified"]["clopper_pearson_upper_95"]
         n = j["conclusive_runs"]
         self.assertEqual(n, j["classes"]["holds"] + j["classes"]["violates_certified"]
                          + j["classes"]["violates_empirical_only"])
-        if j["violations"]["violates_certified"]["confirmed"] == 0:
+        if j["violations"]["certified"]["count"] == 0:
             self.assertAlmostEqual(up, 1 - 0.05 ** (1 / n), places=12)
+        # Every row of the decision table is reported, and the rows account for every sample.
+        rows = j["decision_table"]
+        self.assertEqual([r["row"] for r in rows], list(range(1, 14)))
+        self.assertEqual(sum(r["count"] for r in rows), 40)
+        self.assertEqual(j["groups"]["theorem_applies"]["count"], n)
+        self.assertIn("ratio_certified_after_transient", j["groups"]["theorem_applies"]["quantiles"])
+        self.assertFalse([k for k in j["groups"]["theorem_applies"]["quantiles"] if "corrected" in k])
 
     def test_thread_count_does_not_change_per_sample_datasets(self):
         with h5py.File(self.out1, "r") as a, h5py.File(self.out2, "r") as b:
@@ -558,17 +586,21 @@ class FalsifyTest(unittest.TestCase):
         j = json.loads(p.stdout)
         self.assertEqual(j["search"]["falsified"], 3)
         self.assertEqual(j["search"]["falsification_rate"], 1.0)
-        self.assertTrue(j["counterexample_confirmed"])
+        self.assertTrue(j["best_confirmed"])
+        # A planted bound is not the paper's: what is found is "falsified", not a counterexample.
+        self.assertEqual(j["falsified_kind"], "falsified")
         for key in ("random", "box", "best", "simulations", "confirmation_simulations"):
             self.assertIn(key, j)
         self.assertEqual(len(j["box"]), 12)
-        # The counterexample file: a study of fixed values that simulate and run reproduce.
-        ce = j["counterexample_file"]
+        # The falsified point's file: a study of fixed values that simulate and run reproduce.
+        ce = j["falsified_file"]
+        self.assertEqual(ce, os.path.join(WORK, "planted_falsified.toml"))
         self.assertTrue(os.path.isfile(ce))
+        self.assertFalse(os.path.exists(os.path.join(WORK, "planted_counterexample.toml")))
         p2, sim = simulate_json(ce, "--no-output")
         self.assertEqual(p2.returncode, 0, p2.stderr)
-        self.assertEqual(sim["bound_ratio_max"], j["best"]["ratio_certified"])
-        self.assertGreater(sim["bound_ratio_max"] / 0.38, 1.0)
+        self.assertEqual(sim["ratio_certified"], j["best"]["ratio_certified"])
+        self.assertGreater(sim["ratio_certified"] / 0.38, 1.0)
         with h5py.File(out, "r") as f:
             self.assertEqual(f.attrs["format"], "trackbound/falsify")
             s = f["search"]
@@ -592,12 +624,14 @@ class FalsifyTest(unittest.TestCase):
         self.assertEqual(p.returncode, 0, p.stderr)
         j = json.loads(p.stdout)
         self.assertEqual(j["warm_starts"], 3)
-        self.assertFalse(j["counterexample_confirmed"])
-        self.assertIsNone(j["counterexample_file"])
+        self.assertFalse(j["best_confirmed"])
+        self.assertIsNone(j["falsified_file"])
+        self.assertEqual(j["falsified_kind"], "counterexample")
         # The worst point is always written as a study file that reproduces it.
         self.assertEqual(j["worst_file"], os.path.join(WORK, "quick_falsify_worst.toml"))
         _, sim = simulate_json(j["worst_file"], "--no-output")
-        self.assertEqual(sim["bound_ratio_max"], j["best"]["ratio_certified"])
+        self.assertEqual(sim["ratio_certified"], j["best"]["ratio_certified"])
+        self.assertEqual(sim["ratio_certified_after_transient"], j["best"]["ratio_certified_after_transient"])
         with h5py.File(out, "r") as f, h5py.File(mc, "r") as m:
             s = f["search"]
             self.assertEqual(list(s["phase"][:3]), [0, 0, 0])  # warm starts first
@@ -610,6 +644,7 @@ class FalsifyTest(unittest.TestCase):
             (["--from", os.path.join(WORK, "nothing.h5")], "no such file"),
             (["--from", os.path.join(WORK, "planted.toml.h5")], "no such file"),
             (["--measure", "speed"], "--measure 'speed' is not one of"),
+            (["--measure", "ratio_printed"], "--measure 'ratio_printed' is not one of"),
             (["--budget", "-3"], "--budget"),
         ]
         for args, message in bad:

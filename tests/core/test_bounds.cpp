@@ -21,6 +21,9 @@ TEST_CASE("Certified d0 of Example 2 is 3.1", "[bounds]") {
   const ClosedLoop loop(Example2());
   // m max(b_r, −b_l) = 0.6 plus sup|ẍ_d| = 2.5.
   CHECK(CertifiedD0(loop) == Approx(3.1).epsilon(1e-12));
+  // Rounded outward: never below the sum as computed, above it by at most 32 units of round-off.
+  CHECK(CertifiedD0(loop) > 0.6 + 2.5);
+  CHECK(CertifiedD0(loop) <= (0.6 + 2.5) * (1.0 + 32.0 * 1.2e-16));
 }
 
 TEST_CASE("Theorem constants (19), (20), (24), (31) for Example 2", "[bounds]") {

@@ -18,13 +18,17 @@ TEST_CASE("Example 1 plant is (37): xdot = a sigma(x) + b u", "[plant]") {
   ClosedLoopConfig c = Example1();
   c.actuator.kind = ActuatorKind::kNone;  // u = v, so xdot is explicit
   const ClosedLoop loop(c);
+  const double t = 0.7;
+  // The state is the error e = x − x_d (11), x_d = 12.5 sin 2.3t; Rhs gives ė = ẋ − ẋ_d (13).
+  const double x_d = 12.5 * std::sin(2.3 * t), x_d_dot = 12.5 * 2.3 * std::cos(2.3 * t);
   for (double x : {-3.0, 0.0, 1.05, 7.0}) {
-    const double z[2] = {x, 2.0};
+    const double z[2] = {x - x_d, 2.0};
     double dz[2];
-    loop.Rhs(0.7, z, dz);
-    const double v = loop.Evaluate(0.7, z).v;
-    // a = b = 1 in (37); the a_1 = −a convention of NOTES.md §7 must reproduce this sign.
-    CHECK(dz[0] == Approx(1.0 * Sigma(x) + 1.0 * v).epsilon(1e-13));
+    loop.Rhs(t, z, dz);
+    const LoopSignals sig = loop.Evaluate(t, z);
+    CHECK(sig.X[0] == Approx(x).epsilon(1e-15));
+    // a = b = 1 in (37); the a_1 = −a convention (docs/theory.md) must reproduce this sign.
+    CHECK(dz[0] + x_d_dot == Approx(1.0 * Sigma(x) + 1.0 * sig.v).epsilon(1e-13));
   }
 }
 
@@ -32,7 +36,9 @@ TEST_CASE("Example 2 plant is (39) with the dead zone (3)", "[plant]") {
   const ClosedLoop loop(Example2());
   const double t = 1.3;
   const double x = -0.7, xd = 1.9;
-  const double z[3] = {x, xd, 4.0};
+  // x_d = 2.5 sin t and its derivatives; the state is e = X − X_d.
+  const double r0 = 2.5 * std::sin(t), r1 = 2.5 * std::cos(t), r2 = -2.5 * std::sin(t);
+  const double z[3] = {x - r0, xd - r1, 4.0};
   double dz[3];
   loop.Rhs(t, z, dz);
   const LoopSignals sig = loop.Evaluate(t, z);
@@ -40,9 +46,10 @@ TEST_CASE("Example 2 plant is (39) with the dead zone (3)", "[plant]") {
   const double u = dz3.Apply(sig.v);
   const double xddot = 1.0 * Sigma(x) - 1.0 * (xd * xd + 2.0 * x) * std::sin(xd) -
                        0.5 * 1.0 * x * std::sin(3.0 * t) + 1.0 * u;
-  CHECK(dz[0] == xd);
-  CHECK(dz[1] == Approx(xddot).epsilon(1e-13));
+  CHECK(dz[0] == z[1]);  // ė1 = e2
+  CHECK(dz[1] + r2 == Approx(xddot).epsilon(1e-13));
   CHECK(sig.u == u);
+  CHECK(sig.deviation == Approx(u - sig.v).epsilon(1e-15));  // d2 of (7), m = 1
 }
 
 TEST_CASE("Regressors are finite for large negative x (overflow-free sigmoid)", "[plant]") {

@@ -1,6 +1,6 @@
 // Falsification: the box derived from the distributions, the confirmation rerun, the planted
 // violation found in every repeat, determinism across thread counts, the [falsify] section, and
-// the counterexample study file reproducing the ratio.
+// the point study file reproducing the ratio.
 
 #include <catch2/catch.hpp>
 
@@ -207,7 +207,11 @@ TEST_CASE("Invalid [falsify] sections are rejected with key and constraint", "[f
   };
   CHECK(parse("").measure == Measure::kRatioCertified);
   CHECK(parse("").optimizer.global == Algorithm::kCrs2);
-  CHECK(parse("[falsify]\nmeasure = \"ratio_printed\"\n").measure == Measure::kRatioPrinted);
+  CHECK(parse("[falsify]\nmeasure = \"ratio_empirical\"\n").measure == Measure::kRatioEmpirical);
+  CHECK(parse("[falsify]\nmeasure = \"ratio_certified_after_transient\"\n").measure ==
+        Measure::kRatioCertifiedAfterTransient);
+  // "printed" was the old name of the empirical reading: it is gone, not an alias.
+  REQUIRE_THROWS_WITH(parse("[falsify]\nmeasure = \"ratio_printed\"\n"), Contains("not one of"));
   REQUIRE_THROWS_WITH(parse("[falsify]\nmeasure = \"ratio\"\n"), Contains("falsify.measure") && Contains("not one of"));
   REQUIRE_THROWS_WITH(parse("[falsify]\nmeasure = \"itae\"\n"), Contains("falsify.threshold") && Contains("missing"));
   CHECK(parse("[falsify]\nmeasure = \"itae\"\nthreshold = 2.5\n").threshold == 2.5);
@@ -219,7 +223,18 @@ TEST_CASE("Invalid [falsify] sections are rejected with key and constraint", "[f
   REQUIRE_THROWS_WITH(parse("[falsify]\nsamples = 3\n"), Contains("falsify.samples") && Contains("unknown key"));
 }
 
-TEST_CASE("The counterexample study file reproduces the point's ratio exactly", "[falsify]") {
+TEST_CASE("A confirmed point is named for what it is", "[falsify]") {
+  // Only a certified reading of (34) against the bound as printed contradicts Theorem 1.
+  CHECK(FalsifiedKind(Measure::kRatioCertified, 1.0) == "counterexample");
+  CHECK(FalsifiedKind(Measure::kRatioCertifiedAfterTransient, 1.0) == "counterexample");
+  CHECK(FalsifiedKind(Measure::kRatioEmpirical, 1.0) == "suspected");
+  CHECK(FalsifiedKind(Measure::kRatioEmpiricalAfterTransient, 1.0) == "suspected");
+  CHECK(FalsifiedKind(Measure::kRatioCertified, 0.38) == "falsified");  // a planted bound
+  CHECK(FalsifiedKind(Measure::kVRatio, 1.0) == "falsified");
+  CHECK(FalsifiedKind(Measure::kItae, 1.0) == "falsified");
+}
+
+TEST_CASE("The point study file reproduces the point's ratio exactly", "[falsify]") {
   const StudySpec s = Planted();
   FalsifySpec spec = io::ParseFalsify(s, "falsify_planted.toml");
   const SearchBox box = MakeSearchBox(s);
@@ -227,14 +242,15 @@ TEST_CASE("The counterexample study file reproduces the point's ratio exactly", 
   for (const DesignVariable& v : box.variables) x.push_back(v.lo + 0.3 * (v.hi - v.lo));
   long reruns = 0;
   const FalsifyEvaluation e = EvaluatePoint(s, spec, x, &reruns);
-  const std::string text = io::CounterexampleToml(s, box, e, "test point");
+  const std::string text = io::PointToml(s, box, e, "test point", "worst");
   CHECK_THAT(text, Contains("# test point"));
   CHECK_THAT(text, !Contains("[falsify]"));
-  const StudySpec back = io::ParseStudy(text, "counterexample.toml");
+  const StudySpec back = io::ParseStudy(text, "worst.toml");
   CHECK(back.dims() == 0);
   CHECK(back.samples == 1);
-  CHECK(back.name == "falsify_planted_counterexample");
+  CHECK(back.name == "falsify_planted_worst");
   const SampleResult r = RunLoop(back, NominalConfig(back, nullptr), 0, {});
-  CHECK(r.checks.ratio_certified == e.ratio_certified);  // bit for bit: same loop, same settings
-  CHECK(r.checks.ratio_empirical == e.ratio_printed);
+  CHECK(r.checks.certified.ratio == e.ratio_certified);  // bit for bit: same loop, same settings
+  CHECK(r.checks.certified.ratio_after_transient == e.ratio_certified_after_transient);
+  CHECK(r.checks.empirical.ratio == e.ratio_empirical);
 }

@@ -8,6 +8,7 @@
 #include "core/examples.hpp"
 #include "io/h5.hpp"
 #include "io/simulate_io.hpp"
+#include "study/runner.hpp"
 
 using namespace trackbound;
 
@@ -17,11 +18,14 @@ TEST_CASE("Simulation file round trip", "[io]") {
   SimulationOptions options;
   options.horizon = 2.0;
   options.output_dt = 0.1;
+  StudySpec spec;
+  spec.base = loop.config();
+  spec.simulation = options;
   Trace trace;
-  const RunSummary summary = Simulate(loop, bound, options, &trace);
+  const SampleResult result = RunLoop(spec, loop.config(), 0, {}, &trace);
   const std::string path =
       (std::filesystem::temp_directory_path() / "trackbound_test_roundtrip.h5").string();
-  io::WriteSimulationFile(path, loop, bound, options, summary, trace);
+  io::WriteSimulationFile(path, loop, bound, options, result, trace);
   REQUIRE(std::filesystem::exists(path));
   CHECK_FALSE(std::filesystem::exists(path + ".partial"));
 
@@ -36,8 +40,15 @@ TEST_CASE("Simulation file round trip", "[io]") {
   CHECK(tr.ReadDataset("theta_hat") == trace.theta_hat);
   CHECK(tr.ReadDataset("B") == trace.bound);
   CHECK(tr.ReadDataset("t").size() == 21);
-  CHECK(f.OpenGroup("theorem").GetDoubleAttribute("d0_certified") == 3.1);
+  // 3.1 rounded outward by 32 units of round-off (CertifiedD0).
+  CHECK(f.OpenGroup("theorem").GetDoubleAttribute("d0_certified") == Approx(3.1).epsilon(1e-14));
   CHECK(f.OpenGroup("summary").GetStringAttribute("status") == "reached_end");
+  // The summary speaks the study's vocabulary: the same keys as the per-sample datasets.
+  CHECK(f.OpenGroup("summary").GetStringAttribute("class") == "holds");
+  CHECK(f.OpenGroup("summary").GetDoubleAttribute("ratio_certified") == result.checks.certified.ratio);
+  CHECK(f.OpenGroup("summary").HasAttribute("ratio_certified_after_transient"));
+  CHECK_FALSE(f.OpenGroup("summary").HasAttribute("bound_ratio_max"));
+  CHECK(tr.ReadDataset("deviation") == trace.deviation);
   CHECK(f.OpenGroup("parameters").GetStringAttribute("actuator") == "deadzone");
   std::filesystem::remove(path);
 }

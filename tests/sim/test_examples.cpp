@@ -11,7 +11,7 @@
 using namespace trackbound;
 
 namespace {
-RunSummary RunExample(int example, IntegratorOptions o, ControlSign sign = ControlSign::kCorrected,
+RunSummary RunExample(int example, IntegratorOptions o, ControlSign sign = ControlSign::kMinus,
                       Trace* trace = nullptr) {
   ClosedLoopConfig c = ExampleByNumber(example);
   c.controller.sign = sign;
@@ -26,18 +26,64 @@ TEST_CASE("Both examples track and respect bound (34) over 20 s", "[examples]") 
   const int example = GENERATE(1, 2);
   INFO("example " << example);
   Trace trace;
-  const RunSummary s = RunExample(example, {}, ControlSign::kCorrected, &trace);
+  const RunSummary s = RunExample(example, {}, ControlSign::kMinus, &trace);
   REQUIRE(s.status.ok());
   CHECK(s.status.t_reached == 20.0);
   CHECK(s.e_norm_final < 1e-3);
-  CHECK(s.bound_ratio_max < 1.0);
-  // NOTES.md §7: the largest ‖e‖/B is about 0.28 (Example 1) and 0.13 (Example 2).
-  CHECK(s.bound_ratio_max == Approx(example == 1 ? 0.28 : 0.13).margin(0.01));
-  CHECK(s.theta_tilde_ratio_max < 1.0);  // (35)
-  CHECK(s.v_bound_ratio_max <= 1.0);     // (36)
-  CHECK(s.d0_empirical <= (example == 1 ? 31.5685 : 3.1) + 1e-9);  // the certified d0 holds
+  const ClosedLoop loop(ExampleByNumber(example));
+  const TheoremBound b = MakeTheoremBound(loop, CertifiedD0(loop));
+  const double ratio = s.trajectory.e_scaled.value / b.ErrorBound(0.0);
+  // The largest ‖e‖/B over the trajectory: 0.2799 (Example 1) and 0.1346 (Example 2), both at
+  // t ≈ 0.1 s; on a 0.05 s grid Example 1 read 0.2740.
+  CHECK(ratio == Approx(example == 1 ? 0.27986 : 0.13464).epsilon(1e-4));
+  CHECK(s.trajectory.v_ratio.value <= 1.0);  // (36); Example 1 peaks at 0.864 near t = 0
+  // The certified d0 holds along the whole trajectory (Lemma 1 and Lemma 2).
+  CHECK(s.d0_empirical() <= CertifiedD0(loop));
+  CHECK(s.trajectory.broken == InvariantBreak::kNone);
   REQUIRE(trace.size() == 2001);
   for (std::size_t i = 0; i < trace.size(); ++i) CHECK(trace.e_norm[i] <= trace.bound[i]);
+}
+
+TEST_CASE("The sups do not depend on the output grid", "[examples]") {
+  // Acceptance of the verdict issue: Example 1's max ratio with output_dt 0.05 within 0.2% of
+  // the value on a 0.001 s grid. Every accepted step and every located interior maximum is
+  // counted whatever the grid, so the values agree to the rounding of the refinement.
+  const int example = GENERATE(1, 2);
+  const ClosedLoop loop(ExampleByNumber(example));
+  const TheoremBound b = MakeTheoremBound(loop, CertifiedD0(loop));
+  SimulationOptions coarse, fine;
+  coarse.output_dt = 0.05;
+  fine.output_dt = 0.001;
+  const RunSummary c = Simulate(loop, b, coarse), f = Simulate(loop, b, fine);
+  CHECK(c.stats.steps == f.stats.steps);  // one-step mode: the steps ignore the output grid
+  CHECK(c.trajectory.e_scaled.value == Approx(f.trajectory.e_scaled.value).epsilon(1e-9));
+  CHECK(c.trajectory.e_scaled_after_transient.value ==
+        Approx(f.trajectory.e_scaled_after_transient.value).epsilon(1e-9));
+  CHECK(c.trajectory.v_ratio.value == Approx(f.trajectory.v_ratio.value).epsilon(1e-9));
+  CHECK(c.trajectory.d0.value == Approx(f.trajectory.d0.value).epsilon(1e-9));
+  CHECK(c.trajectory.v_abs.value == Approx(f.trajectory.v_abs.value).epsilon(1e-9));
+}
+
+TEST_CASE("Lemma 1's band holds along Example 1 at the default tolerances", "[examples]") {
+  // The loop integrates w = u − c v (ClosedLoop), so the band is a property of the integrated
+  // variable: |w| ≤ (c − B1)/α = 2.8185 to within BDF's overshoot, 1e-6 of the band here
+  // (the invariant's tolerance, kInvariantFactor (rtol · band + atol), is 1e-4 of it).
+  const ClosedLoop loop(Example1());
+  const RunSummary s = RunExample(1, {});
+  CHECK(s.trajectory.deviation_band == Approx(2.8185).epsilon(1e-12));
+  CHECK(s.trajectory.deviation_max <= 2.8185 * (1.0 + 1e-6));
+  CHECK(s.trajectory.deviation_max >= 2.8185 * (1.0 - 1e-6));  // it reaches the band's edge
+  CHECK(s.trajectory.theta_hat_drop_max <= 100.0 * (1e-6 * 7.0 + 1e-9));
+}
+
+TEST_CASE("The loop is integrated in the error coordinates", "[examples]") {
+  const ClosedLoop loop(Example1());
+  const Eigen::VectorXd z0 = loop.InitialState();
+  CHECK(z0[0] == 1.05);  // e(0) = x(0) − x_d(0) = 1.05 − 12.5 sin 0
+  const LoopSignals sig = loop.Evaluate(0.0, z0.data());
+  CHECK(sig.X[0] == 1.05);
+  CHECK(sig.e[0] == z0[0]);
+  CHECK(sig.u == 0.0);  // u(0) = c v(0) + w(0) = u0
 }
 
 TEST_CASE("theta_hat(T) agrees with 100x tighter tolerances and with the other integrators",
@@ -77,9 +123,9 @@ TEST_CASE("The printed sign of (21) makes both examples diverge", "[examples]") 
   // its initial value and the simulation cannot reach 20 s.
   CHECK_FALSE(printed.status.ok());
   CHECK(printed.e_norm_final > 1.5 * e0);
-  const RunSummary corrected = RunExample(example, o);
-  CHECK(corrected.status.ok());
-  CHECK(corrected.e_norm_final < 1e-3);
+  const RunSummary minus = RunExample(example, o);
+  CHECK(minus.status.ok());
+  CHECK(minus.e_norm_final < 1e-3);
 }
 
 TEST_CASE("A long run stays finite and says when (21) becomes a switching law", "[examples]") {

@@ -42,7 +42,11 @@ bool Same(double a, double b) { return (std::isnan(a) && std::isnan(b)) || std::
 void CheckSame(const SampleResult& a, const SampleResult& b) {
   CHECK(a.index == b.index);
   CHECK(a.values == b.values);
-  CHECK(Same(a.checks.ratio_certified, b.checks.ratio_certified));
+  CHECK(Same(a.checks.certified.ratio, b.checks.certified.ratio));
+  CHECK(Same(a.checks.certified.ratio_after_transient, b.checks.certified.ratio_after_transient));
+  CHECK(Same(a.checks.v_ratio, b.checks.v_ratio));
+  CHECK(Same(a.summary.d0_empirical(), b.summary.d0_empirical()));
+  CHECK(Same(a.summary.trajectory.deviation_max, b.summary.trajectory.deviation_max));
   CHECK(Same(a.summary.theta_hat_final, b.summary.theta_hat_final));
   CHECK(Same(a.summary.e_norm_final, b.summary.e_norm_final));
   CHECK(a.summary.stats.rhs_evals == b.summary.stats.rhs_evals);
@@ -51,6 +55,8 @@ void CheckSame(const SampleResult& a, const SampleResult& b) {
     CHECK(Same(a.summary.envelope[i], b.summary.envelope[i]));
   }
   CHECK(a.checks.cls == b.checks.cls);
+  CHECK(a.cls == b.cls);
+  CHECK(a.decision == b.decision);
 }
 }  // namespace
 
@@ -71,7 +77,7 @@ TEST_CASE("1 and 2 threads give identical per-sample results", "[runner]") {
   CHECK(a.worst == b.worst);
   CHECK(a.worst.size() == 3);
   // Worst first.
-  CHECK(one.rows[a.worst[0]].checks.ratio_certified >= one.rows[a.worst[1]].checks.ratio_certified);
+  CHECK(one.rows[a.worst[0]].checks.certified.ratio >= one.rows[a.worst[1]].checks.certified.ratio);
 }
 
 TEST_CASE("A sample re-run alone equals the same sample inside the study", "[runner]") {
@@ -115,10 +121,11 @@ TEST_CASE("Diverging, non-finite and ill-posed samples get a status and never st
   for (const SampleResult& r : failed.rows) {
     CHECK(r.summary.status.code == SimStatusCode::kMaxStepsExceeded);
     CHECK(r.checks.cls == RunClass::kNumericalFailure);
-    // Rerun at 100x tighter tolerances with the same starved budget: fails again, confirmed.
+    // Rerun at 100x tighter tolerances with the same starved budget: fails again (row 12).
     CHECK(r.rerun);
-    CHECK(r.confirm_checks.cls == RunClass::kNumericalFailure);
-    CHECK(r.confirmed);
+    CHECK(r.rerun_checks.cls == RunClass::kNumericalFailure);
+    CHECK(r.cls == RunClass::kNumericalFailure);
+    CHECK(r.decision == DecisionRow::kFailedAgain);
   }
 
   // The printed sign of (21) as an injected unstable controller: the bound breaks before the
@@ -130,6 +137,7 @@ TEST_CASE("Diverging, non-finite and ill-posed samples get a status and never st
   RunStudy(unstable, RunnerOptions{}, bad);
   for (const SampleResult& r : bad.rows) {
     CHECK(r.checks.cls != RunClass::kHolds);
+    CHECK(r.cls != RunClass::kHolds);
     CHECK_FALSE(r.summary.status.ok());
   }
 }
@@ -147,4 +155,38 @@ TEST_CASE("An ill-posed sample (alpha <= 0 drawn) is reported, not thrown", "[ru
       CHECK_THAT(r.summary.status.message, Catch::Matchers::Contains("alpha"));
     }
   }
+}
+
+TEST_CASE("The decision table through the runner: the rerun's class is the verdict", "[runner]") {
+  // Fault injection gives sample i a first-run and a rerun class; the runner must take the
+  // decision table's row and class, and run a third simulation exactly for row 13.
+  StudySpec spec = SmallStudy(4);
+  spec.inject = [](std::uint64_t index, int run, RunSummary& s, RunChecks& c) {
+    (void)s;
+    if (index == 0 && run == 0) c.cls = RunClass::kViolatesCertified;  // rerun holds: row 7
+    if (index == 1) c.cls = run == 0 ? RunClass::kNumericalFailure : RunClass::kViolatesCertified;
+    if (index == 1 && run == 2) c.cls = RunClass::kViolatesCertified;  // row 13 then row 3
+    if (index == 2 && run == 0) {
+      c.cls = RunClass::kViolatesEmpiricalOnly;
+      c.empirical.t_violation = 2.0;
+    }
+    if (index == 2 && run == 1) {
+      c.cls = RunClass::kNumericalFailure;
+      s.status.t_reached = 1.5;  // before the first run's violation: row 8
+    }
+  };
+  Collect rows;
+  RunStudy(spec, RunnerOptions{}, rows);
+  REQUIRE(rows.rows.size() == 4);
+  CHECK(rows.rows[0].decision == DecisionRow::kRerunHolds);
+  CHECK(rows.rows[0].cls == RunClass::kHolds);
+  CHECK_FALSE(rows.rows[0].third);
+  CHECK(rows.rows[1].decision == DecisionRow::kThirdRun);
+  CHECK(rows.rows[1].third);
+  CHECK(rows.rows[1].decision_third == DecisionRow::kCertifiedConfirmed);
+  CHECK(rows.rows[1].cls == RunClass::kViolatesCertified);
+  CHECK(rows.rows[2].decision == DecisionRow::kRerunFailedBeforeViolation);
+  CHECK(rows.rows[2].cls == RunClass::kInconclusive);
+  CHECK(rows.rows[3].decision == DecisionRow::kHolds);
+  CHECK_FALSE(rows.rows[3].rerun);
 }

@@ -1,0 +1,273 @@
+#include "sim/trajectory.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace trackbound {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kUnitRoundoff = std::numeric_limits<double>::epsilon() / 2;
+// A located maximum is accepted once the secant bracket is this small relative to the step, or
+// the value can no longer change by more than this relative amount.
+constexpr double kBracketRelative = 1e-9;
+constexpr double kValueRelative = 1e-12;
+constexpr int kMaxBracketIterations = 30;
+
+std::string Format(const char* fmt, double a, double b, double c, double d) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, fmt, a, b, c, d);
+  return buf;
+}
+}  // namespace
+
+std::string ToString(InvariantBreak b) {
+  switch (b) {
+    case InvariantBreak::kNone: return "none";
+    case InvariantBreak::kHysteresisBand: return "hysteresis_band";
+    case InvariantBreak::kDeadZoneBand: return "dead_zone_band";
+    case InvariantBreak::kThetaHatDecrease: return "theta_hat_decrease";
+  }
+  return "?";
+}
+
+double ErrorFloor(const CheckPoint& p, double rtol, double atol) {
+  double sum = 0.0;
+  for (int i = 0; i < p.e.size(); ++i) {
+    const double allowance = rtol * std::abs(p.e[i]) + atol;
+    sum += allowance * allowance;
+  }
+  // The rounding of ‖e‖ itself (a few units in its last place) is far below any rtol ≥ 1e-14.
+  return kFloorFactor * std::sqrt(sum) + 8.0 * kUnitRoundoff * p.e_norm.v;
+}
+
+TrajectoryChecker::TrajectoryChecker(TrajectorySettings settings) : s_(std::move(settings)) {
+  const std::size_t k = s_.windows.size() > 1 ? s_.windows.size() - 1 : 0;
+  record_.window_max.assign(k, -kInf);
+  record_.window_max_floor.assign(k, 0.0);
+  record_.window_upper.assign(k, -kInf);
+  record_.deviation_band = s_.deviation_band;
+  record_.e_scaled.value = 0.0;
+}
+
+bool TrajectoryChecker::Active(int q, double t) const {
+  return (q != kEScaledAfter && q != kENormAfter) || t >= s_.transient;
+}
+
+TrajectoryChecker::Point TrajectoryChecker::Prepare(const CheckPoint& p) const {
+  Point x;
+  x.p = p;
+  const double growth = std::exp(s_.sigma1 * p.t);
+  x.q[kEScaled] = Dual(p.e_norm.v * growth, (p.e_norm.d + s_.sigma1 * p.e_norm.v) * growth);
+  x.q[kEScaledAfter] = x.q[kEScaled];
+  x.q[kENormAfter] = p.e_norm;
+  x.q[kVAbs] = abs(p.v);
+  x.q[kUAbs] = abs(p.u);
+  x.q[kD0] = abs(p.D) + abs(p.x_d_n);
+  const Dual cap = p.a + kKappa * p.a * p.a;  // (36)
+  x.q[kVRatio] = cap.v > 0.0 ? abs(p.v) / cap : Dual(0.0);
+  return x;
+}
+
+Sup& TrajectoryChecker::SupOf(int q) {
+  switch (q) {
+    case kEScaled: return record_.e_scaled;
+    case kEScaledAfter: return record_.e_scaled_after_transient;
+    case kENormAfter: return record_.e_norm_after_transient;
+    case kVAbs: return record_.v_abs;
+    case kUAbs: return record_.u_abs;
+    case kD0: return record_.d0;
+    default: return record_.v_ratio;
+  }
+}
+
+// Every point evaluated (ends, split points and refinement points alike) is a point of the
+// trajectory, so each raises every sup it can.
+void TrajectoryChecker::Count(const Point& x) {
+  const CheckPoint& p = x.p;
+  ++record_.points;
+  for (int q = 0; q < kCount; ++q) {
+    if (!Active(q, p.t)) continue;
+    const double v = x.q[q].v;
+    Sup& sup = SupOf(q);
+    if (std::isnan(sup.t) || v > sup.value) {
+      sup.value = v;
+      sup.t = p.t;
+    }
+  }
+  // The windows of (34) and the floor.
+  if (!record_.window_max.empty()) {
+    const double scaled = x.q[kEScaled].v;
+    const double growth = p.e_norm.v > 0.0 ? scaled / p.e_norm.v : std::exp(s_.sigma1 * p.t);
+    const double floor = ErrorFloor(p, s_.rtol, s_.atol) * growth;
+    const std::vector<double>& w = s_.windows;
+    while (window_ + 1 < record_.window_max.size() && p.t > w[window_ + 1]) ++window_;
+    while (window_ > 0 && p.t < w[window_]) --window_;
+    // A point on a window boundary belongs to both windows.
+    for (std::size_t k = window_; k <= window_ + 1 && k < record_.window_max.size(); ++k) {
+      if (k != window_ && !(p.t >= w[k])) break;
+      if (scaled > record_.window_max[k]) {
+        record_.window_max[k] = scaled;
+        record_.window_max_floor[k] = floor;
+      }
+      record_.window_upper[k] = std::max(record_.window_upper[k], scaled + floor);
+    }
+    if (window_ > 0 && p.t == w[window_]) {
+      const std::size_t k = window_ - 1;
+      if (scaled > record_.window_max[k]) {
+        record_.window_max[k] = scaled;
+        record_.window_max_floor[k] = floor;
+      }
+      record_.window_upper[k] = std::max(record_.window_upper[k], scaled + floor);
+    }
+  }
+  record_.t_last = p.t;
+  record_.e_norm_last = p.e_norm.v;
+  record_.theta_hat_last = p.theta_hat;
+  record_.floor_final = ErrorFloor(p, s_.rtol, s_.atol);
+}
+
+void TrajectoryChecker::Start(const CheckPoint& p0) {
+  record_.theta_hat_min = record_.theta_hat_max = p0.theta_hat;
+  last_ = Prepare(p0);
+  Count(last_);
+  AcceptedStep();
+}
+
+void TrajectoryChecker::Segment(const CheckPoint& b, const std::function<CheckPoint(double)>& at) {
+  const Point a = last_;
+  last_ = Prepare(b);
+  Count(last_);
+  if (!(b.t > a.p.t)) return;
+  for (int q = 0; q < kCount; ++q) {
+    if (Active(q, a.p.t)) Refine(q, a, last_, at);
+  }
+}
+
+// Interior maximum of q on [a, b]: either dq/dt goes from + to −, or the cubic Hermite model
+// through (q, dq/dt) at both ends peaks inside above both ends (two sign changes in one step).
+void TrajectoryChecker::Refine(int q, const Point& a, const Point& b,
+                               const std::function<CheckPoint(double)>& at) {
+  const Dual qa = a.q[q], qb = b.q[q];
+  if (!std::isfinite(qa.d) || !std::isfinite(qb.d)) return;
+  if (qa.d > 0.0 && qb.d < 0.0) {
+    Bracket(q, a.p.t, qa.d, b.p.t, qb.d, at);
+    return;
+  }
+  // Hermite cubic on s ∈ [0, 1]: H(s) = h00 qa + h10 h qa' + h01 qb + h11 h qb'.
+  const double h = b.p.t - a.p.t;
+  const double m0 = h * qa.d, m1 = h * qb.d;
+  // H(s) minus the chord is s(1 − s)[(1 − s)(m0 − Δ) − s(m1 − Δ)], Δ = qb − qa, so H stays below
+  // max(qa, qb) + max(|m0 − Δ|, |m1 − Δ|) / 4: a step whose cubic cannot reach the sup so far is
+  // passed over (the same model as below, so no maximum it would locate is missed).
+  const double delta = qb.v - qa.v;
+  const double end_max = std::max(qa.v, qb.v);
+  if (end_max + 0.25 * std::max(std::abs(m0 - delta), std::abs(m1 - delta)) <= SupOf(q).value) return;
+  // H'(s) = A s² + B s + C.
+  const double A = 6.0 * (qa.v - qb.v) + 3.0 * (m0 + m1);
+  const double B = -6.0 * (qa.v - qb.v) - 4.0 * m0 - 2.0 * m1;
+  const double C = m0;
+  double roots[2];
+  int count = 0;
+  if (std::abs(A) < 1e-300) {
+    if (B != 0.0) roots[count++] = -C / B;
+  } else {
+    const double disc = B * B - 4.0 * A * C;
+    if (disc >= 0.0) {
+      const double r = std::sqrt(disc);
+      roots[count++] = (-B - r) / (2.0 * A);
+      roots[count++] = (-B + r) / (2.0 * A);
+    }
+  }
+  for (int i = 0; i < count; ++i) {
+    const double s = roots[i];
+    if (!(s > 0.0 && s < 1.0)) continue;
+    if (!(2.0 * A * s + B < 0.0)) continue;  // a maximum of the cubic
+    const double s2 = s * s, s3 = s2 * s;
+    const double H = (2 * s3 - 3 * s2 + 1) * qa.v + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * qb.v +
+                     (s3 - s2) * m1;
+    if (!(H > end_max)) continue;
+    const double tc = a.p.t + s * h;
+    const Point pc = Prepare(at(tc));
+    ++record_.refinements;
+    Count(pc);
+    const Dual qc = pc.q[q];
+    if (qa.d > 0.0 && qc.d < 0.0) Bracket(q, a.p.t, qa.d, tc, qc.d, at);
+    if (qc.d > 0.0 && qb.d < 0.0) Bracket(q, tc, qc.d, b.p.t, qb.d, at);
+  }
+}
+
+// Illinois (modified regula falsi) on dq/dt over [lo, hi] with dq/dt(lo) > 0 > dq/dt(hi).
+void TrajectoryChecker::Bracket(int q, double lo, double d_lo, double hi, double d_hi,
+                                const std::function<CheckPoint(double)>& at) {
+  const double width0 = hi - lo;
+  int side = 0;  // which end was kept last: −1 lo, +1 hi
+  double last = -kInf;
+  for (int it = 0; it < kMaxBracketIterations && hi - lo > kBracketRelative * width0; ++it) {
+    double t = (lo * d_hi - hi * d_lo) / (d_hi - d_lo);
+    if (!(t > lo && t < hi)) t = 0.5 * (lo + hi);
+    const Point p = Prepare(at(t));
+    ++record_.refinements;
+    Count(p);
+    const Dual v = p.q[q];
+    if (!std::isfinite(v.d)) break;
+    const bool settled = std::abs(v.v - last) <= kValueRelative * std::abs(v.v);
+    last = v.v;
+    if (v.d > 0.0) {
+      lo = t;
+      d_lo = v.d;
+      if (side == -1) d_hi *= 0.5;
+      side = -1;
+    } else if (v.d < 0.0) {
+      hi = t;
+      d_hi = v.d;
+      if (side == 1) d_lo *= 0.5;
+      side = 1;
+    } else {
+      break;  // dq/dt = 0: the maximum itself
+    }
+    if (settled) break;
+  }
+}
+
+void TrajectoryChecker::Break(InvariantBreak what, double t, const std::string& message) {
+  if (record_.broken != InvariantBreak::kNone) return;
+  record_.broken = what;
+  record_.t_broken = t;
+  record_.broken_message = message;
+}
+
+void TrajectoryChecker::AcceptedStep() {
+  const CheckPoint& p = last_.p;
+  // Lemma 1 (hysteresis) or Lemma 2 (dead zone): |deviation| ≤ band.
+  const double dev = std::abs(p.deviation);
+  record_.deviation_max = std::max(record_.deviation_max, dev);
+  if (std::isfinite(s_.deviation_band)) {
+    // The per-step error allowance of the deviation: rtol |w| + atol for the integrated w of the
+    // hysteresis; the dead zone's is computed exactly from v, so only rounding remains.
+    const double allowance = s_.hysteresis ? s_.rtol * std::max(dev, s_.deviation_band) + s_.atol
+                                           : 8.0 * kUnitRoundoff * s_.deviation_band;
+    const double tolerance = kInvariantFactor * allowance;
+    if (dev > s_.deviation_band + tolerance) {
+      Break(s_.hysteresis ? InvariantBreak::kHysteresisBand : InvariantBreak::kDeadZoneBand, p.t,
+            Format(s_.hysteresis ? "Lemma 1: |u - c v| = %.9g > band %.9g + tolerance %.3g at t = %.6g"
+                                 : "Lemma 2: |N(v) - m v| = %.9g > band %.9g + tolerance %.3g at t = %.6g",
+                   dev, s_.deviation_band, tolerance, p.t));
+    }
+  }
+  // (22): dθ̂/dt ≥ 0, so θ̂ never falls below its running maximum (which starts at θ̂(0)).
+  const double drop = record_.theta_hat_max - p.theta_hat;
+  record_.theta_hat_drop_max = std::max(record_.theta_hat_drop_max, drop);
+  const double tolerance =
+      kInvariantFactor * (s_.rtol * std::abs(record_.theta_hat_max) + s_.atol);
+  if (drop > tolerance) {
+    Break(InvariantBreak::kThetaHatDecrease, p.t,
+          Format("(22): theta_hat = %.12g fell %.3g below its running max %.12g (tolerance %.3g)",
+                 p.theta_hat, drop, record_.theta_hat_max, tolerance));
+  }
+  record_.theta_hat_min = std::min(record_.theta_hat_min, p.theta_hat);
+  record_.theta_hat_max = std::max(record_.theta_hat_max, p.theta_hat);
+}
+
+}  // namespace trackbound
