@@ -600,26 +600,28 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       if (a == nullptr) r.Fail(ds, "disturbance.amplitude", "missing");
       Add(spec, "step_amplitude", "disturbance.amplitude", r.GetUncertain(*a, "disturbance.amplitude"),
           [](ClosedLoopConfig& c, double x) { c.plant.disturbance.step_amplitude = x; });
-      if (const toml::node* t = ds->get("time")) {
-        Add(spec, "step_time", "disturbance.time", r.GetUncertain(*t, "disturbance.time"),
-            [](ClosedLoopConfig& c, double x) { c.plant.disturbance.step_time = x; });
-      }
+      // The step's time defines d(t) as much as its amplitude: no default.
+      const toml::node* t = ds->get("time");
+      if (t == nullptr) r.Fail(ds, "disturbance.time", "missing (a step needs amplitude and time)");
+      Add(spec, "step_time", "disturbance.time", r.GetUncertain(*t, "disturbance.time"),
+          [](ClosedLoopConfig& c, double x) { c.plant.disturbance.step_time = x; });
     } else if (kind == "noise") {
       r.CheckKeys(*ds, "disturbance.", {"kind", "rms", "bandwidth", "components"});
       const toml::node* rms = ds->get("rms");
       if (rms == nullptr) r.Fail(ds, "disturbance.rms", "missing");
       spec.noise.rms = r.GetUncertain(*rms, "disturbance.rms");
       if (!(SearchRange(spec.noise.rms).first >= 0.0)) r.Fail(rms, "disturbance.rms", "must be >= 0 over its whole range");
-      spec.noise.components = 32;
-      if (const toml::node* v = ds->get("components")) {
-        const std::int64_t m = r.Integer(*v, "disturbance.components");
-        if (m < 1 || m > 4096) r.Fail(v, "disturbance.components", "= " + std::to_string(m) + ". Violated constraint: 1 <= components <= 4096");
-        spec.noise.components = static_cast<int>(m);
-      }
-      if (const toml::node* v = ds->get("bandwidth")) {
-        spec.noise.bandwidth = r.Number(*v, "disturbance.bandwidth");
-        if (!(spec.noise.bandwidth > 0.0)) r.Fail(v, "disturbance.bandwidth", "must be > 0 (rad/s)");
-      }
+      // The noise's bandwidth and number of components define d(t) (and its certified sup
+      // rms sqrt(2M)): no defaults.
+      const toml::node* mc = ds->get("components");
+      if (mc == nullptr) r.Fail(ds, "disturbance.components", "missing (noise needs rms, bandwidth and components)");
+      const std::int64_t m = r.Integer(*mc, "disturbance.components");
+      if (m < 1 || m > 4096) r.Fail(mc, "disturbance.components", "= " + std::to_string(m) + ". Violated constraint: 1 <= components <= 4096");
+      spec.noise.components = static_cast<int>(m);
+      const toml::node* bw = ds->get("bandwidth");
+      if (bw == nullptr) r.Fail(ds, "disturbance.bandwidth", "missing (noise needs rms, bandwidth and components)");
+      spec.noise.bandwidth = r.Number(*bw, "disturbance.bandwidth");
+      if (!(spec.noise.bandwidth > 0.0)) r.Fail(bw, "disturbance.bandwidth", "must be > 0 (rad/s)");
     } else {
       r.Fail(kv, "disturbance.kind", "'" + kind + "' is not one of none, sinusoids, step, noise");
     }

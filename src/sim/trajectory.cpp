@@ -14,6 +14,8 @@ constexpr double kUnitRoundoff = std::numeric_limits<double>::epsilon() / 2;
 constexpr double kBracketRelative = 1e-9;
 constexpr double kValueRelative = 1e-12;
 constexpr int kMaxBracketIterations = 30;
+// A piece is searched only if its cubic model could raise the sup by more than this, relatively.
+constexpr double kSkipRelative = 1e-9;
 
 std::string Format(const char* fmt, double a, double b, double c, double d) {
   char buf[256];
@@ -151,19 +153,24 @@ void TrajectoryChecker::Refine(int q, const Point& a, const Point& b,
                                const std::function<CheckPoint(double)>& at) {
   const Dual qa = a.q[q], qb = b.q[q];
   if (!std::isfinite(qa.d) || !std::isfinite(qb.d)) return;
-  if (qa.d > 0.0 && qb.d < 0.0) {
-    Bracket(q, a.p.t, qa.d, b.p.t, qb.d, at);
-    return;
-  }
   // Hermite cubic on s ∈ [0, 1]: H(s) = h00 qa + h10 h qa' + h01 qb + h11 h qb'.
   const double h = b.p.t - a.p.t;
   const double m0 = h * qa.d, m1 = h * qb.d;
   // H(s) minus the chord is s(1 − s)[(1 − s)(m0 − Δ) − s(m1 − Δ)], Δ = qb − qa, so H stays below
-  // max(qa, qb) + max(|m0 − Δ|, |m1 − Δ|) / 4: a step whose cubic cannot reach the sup so far is
-  // passed over (the same model as below, so no maximum it would locate is missed).
+  // max(qa, qb) + max(|m0 − Δ|, |m1 − Δ|) / 4. A piece whose cubic cannot raise the sup so far by
+  // more than kValueRelative·kSkipFactor is passed over: the maxima it could hold are within that
+  // of the sup already counted (the error stated in docs/theory.md).
   const double delta = qb.v - qa.v;
   const double end_max = std::max(qa.v, qb.v);
-  if (end_max + 0.25 * std::max(std::abs(m0 - delta), std::abs(m1 - delta)) <= SupOf(q).value) return;
+  const double sup = SupOf(q).value;
+  if (end_max + 0.25 * std::max(std::abs(m0 - delta), std::abs(m1 - delta)) <=
+      sup + kSkipRelative * std::abs(sup)) {
+    return;
+  }
+  if (qa.d > 0.0 && qb.d < 0.0) {
+    Bracket(q, a.p.t, qa.d, b.p.t, qb.d, at);
+    return;
+  }
   // H'(s) = A s² + B s + C.
   const double A = 6.0 * (qa.v - qb.v) + 3.0 * (m0 + m1);
   const double B = -6.0 * (qa.v - qb.v) - 4.0 * m0 - 2.0 * m1;

@@ -319,3 +319,17 @@ TEST_CASE("The study hash is stable", "[study_file]") {
   CHECK(io::StudyHash("") == "cbf29ce484222325");  // FNV-1a 64 offset basis
   CHECK(io::StudyHash("a") == "af63dc4c8601ec8c");  // published FNV-1a test vector
 }
+
+TEST_CASE("A step or noise disturbance gives every key that defines d(t)", "[study_file]") {
+  const std::string base = "[study]\nsamples = 1\nseed = 1\n[plant]\nexample = 2\n[disturbance]\n";
+  REQUIRE_THROWS_WITH(io::ParseStudy(base + "kind = \"step\"\namplitude = 1\n", "d.toml"),
+                      Contains("d.toml:") && Contains("disturbance.time") && Contains("missing"));
+  CHECK(io::ParseStudy(base + "kind = \"step\"\namplitude = 1\ntime = 2\n", "d.toml").base.plant.disturbance.step_time == 2.0);
+  REQUIRE_THROWS_WITH(io::ParseStudy(base + "kind = \"noise\"\nrms = 0.1\ncomponents = 8\n", "d.toml"),
+                      Contains("disturbance.bandwidth") && Contains("missing"));
+  REQUIRE_THROWS_WITH(io::ParseStudy(base + "kind = \"noise\"\nrms = 0.1\nbandwidth = 5\n", "d.toml"),
+                      Contains("disturbance.components") && Contains("missing"));
+  const StudySpec ok = io::ParseStudy(base + "kind = \"noise\"\nrms = 0.1\nbandwidth = 5\ncomponents = 8\n", "d.toml");
+  CHECK(ok.noise.components == 8);
+  CHECK(ok.noise.bandwidth == 5.0);
+}

@@ -190,3 +190,44 @@ TEST_CASE("The decision table through the runner: the rerun's class is the verdi
   CHECK(rows.rows[3].decision == DecisionRow::kHolds);
   CHECK_FALSE(rows.rows[3].rerun);
 }
+
+TEST_CASE("A long horizon ends with honest statuses, never a violation made by round-off",
+          "[runner]") {
+  // Example 2 with σ1 = 0.3, σ2 = 0.4 over 40 s: the gain θ̂²f²e^{2σ2 t}/l of (21) passes 1e9
+  // before t = 25 s and B(t) falls to 1e-4. Runs end where the integration breaks down; a first
+  // run whose last accepted steps already show ‖e‖ > B is never counted as a violation without a
+  // rerun that reproduces it (decision table rows 8, 9, 12).
+  StudySpec spec = SmallStudy(8);
+  spec.base.controller.sigma1 = 0.3;
+  spec.base.controller.sigma2 = 0.4;
+  spec.simulation.horizon = 40.0;
+  spec.simulation.integrator = IntegratorOptions{};
+  spec.envelope_points = 0;
+  const auto check = [](const std::vector<SampleResult>& rows) {
+    for (const SampleResult& r : rows) {
+      INFO("sample " << r.index << ": class " << ToString(r.cls) << ", row " << Describe(r.decision));
+      CHECK(r.cls != RunClass::kViolatesCertified);
+      CHECK(r.cls != RunClass::kViolatesEmpiricalOnly);
+      if (r.cls == RunClass::kHolds) CHECK(r.summary.status.ok());
+      if (NeedsRerun(r.checks.cls)) CHECK(r.rerun);
+      if (!r.summary.status.ok()) CHECK_FALSE(r.summary.status.message.empty());
+    }
+  };
+  Collect at_defaults;
+  RunStudy(spec, RunnerOptions{}, at_defaults);
+  REQUIRE(at_defaults.rows.size() == 8);
+  check(at_defaults.rows);
+  // With atol 1e-4 the floor of ‖e‖ (kFloorFactor · atol = 0.1) passes B(t) near t = 15 s: from
+  // there (34) cannot be decided, and no first run may claim it holds over the whole horizon.
+  spec.simulation.integrator.atol = 1e-4;
+  Collect loose;
+  RunStudy(spec, RunnerOptions{}, loose);
+  check(loose.rows);
+  for (const SampleResult& r : loose.rows) {
+    CHECK(r.checks.cls != RunClass::kHolds);
+    if (r.checks.cls == RunClass::kInconclusive) {
+      CHECK(r.checks.certified.t_unresolved > 10.0);
+      CHECK(r.checks.certified.t_unresolved < 20.0);
+    }
+  }
+}
