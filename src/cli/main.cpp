@@ -72,7 +72,7 @@ int Main(int argc, char** argv) {
   simulate->add_flag("--force", sim.force, "overwrite an existing output file");
   simulate->add_flag("--json", sim.json, "print one JSON object instead of the human summary");
   simulate->add_flag("--printed-sign", sim.printed_sign,
-                     "evaluate (21) with the sign as printed (diverges; NOTES.md 1)");
+                     "evaluate (21) with the sign as printed (diverges; docs/theory.md section 2)");
 
   cli::HysteresisArgs hys;
   CLI::App* hysteresis = app.add_subcommand(

@@ -9,7 +9,7 @@ ClosedLoopConfig Example1() {
   c.name = "example1";
   c.plant.name = "(37): xdot = a sigma(x) + b u";
   c.plant.order = 1;
-  // (37) ẋ = a σ(x) + b u with a = 1: in the form (1), a_1 = −a, Y_1 = σ(x) (NOTES.md §7).
+  // (37) ẋ = a σ(x) + b u with a = 1: in the form (1), a_1 = −a, Y_1 = σ(x) (docs/theory.md §1).
   c.plant.a = {-1.0};
   c.plant.regressors = {Regressor{.kind = RegressorKind::kSigmoid, .i = 0}};
   c.plant.b = 1.0;

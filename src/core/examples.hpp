@@ -1,5 +1,5 @@
 #pragma once
-// The paper's two simulation examples as named closed loops (Section 4, NOTES.md §7).
+// The paper's two simulation examples as named closed loops (Section 4; docs/theory.md §11).
 
 #include "core/closed_loop.hpp"
 

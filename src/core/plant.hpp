@@ -1,7 +1,7 @@
 #pragma once
 // Plant (1) in companion form:  x^{(n)} + Σ_i a_i Y_i(X, t) = b u + d(t),  X = [x, ẋ, …, x^{(n-1)}].
 //
-// Sign convention (NOTES.md §7): the a_i enter (1) with a plus sign on the left, so a plant written
+// Sign convention (docs/theory.md §1): the a_i enter (1) with a plus sign on the left, so a plant written
 // ẋ = a σ(x) + b u has a_1 = −a with Y_1 = σ(x).
 
 #include <string>

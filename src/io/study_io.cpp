@@ -416,6 +416,23 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   s["missing_rows"] = missing;
   // Sanity counters of the first runs the theorem covers: a correct simulation has neither.
   s["first_runs_with_invariant_break"] = breaks;
+  {
+    // How close the first runs the theorem covers came to the invariants' limits (docs/theory.md,
+    // section 10): the largest relative excess of the actuator's deviation over its band and the
+    // largest decrease of theta_hat.
+    const std::vector<double> dev = m.samples.ReadDataset("deviation_max");
+    const std::vector<double> band = m.samples.ReadDataset("deviation_band");
+    const std::vector<double> drop = m.samples.ReadDataset("theta_hat_drop_max");
+    const std::vector<double> met = m.samples.ReadDataset("assumptions_met");
+    double excess = -std::numeric_limits<double>::infinity(), drop_max = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+      if (met[i] != 1.0) continue;
+      if (std::isfinite(band[i]) && band[i] > 0.0) excess = std::max(excess, (dev[i] - band[i]) / band[i]);
+      if (std::isfinite(drop[i])) drop_max = std::max(drop_max, drop[i]);
+    }
+    s["invariants"] = {{"deviation_excess_over_band_max", NumberOrNull(excess)},
+                       {"theta_hat_drop_max", drop_max}};
+  }
   s["first_runs_with_d0_empirical_above_certified"] = d0_above;
   // Rates are over the conclusive runs: those the theorem covers and that were decided.
   const auto at = [&](RunClass c) { return count[static_cast<std::size_t>(c)]; };
@@ -540,7 +557,12 @@ std::string FormatStudySummary(const nlohmann::json& s) {
     os << "  " << reading << ": " << s["violations"][reading]["statement"].get<std::string>() << "\n";
   }
   os << "  first runs (theorem applies) breaking an invariant: " << s["first_runs_with_invariant_break"]
-     << "; with d0_empirical > d0_certified: " << s["first_runs_with_d0_empirical_above_certified"] << "\n";
+     << "; with d0_empirical > d0_certified: " << s["first_runs_with_d0_empirical_above_certified"];
+  if (s.contains("invariants")) {
+    os << "; largest deviation over its band " << num(s["invariants"]["deviation_excess_over_band_max"])
+       << " (relative), largest theta_hat drop " << num(s["invariants"]["theta_hat_drop_max"]);
+  }
+  os << "\n";
   for (const auto& [name, g] : s["groups"].items()) {
     os << "  " << name << " (" << g["count"] << " samples:";
     for (const auto& c : g["classes"]) os << " " << c.get<std::string>();

@@ -12,7 +12,7 @@
 namespace trackbound {
 
 struct SimulationOptions {
-  double horizon = 20.0;    // T, s (the paper does not state one; NOTES.md §7)
+  double horizon = 20.0;    // T, s (the paper does not state one; docs/theory.md §11)
   double output_dt = 0.01;  // spacing of the output grid (traces, integrals, envelope), s
   double transient = 1.0;   // metrics "after the transient" start here, s
   // If > 1, RunSummary::envelope receives ‖e‖ at this many output times spread evenly over the

@@ -20,10 +20,10 @@
 namespace trackbound {
 
 // The resolution floor of ‖e(t)‖ is kFloorFactor times the integrator's per-step error allowance
-// ‖(rtol |e_i| + atol)_i‖: the global error of e exceeds the per-step allowance, by up to 240x
-// measured on Example 1 at the default tolerances (docs/theory.md, "Resolution floor"), so the
-// factor leaves a margin over that measurement.
-inline constexpr double kFloorFactor = 1000.0;
+// ‖(rtol |e_i| + atol)_i‖. The global error of ‖e‖ exceeds that allowance: against a run at
+// rtol 1e-12 by up to 340x on Example 1 at the defaults and 729x at rtol 1e-8 (Example 2: 6x
+// and 7x; docs/theory.md, "Resolution floor"), so the factor keeps a margin of 14 over the worst.
+inline constexpr double kFloorFactor = 1e4;
 // An invariant counts as broken beyond kInvariantFactor times the per-step error allowance of the
 // checked quantity: BDF methods of order ≥ 2 are not monotone and overshoot Lemma 1's band edge by
 // up to 17x the allowance (measured, docs/theory.md, "Invariants").

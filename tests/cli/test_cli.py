@@ -193,6 +193,19 @@ class StudyTest(unittest.TestCase):
             r1 = f["worst/rank_1"].attrs["ratio_certified"]
             self.assertAlmostEqual(r1, np.nanmax(cols["ratio_certified"]), places=14)
 
+    def test_every_dataset_and_key_is_documented(self):
+        # docs/hdf5-schema.md stays true to the code: every per-sample dataset of a study file
+        # and every key of simulate --json is named there.
+        doc_path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "docs", "hdf5-schema.md")
+        with open(doc_path) as f:
+            doc = f.read()
+        with h5py.File(self.out1, "r") as f:
+            params = {"b", "m", "b_r", "theta_hat0", "x0_1"}
+            missing = [k for k in f["samples"] if k not in params and f"`{k}`" not in doc]
+        self.assertEqual(missing, [])
+        _, j = simulate_json("--example", "1", "--no-output")
+        self.assertEqual([k for k in j if f"`{k}`" not in doc], [])
+
     def test_plot_draws_the_study_figures(self):
         p = run("plot", self.out1)
         self.assertEqual(p.returncode, 0, p.stderr)

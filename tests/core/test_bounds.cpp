@@ -1,4 +1,4 @@
-// The certified d0 of NOTES.md §4 and the constants of (19)–(35).
+// The certified d0 (docs/theory.md §4) and the constants of (19)–(35).
 
 #include <catch2/catch.hpp>
 #include <cmath>

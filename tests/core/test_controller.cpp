@@ -67,7 +67,7 @@ TEST_CASE("Controller parameters are validated with field, value and constraint"
 }
 
 namespace {
-// (21) with the minus sign, written exactly as NOTES.md §1 prints it, for moderate arguments.
+// (21) with the minus sign, written as docs/theory.md §2 gives it, for moderate arguments.
 double ReferenceV(double s, double a, double t, const ControllerParams& p) {
   const double E = std::exp(2.0 * p.sigma2 * t);
   return -s * a * a / (s * std::tanh(s * E / p.l) * a + p.l / E);

@@ -52,7 +52,7 @@ TEST_CASE("Fig. 1: the hysteresis loop is bounded and periodic", "[hysteresis]")
   const double period = 2.0 * std::numbers::pi / w;
   const HysteresisRun run = SimulateHysteresis(h, A, w, 4.0 * period, period / 400.0, Tight());
   REQUIRE(run.status.ok());
-  // NOTES.md §4: |u − c v| ≤ max(|u(0) − c v(0)|, (c − B1)/α) = 2.8185.
+  // Lemma 1 (docs/theory.md §4): |u − c v| ≤ max(|u(0) − c v(0)|, (c − B1)/α) = 2.8185.
   for (std::size_t i = 0; i < run.t.size(); ++i) {
     CHECK(std::abs(run.u[i] - h.c * run.v[i]) <= (h.c - h.B1) / h.alpha + 1e-9);
   }

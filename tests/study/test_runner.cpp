@@ -6,6 +6,7 @@
 #include <cstring>
 
 #include "core/examples.hpp"
+#include "sim/trajectory.hpp"
 #include "study/runner.hpp"
 
 using namespace trackbound;
@@ -217,17 +218,24 @@ TEST_CASE("A long horizon ends with honest statuses, never a violation made by r
   RunStudy(spec, RunnerOptions{}, at_defaults);
   REQUIRE(at_defaults.rows.size() == 8);
   check(at_defaults.rows);
-  // With atol 1e-4 the floor of ‖e‖ (kFloorFactor · atol = 0.1) passes B(t) near t = 15 s: from
-  // there (34) cannot be decided, and no first run may claim it holds over the whole horizon.
+  // With atol 1e-4 the floor of ‖e‖ is at least φ = kFloorFactor · atol = 1: once B(t) =
+  // B(0) e^{−σ1 t} is below it (34) cannot be decided, and no first run may claim it holds over
+  // the whole horizon. ‖e‖ itself is below 1e-2 there, so the span starts between the times B
+  // reaches 2φ and φ (to within one 0.05 s output window).
   spec.simulation.integrator.atol = 1e-4;
+  const double phi = kFloorFactor * 1e-4;
   Collect loose;
   RunStudy(spec, RunnerOptions{}, loose);
   check(loose.rows);
+  int unresolved = 0;
   for (const SampleResult& r : loose.rows) {
     CHECK(r.checks.cls != RunClass::kHolds);
     if (r.checks.cls == RunClass::kInconclusive) {
-      CHECK(r.checks.certified.t_unresolved > 10.0);
-      CHECK(r.checks.certified.t_unresolved < 20.0);
+      ++unresolved;
+      const double B0 = r.checks.certified.bound0;
+      CHECK(r.checks.certified.t_unresolved >= std::log(B0 / (2.0 * phi)) / 0.3 - 0.05);
+      CHECK(r.checks.certified.t_unresolved <= std::log(B0 / phi) / 0.3 + 0.05);
     }
   }
+  CHECK(unresolved >= 4);
 }
