@@ -47,7 +47,7 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
   std::printf("  ||e(T)||          %.4e   (e_norm_max_after_transient, t >= %g s: %.4e)\n", s.e_norm_final,
               o.transient, s.e_norm_max_after_transient());
   std::printf("  theta_hat(T)      %.8g   (theta* = %.6g)\n", s.theta_hat_final, bound.theta_star);
-  std::printf("  v_abs_max, u_abs_max  %.4g, %.4g\n", s.v_abs_max(), s.u_abs_max());
+  std::printf("  v_abs_max         %.4g   (u_abs_max %.4g)\n", s.v_abs_max(), s.u_abs_max());
   std::printf("  bound (34)        ratio_certified = %.4f at t = %.4g s (d0_certified = %.6g)\n",
               c.certified.ratio, c.certified.ratio_argmax_t, c.d0_certified);
   std::printf("                    ratio_certified_after_transient = %.4g at t = %.4g s\n",
@@ -57,7 +57,7 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
   std::printf("  bound (35), (36)  theta_tilde_ratio %.4f, v_ratio %.4f\n", c.theta_tilde_ratio, c.v_ratio);
   const TrajectoryRecord& tr = s.trajectory;
   if (std::isfinite(tr.deviation_band)) {
-    std::printf("  %s    max %s = %.9g, band %.9g\n",
+    std::printf("  %s      max %s = %.9g, band %.9g\n",
                 loop.config().actuator.kind == ActuatorKind::kBacklashHysteresis ? "Lemma 1 band" : "Lemma 2 band",
                 loop.config().actuator.kind == ActuatorKind::kBacklashHysteresis ? "|u - c v|" : "|N(v) - m v|",
                 tr.deviation_max, tr.deviation_band);

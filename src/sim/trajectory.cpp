@@ -252,9 +252,12 @@ void TrajectoryChecker::AcceptedStep() {
   record_.deviation_max = std::max(record_.deviation_max, dev);
   if (std::isfinite(s_.deviation_band)) {
     // The per-step error allowance of the deviation: rtol |w| + atol for the integrated w of the
-    // hysteresis; the dead zone's is computed exactly from v, so only rounding remains.
+    // hysteresis. The dead zone's N(v) − m v is computed from v, so only the rounding of that
+    // difference remains, which scales with its terms |N(v)| and |m v| (not with the band: for
+    // |v| ≫ b_r both terms are large and cancel), covered by kInvariantFactor units of round-off.
+    const double mv = std::abs(p.u.v - p.deviation);
     const double allowance = s_.hysteresis ? s_.rtol * std::max(dev, s_.deviation_band) + s_.atol
-                                           : 8.0 * kUnitRoundoff * s_.deviation_band;
+                                           : kUnitRoundoff * (std::abs(p.u.v) + mv + s_.deviation_band);
     const double tolerance = kInvariantFactor * allowance;
     if (dev > s_.deviation_band + tolerance) {
       Break(s_.hysteresis ? InvariantBreak::kHysteresisBand : InvariantBreak::kDeadZoneBand, p.t,

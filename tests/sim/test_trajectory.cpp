@@ -114,6 +114,25 @@ TEST_CASE("Invariants: Lemma 1's band and (22)'s monotone theta_hat", "[trajecto
     CHECK(c.record().t_broken == 0.1);
     CHECK_THAT(c.record().broken_message, Catch::Matchers::Contains("Lemma 1"));
   }
+  SECTION("the dead zone's band allows the rounding of N(v) - m v, not more") {
+    TrajectorySettings d = Settings();
+    d.deviation_band = 0.6;  // m = 1, b_r = 0.5, b_l = -0.6
+    // v = 1e3: N(v) = v - 0.5 and m v = 1e3 cancel; their rounding is ~1e-13 of the band.
+    CheckPoint p = Point(0.1, 1.1, -0.6 * (1.0 + 4e-13));
+    p.u = Dual(1e3 + p.deviation, 0.0);  // so that |m v| = |u - deviation| = 1e3
+    TrajectoryChecker ok(d);
+    ok.Start(Point(0.0, 1.0, 0.0));
+    ok.Segment(p, at);
+    ok.AcceptedStep();
+    CHECK(ok.record().broken == InvariantBreak::kNone);
+    p.deviation = -0.6 * (1.0 + 1e-9);  // far beyond rounding
+    p.u.v = 1e3 + p.deviation;
+    TrajectoryChecker bad(d);
+    bad.Start(Point(0.0, 1.0, 0.0));
+    bad.Segment(p, at);
+    bad.AcceptedStep();
+    CHECK(bad.record().broken == InvariantBreak::kDeadZoneBand);
+  }
   SECTION("theta_hat may not decrease") {
     TrajectoryChecker c(s);
     c.Start(Point(0.0, 1.0));
