@@ -10,9 +10,15 @@ They are numbered as in the paper (example1: 2-5, example2: 6-9; any
 other run: a-e). Each PNG is written next to FILE.h5 as
 <stem>_fig<N>_<what>.png and its path is printed on its own line.
 A "trackbound/study" file (Monte Carlo study) gives three figures, written
-as <stem>_<what>.png: the envelope of ||e(t)|| across the runs with the
-bound (34) (envelope), histograms of max_t ||e||/B(t) (ratio_hist), and
-ratio_certified against every uncertain parameter (ratio_vs_params).
+as <stem>_<what>.png, each keeping the class groups apart (theorem applies =
+holds, violates_certified, violates_empirical_only; assumptions not met;
+undecided = numerical_failure, inaccurate, inconclusive) and stating their
+counts in the title: the envelope of ||e(t)|| of the runs the theorem covers
+against the bound (34), with the other groups' envelopes in a second panel
+(envelope); histograms of ratio_certified (whole horizon) and of
+ratio_certified_after_transient, one group per style (ratio_hist); and
+ratio_certified against every uncertain parameter, coloured by the seven
+classes (ratio_vs_params).
 A "trackbound/tune" file gives <stem>_convergence.png: the worst-case
 objective of every evaluation and the best feasible value so far against the
 evaluation number (failed candidates marked at the top), with the paper's
@@ -29,6 +35,7 @@ import json
 import math
 import os
 import sys
+import tomllib
 import warnings
 
 import h5py
@@ -37,6 +44,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend is chosen)
 import matplotlib.lines  # noqa: E402
+import matplotlib.patches  # noqa: E402
 import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -372,13 +380,28 @@ STUDY_CLASSES = (
     ("violates_empirical_only", "#d62728", "^"),
     ("assumption_not_met", "#ff7f0e", "s"),
     ("numerical_failure", "black", "X"),
+    ("inaccurate", "#9467bd", "p"),
+    ("inconclusive", "#8c564b", "h"),
 )
+# The class groups of the summary's "groups": key, text, class codes, colour. Theorem 1 speaks
+# only of the first; the others are kept apart in every study figure.
+CLASS_GROUPS = (
+    ("theorem_applies", "theorem applies", (0, 1, 2), "tab:blue"),
+    ("assumptions_not_met", "assumptions not met", (3,), "tab:orange"),
+    ("undecided", "undecided", (4, 5, 6), "tab:purple"),
+)
+DEFAULT_TRANSIENT = 1.0     # s: [simulation] transient when the study does not set it
 SCATTER_MAX_POINTS = 5000   # points per scatter panel; every run not in class 0 is always drawn
 SCATTER_SEED = 0            # fixed seed of the subsample of class-0 runs (deterministic)
-RATIO_DATASETS = (          # name, legend text, colour, histogram style
-    ("ratio_certified", "ratio_certified: (34), certified d0", "tab:blue", "bar"),
-    ("ratio_empirical", "ratio_empirical: (34), empirical d0", "tab:green", "step"),
-)
+
+
+def count_text(n):
+    """9873 -> '9 873' (thousands apart, as in the titles)."""
+    return f"{int(n):,}".replace(",", " ")
+
+
+def class_text(code):
+    return STUDY_CLASSES[code][0].replace("_", " ")
 
 
 class Study:
@@ -394,6 +417,10 @@ class Study:
             self.summary = json.loads(text(a["summary_json"])) if "summary_json" in a else {}
         except ValueError:
             self.summary = {}
+        try:
+            self.spec = tomllib.loads(text(a["study_text"])) if "study_text" in a else {}
+        except (tomllib.TOMLDecodeError, ValueError):
+            self.spec = {}
         if "samples" not in h5 or not isinstance(h5["samples"], h5py.Group):
             raise NotOurs("study file without a 'samples' group")
         self.samples = h5["samples"]
@@ -428,6 +455,11 @@ class Study:
         """'uniform [0.5, 1.5]' from the description 'sampled uniform [0.5, 1.5]'."""
         return text(self.samples[name].attrs.get("description", ""))[len("sampled "):].strip()
 
+    def transient(self):
+        """Where the "after the transient" maxima start: [simulation] transient of the study."""
+        value = self.spec.get("simulation", {}).get("transient", DEFAULT_TRANSIENT)
+        return float(value) if isinstance(value, (int, float)) else DEFAULT_TRANSIENT
+
     def read_ranked(self):
         """[(label, group)] of the nominal run and the worst runs rank_1, rank_2, ..."""
         ranked = []
@@ -441,27 +473,46 @@ class Study:
         return ranked
 
     def worst_runs(self):
+        """The K worst runs of the theorem_applies group, rank 1 first."""
         return [(label, g) for label, g in self.ranked if label.startswith("rank_")]
 
     def nominal(self):
         return next((g for label, g in self.ranked if label == "nominal"), None)
 
-    def class_counts(self):
-        """[(name, count)] in code order, plus ('no class', k) and ('unknown', k) for NaN
-        and for codes outside 0-4."""
-        counts = [(name, int(np.sum(self.cls == code)))
-                  for code, (name, _, _) in enumerate(STUDY_CLASSES)]
-        missing = int(np.sum(~np.isfinite(self.cls)))
-        if missing:
-            counts.append(("no class", missing))
-        other = self.n - sum(c for _, c in counts)
-        if other:
-            counts.append(("unknown", other))
-        return counts
+    def group_rows(self, codes):
+        """Rows (in column()) whose class is one of codes."""
+        return np.flatnonzero(np.isin(self.cls, codes))
 
-    def class_line(self, width=95, extra=""):
-        """'holds 38, violates certified 2, ...' + extra, wrapped at about width characters."""
-        parts = [f"{name.replace('_', ' ')} {count}" for name, count in self.class_counts()]
+    def groups(self):
+        """[(key, text, rows, colour)] of the three class groups, in order."""
+        return [(key, label, self.group_rows(codes), colour)
+                for key, label, codes, colour in CLASS_GROUPS]
+
+    def stray_rows(self):
+        """Rows with no class (NaN) or a code outside 0-6: in no group, but never hidden."""
+        return np.flatnonzero(~np.isin(self.cls, np.arange(len(STUDY_CLASSES))))
+
+    def group_parts(self):
+        """'theorem applies 313 (holds 311, violates certified 2)', ... per group, plus the
+        rows in no group."""
+        parts = []
+        for _, label, codes, _ in CLASS_GROUPS:
+            counts = [(code, int(np.sum(self.cls == code))) for code in codes]
+            total = sum(c for _, c in counts)
+            part = f"{label} {count_text(total)}"
+            inner = [f"{class_text(code)} {count_text(c)}" for code, c in counts if c]
+            if len(codes) > 1 and inner and not (len(inner) == 1 and codes[0] == 0
+                                                 and counts[0][1] == total):
+                part += f" ({', '.join(inner)})"
+            parts.append(part)
+        stray = self.stray_rows()
+        if stray.size:
+            parts.append(f"no class or unknown class {count_text(stray.size)}")
+        return parts
+
+    def group_line(self, width=95, extra=""):
+        """The group counts, wrapped at about width characters."""
+        parts = self.group_parts()
         if extra:
             parts[-1] += extra
         lines = [""]
@@ -474,23 +525,21 @@ class Study:
                 lines[-1] = candidate
         return "\n".join(lines)
 
-    def bound_ratio_max(self):
-        value = self.summary.get("bound_ratio_max")
-        if value is None:
-            r = self.column("ratio_certified")
-            if r is not None and np.isfinite(r).any():
-                value = float(np.nanmax(r))
-        return None if value is None else float(value)
-
     def heading(self):
         """'Study <name> (N = ...)', with a note when the study did not finish."""
         if self.complete:
-            return f"Study {self.name} (N = {self.n})"
-        return f"Study {self.name} (incomplete: N = {self.n} of {self.total} finished)"
+            return f"Study {self.name} (N = {count_text(self.n)})"
+        return (f"Study {self.name} (incomplete: N = {count_text(self.n)} of "
+                f"{count_text(self.total)} finished)")
 
     def out(self, what):
         stem, _ = os.path.splitext(self.path)
         return f"{stem}_{what}.png"
+
+
+def title_width(fig):
+    """About how many characters a medium-size title line holds on fig."""
+    return int(13.5 * fig.get_figwidth())
 
 
 def positive(values):
@@ -517,113 +566,228 @@ def ratio_limits(values, log):
     return min(low, 0.0) - pad if low >= 0 else low - pad, high + pad
 
 
-ENVELOPE_CURVES = {"e_norm_min": 0.0, "e_norm_q05": 0.05, "e_norm_q50": 0.5,
-                   "e_norm_q95": 0.95, "e_norm_max": 1.0}
+def below(limits, log, fraction):
+    """limits extended downwards by fraction of their span (a strip for the NaN markers)."""
+    low, high = limits
+    if log:
+        return low * (low / high) ** (fraction / (1.0 - fraction)), high
+    return low - (high - low) * fraction / (1.0 - fraction), high
 
 
-def envelope_from_samples(study, env):
-    """The envelope quantiles computed from envelope/e_norm_samples of the rows in use, for
-    files without them (a study that did not finish). Read a few columns at a time."""
-    ds = env.get("e_norm_samples")
-    if not isinstance(ds, h5py.Dataset) or ds.ndim != 2 or ds.shape[0] != study.total:
-        return {}
+ENVELOPE_QUANTILES = {"min": 0.0, "q05": 0.05, "q50": 0.5, "q95": 0.95, "max": 1.0}
+
+
+def envelope_of_rows(study, ds, rows):
+    """Quantiles over the given rows (in column()) of envelope/e_norm_samples, per grid time:
+    {name: curve}, NaN where none of the rows has a value (a run ended before). Read a few
+    columns at a time."""
+    file_rows = np.flatnonzero(study.rows)[rows]
     g = ds.shape[1]
+    out = {name: np.full(g, np.nan) for name in ENVELOPE_QUANTILES}
+    out["runs"] = np.zeros(g, dtype=int)
+    if file_rows.size == 0:
+        return out
     step = max(1, min(g, 4_000_000 // max(study.total, 1)))
-    out = {name: np.full(g, np.nan) for name in ENVELOPE_CURVES}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # columns that no run reached
         for j in range(0, g, step):
-            block = np.asarray(ds[:, j:j + step], dtype=float)[study.rows]
-            if block.shape[0] == 0:
-                continue
-            for name, q in ENVELOPE_CURVES.items():
+            block = np.asarray(ds[:, j:j + step], dtype=float)[file_rows]
+            out["runs"][j:j + step] = np.sum(np.isfinite(block), axis=0)
+            for name, q in ENVELOPE_QUANTILES.items():
                 out[name][j:j + step] = np.nanquantile(block, q, axis=0)
     return out
 
 
-def fig_study_envelope(study):
-    """||e(t)|| across the runs: 5-95 % band, median, min / max, B_min, B_nominal, worst run."""
-    env = study.h5["envelope"]
-    t = np.asarray(env["t"][()], dtype=float)
-    t_units = text(env["t"].attrs.get("units", ""))
-    units_of = next((env[k] for k in ("e_norm_q50", "e_norm_samples") if k in env), None)
-    e_units = text(units_of.attrs.get("units", "")) if units_of is not None else ""
-    computed = {} if all(k in env for k in ENVELOPE_CURVES) else envelope_from_samples(study, env)
+def smallest_bound(study, rows, t):
+    """min over the rows of B(t) = B(0) exp(-sigma1 t) with the certified B(0), or None."""
+    b0 = study.column("bound0_certified")
+    sigma1 = study.column("sigma1")
+    if sigma1 is None and isinstance(study.summary.get("sigma1"), (int, float)):
+        sigma1 = np.full(study.n, float(study.summary["sigma1"]))
+    if b0 is None or sigma1 is None or rows.size == 0:
+        return None
+    b0, s1 = b0[rows], sigma1[rows]
+    ok = np.isfinite(b0) & np.isfinite(s1) & (b0 > 0)
+    if not ok.any():
+        return None
+    return np.min(b0[ok][:, None] * np.exp(-s1[ok][:, None] * t[None, :]), axis=0)
 
-    def curve(name):
-        if name in computed:
-            return positive(computed[name])
-        return positive(env[name][()]) if name in env else None
 
-    fig, ax = plt.subplots(figsize=FIGSIZE)
+def draw_envelope(ax, t, curves, colour, label, band=True, minmax=True, lw=1.5):
+    """Median, 5-95 % band and min/max of one group's envelope on ax (log scale)."""
     drawn = []
-    q05, q50, q95 = curve("e_norm_q05"), curve("e_norm_q50"), curve("e_norm_q95")
-    if q05 is not None and q95 is not None:
-        ax.fill_between(t, q05, q95, color="tab:blue", alpha=0.28, lw=0,
-                        label="5-95 % of the runs")
-        drawn += [q05, q95]
-    if q50 is not None:
-        ax.semilogy(t, q50, color="tab:blue", lw=1.5, label="median ||e(t)||")
-        drawn.append(q50)
-    lo, hi = curve("e_norm_min"), curve("e_norm_max")
-    for values, label in ((hi, "min / max over the runs"), (lo, None)):
-        if values is not None:
-            ax.semilogy(t, values, color="tab:blue", lw=0.6, alpha=0.8, label=label)
-            drawn.append(values)
-    worst = study.worst_runs()
-    if worst and "traces" in worst[0][1] and "e_norm" in worst[0][1]["traces"]:
-        label, group = worst[0]
-        tr = group["traces"]
-        en = positive(tr["e_norm"][()])
-        ratio = group.attrs.get("ratio_certified")
-        ratio_text = f", ratio {float(ratio):.3g}" if ratio is not None else ""
-        ax.semilogy(np.asarray(tr["t"][()], dtype=float), en, color="black", lw=0.7,
-                    label=f"worst run ({label.replace('_', ' ')}: sample "
-                          f"{int(group.attrs.get('sample', -1))}{ratio_text})")
-        drawn.append(en)
-    for name, colour, label in (("B_min", "tab:red", "bound (34): smallest over the runs, B_min"),
-                                ("B_nominal", "tab:purple", "bound (34): nominal run, B_nominal")):
-        values = curve(name)
-        if values is not None:
-            ax.semilogy(t, values, "--", color=colour, lw=1.4, label=label)
-            drawn.append(values)
+    if band:
+        ax.fill_between(t, positive(curves["q05"]), positive(curves["q95"]), color=colour,
+                        alpha=0.25, lw=0, label=f"{label}: 5-95 % of the runs")
+        drawn += [curves["q05"], curves["q95"]]
+    ax.semilogy(t, positive(curves["q50"]), color=colour, lw=lw, label=f"{label}: median")
+    drawn.append(curves["q50"])
+    if minmax:
+        ax.semilogy(t, positive(curves["max"]), color=colour, lw=0.7, alpha=0.9,
+                    label=f"{label}: min / max")
+        ax.semilogy(t, positive(curves["min"]), color=colour, lw=0.7, alpha=0.9)
+        drawn += [curves["max"], curves["min"]]
+    return drawn
+
+
+def set_log_range(ax, drawn):
+    """Y range of a log axis from every positive value drawn."""
     if drawn:
-        flat = np.concatenate([np.nan_to_num(d, nan=0.0) for d in drawn])
+        flat = np.concatenate([np.nan_to_num(np.asarray(d, dtype=float).reshape(-1), nan=0.0)
+                               for d in drawn])
         limits = log_limits(flat, np.zeros(1))
         if limits:
             ax.set_ylim(*limits)
+
+
+def ended_early(study, rows, horizon):
+    """(rows of runs that stopped before the horizon, their t_reached, their ||e|| there)."""
+    t_reached, e_final = study.column("t_reached"), study.column("e_norm_final")
+    if t_reached is None or e_final is None or rows.size == 0:
+        return rows[:0], np.zeros(0), np.zeros(0)
+    tr = t_reached[rows]
+    early = np.isfinite(tr) & (tr < horizon * (1.0 - 1e-9))
+    return rows[early], tr[early], e_final[rows][early]
+
+
+def fig_study_envelope(study):
+    """||e(t)|| across the runs, one class group at a time: (a) the runs Theorem 1 covers,
+    with the worst run and the bound (34); (b) when there are any, the runs it does not cover
+    (assumptions not met) and the undecided ones, each in its colour, with (a)'s largest
+    ||e(t)|| and smallest bound for comparison."""
+    env = study.h5["envelope"]
+    t = np.asarray(env["t"][()], dtype=float)
+    t_units = text(env["t"].attrs.get("units", ""))
+    ds = env.get("e_norm_samples")
+    per_sample = (isinstance(ds, h5py.Dataset) and ds.ndim == 2 and ds.shape[0] == study.total
+                  and ds.shape[1] == t.size)
+    units_of = ds if per_sample else env.get("e_norm_q50")
+    e_units = text(units_of.attrs.get("units", "")) if units_of is not None else ""
+    groups = study.groups()
+    theorem = groups[0]
+    outside = [g for g in groups[1:] if g[2].size] if per_sample else []
+    stray = study.stray_rows()
+    two = bool(outside) or (per_sample and stray.size > 0)
+    height = FIGSIZE[1] * (1.85 if two else 1.0)
+    fig, axes = plt.subplots(2 if two else 1, 1, figsize=(FIGSIZE[0], height), sharex=True,
+                             sharey=True, squeeze=False)
+    ax = axes[0, 0]
+    drawn = []
+    theorem_max = None
+    if per_sample:
+        _, label, rows, colour = theorem
+        if rows.size:
+            curves = envelope_of_rows(study, ds, rows)
+            drawn += draw_envelope(ax, t, curves, colour, f"{label} ({count_text(rows.size)})")
+            theorem_max = curves["max"]
+        else:
+            ax.text(0.5, 0.5, f"no run in the group '{label}'", transform=ax.transAxes,
+                    ha="center", va="center")
+        bound = smallest_bound(study, rows, t)
+        bound_label = "bound (34): smallest over these runs"
+    else:   # an old file without per-sample rows: the file's quantiles over every run
+        curves = {k: np.asarray(env[f"e_norm_{k}"][()], dtype=float) for k in ENVELOPE_QUANTILES
+                  if f"e_norm_{k}" in env}
+        if "q50" in curves:
+            drawn += draw_envelope(ax, t, curves, "tab:blue", "every run (groups not separable)",
+                                   band="q05" in curves and "q95" in curves,
+                                   minmax="min" in curves and "max" in curves)
+        bound = None
+        bound_label = ""
+    if bound is None and "B_min" in env:
+        bound = np.asarray(env["B_min"][()], dtype=float)
+        bound_label = "bound (34): smallest over every run, B_min"
+    worst = study.worst_runs()
+    if worst and "traces" in worst[0][1] and "e_norm" in worst[0][1]["traces"]:
+        wlabel, group = worst[0]
+        tr = group["traces"]
+        en = positive(tr["e_norm"][()])
+        ratio = group.attrs.get("ratio_certified")
+        ratio_text = f", ratio_certified {float(ratio):.3g}" if ratio is not None else ""
+        ax.semilogy(np.asarray(tr["t"][()], dtype=float), en, color="black", lw=0.7,
+                    label=f"worst run ({wlabel.replace('_', ' ')}: sample "
+                          f"{int(group.attrs.get('sample', -1))}{ratio_text})")
+        drawn.append(en)
+    if bound is not None:
+        ax.semilogy(t, positive(bound), "--", color="tab:red", lw=1.4, label=bound_label)
+        drawn.append(bound)
+    if "B_nominal" in env:
+        b_nominal = np.asarray(env["B_nominal"][()], dtype=float)
+        ax.semilogy(t, positive(b_nominal), "--", color="grey", lw=1.2,
+                    label="bound (34): nominal run, B_nominal")
+        drawn.append(b_nominal)
     ax.set_ylabel(with_units("||e(t)||", e_units))
-    time_axis(ax, t, t_units)
     ax.grid(True, which="minor", alpha=0.15)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="lower left", fontsize="small",
-                  title="from e_norm_samples of the finished runs" if computed else None,
-                  title_fontsize="small")
-    ratio = study.bound_ratio_max()
+    if two:
+        ax.set_title(f"(a) {theorem[1]}: the runs Theorem 1 speaks of", fontsize="medium")
+        ax2 = axes[1, 0]
+        horizon = t[-1]
+        for _, label, rows, colour in outside:
+            curves = envelope_of_rows(study, ds, rows)
+            name = f"{label} ({count_text(rows.size)})"
+            drawn += draw_envelope(ax2, t, curves, colour, name, band=rows.size >= 5,
+                                   minmax=True)
+            early, t_end, e_end = ended_early(study, rows, horizon)
+            if early.size:
+                ax2.semilogy(t_end, positive(e_end), ls="", marker="x", ms=5, mew=1.0,
+                             color=colour, alpha=0.8,
+                             label=f"{label}: ||e|| where a run stopped early "
+                                   f"({count_text(early.size)} runs, t \u2264 {t_end.max():.3g} s)")
+                drawn.append(e_end)
+        if stray.size:
+            curves = envelope_of_rows(study, ds, stray)
+            drawn += draw_envelope(ax2, t, curves, "magenta",
+                                   f"no or unknown class ({count_text(stray.size)})",
+                                   band=False, minmax=True)
+        if theorem_max is not None:
+            ax2.semilogy(t, positive(theorem_max), color="tab:blue", lw=1.0, ls=":",
+                         label=f"{theorem[1]}: max, as in (a)")
+        if bound is not None:
+            ax2.semilogy(t, positive(bound), "--", color="tab:red", lw=1.2,
+                         label=f"{bound_label.replace('these runs', theorem[1])}, as in (a)")
+        ax2.set_ylabel(with_units("||e(t)||", e_units))
+        ax2.grid(True, which="minor", alpha=0.15)
+        ax2.set_title("(b) outside the theorem: assumptions not met, and undecided runs",
+                      fontsize="medium")
+    set_log_range(ax, drawn)
+    for i, a in enumerate(axes[:, 0]):
+        time_axis(a, t, t_units)
+        if i < axes.shape[0] - 1:
+            a.set_xlabel("")
+        if a.get_legend_handles_labels()[0]:
+            a.legend(loc="best" if two else "lower left", fontsize="x-small" if two else "small")
+    applies = theorem[2]
     title = f"{study.heading()}: ||e(t)|| across the runs"
-    if ratio is not None:
-        ratio_text = f"max ||e||/bound = {ratio:.3g}"
-        joined = f"{title}, {ratio_text}"
-        title = joined if len(joined) <= 13.5 * fig.get_figwidth() else f"{title}\n{ratio_text}"
-    ax.set_title(title, fontsize="medium")
+    r = study.column("ratio_certified")
+    ra = study.column("ratio_certified_after_transient")
+    facts = []
+    for values, what in ((r, "max ratio_certified"),
+                         (ra, f"after the transient (t \u2265 {study.transient():g} s)")):
+        if values is not None and applies.size and np.isfinite(values[applies]).any():
+            facts.append(f"{what} {np.nanmax(values[applies]):.3g}")
+    title += f"\n{study.group_line(title_width(fig))}"
+    if facts:
+        title += f"\n{theorem[1]}: {'; '.join(facts)}"
+    fig.suptitle(title, fontsize="medium")
     return fig
 
 
-def ratio_bins(ratios, log, n):
+def ratio_bins(main, everything, log, n):
     """Bin edges shared by all ratio histograms: about 0.6 sqrt(n) bins (8 to 50) across
-    the range of ratio_certified, at the same width across the range of all ratios."""
-    finite = np.concatenate([v[np.isfinite(v)] for _, _, _, _, v in ratios])
+    the range of main (ratio_certified of the theorem_applies runs), at the same width
+    across the range of every ratio drawn."""
+    finite = everything[np.isfinite(everything)]
     scale = np.log if log else (lambda v: v)
     unscale = np.exp if log else (lambda v: v)
     low, high = scale(finite.min()), scale(finite.max())
     if high <= low:
         return unscale(np.linspace(low - 0.5, high + 0.5, 11)) if log else \
             np.linspace(low - 0.5 * abs(low or 1.0), high + 0.5 * abs(high or 1.0), 11)
-    main = ratios[0][4][np.isfinite(ratios[0][4])]
+    main = main[np.isfinite(main)]
     span = high - low
     if main.size and main.max() > main.min():
         span = scale(main.max()) - scale(main.min())
-    per_span = float(np.clip(0.6 * math.sqrt(max(n, 1)), 8, 50))
+    per_span = bins_per_span(n)
     count = int(np.clip(math.ceil((high - low) / span * per_span), 8, 150))
     return unscale(np.linspace(low, high, count + 1))
 
@@ -635,57 +799,144 @@ def ratio_ticks(axis):
     axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
 
 
+def bins_per_span(n):
+    """About 0.6 sqrt(n) bins, 8 to 50, across the range of n values."""
+    return float(np.clip(0.6 * math.sqrt(max(n, 1)), 8, 50))
+
+
+def stairs_where_used(ax, values, bins, scale=1.0, merge=1, **style):
+    """Histogram of values (times scale) as stairs, only between the first and last used bin.
+    merge > 1: bins merge at a time, each drawn at its mean height per original bin (so the
+    heights compare with a histogram on the original bins)."""
+    if merge > 1:
+        cuts = np.append(np.arange(0, bins.size - 1, merge), bins.size - 1)
+        bins = bins[cuts]
+        counts, _ = np.histogram(values, bins=bins)
+        counts = counts / np.diff(cuts)
+    else:
+        counts, _ = np.histogram(values, bins=bins)
+    used = np.flatnonzero(counts)
+    if used.size == 0:
+        return
+    first, last = used[0], used[-1] + 1
+    ax.stairs(counts[first:last] * scale, bins[first:last + 1], **style)
+
+
 def fig_study_ratio_hist(study):
-    """Histograms of max_t ||e||/B(t): certified (bars) and empirical (steps)."""
-    ratios = [(name, label, colour, style, study.column(name))
-              for name, label, colour, style in RATIO_DATASETS]
-    ratios = [r for r in ratios if r[4] is not None]
-    fig, ax = plt.subplots(figsize=FIGSIZE)
-    everything = np.concatenate([r[4] for r in ratios]) if ratios else np.zeros(0)
+    """Histograms of the per-run max of ||e||/B(t): (a) over the whole horizon, (b) after the
+    transient, where (34) can be tight. Each class group as the share of its own runs per
+    bin (a group of 100 runs is as visible as one of 10 000; the counts are in the legend):
+    the runs the theorem covers as bars (certified d0) and a dashed line (empirical d0), the
+    other groups as outlines in their colour. Runs of theorem applies above ratio 1 are
+    also ticked one by one, since one run in a large group makes no visible bar."""
+    transient = study.transient()
+    panels = [("ratio_certified", "ratio_empirical",
+               "(a) whole horizon: ratio_certified = max$_t$ ||e(t)|| / B(t)"),
+              ("ratio_certified_after_transient", "ratio_empirical_after_transient",
+               "(b) after the transient: ratio_certified_after_transient = "
+               f"max$_{{t \\geq {transient:g}\\,s}}$ ||e(t)|| / B(t)")]
+    missing = [p[0] for p in panels if study.column(p[0]) is None]
+    if missing:
+        print(f"trackbound_plot: note: '{study.path}' has no samples/{', '.join(missing)}, "
+              "its histogram panel is left out", file=sys.stderr)
+    panels = [p for p in panels if study.column(p[0]) is not None]
+    groups = study.groups()
+    stray = study.stray_rows()
+    applies = groups[0][2]
+    everything = np.concatenate([study.column(name) for p in panels for name in p[:2]
+                                 if study.column(name) is not None])
     finite = everything[np.isfinite(everything)]
     log = bool(finite.size) and finite.min() > 0 and spans_decades(finite)
+    bins = None
     if finite.size:
-        bins = ratio_bins(ratios, log, study.n)
-    for name, label, colour, style, values in ratios:
-        ok = values[np.isfinite(values)]
-        missing = values.size - ok.size
-        note = f" ({ok.size} finite" + (f", {missing} NaN)" if missing else ")")
-        if ok.size == 0:
-            ax.plot([], [], color=colour, label=f"{label}: no finite value")
-            continue
-        counts, _ = np.histogram(ok, bins=bins)
-        used = np.flatnonzero(counts)
-        first, last = used[0], used[-1] + 1   # steps only where this ratio has runs
-        if style == "bar":
-            ax.stairs(counts[first:last], bins[first:last + 1], fill=True, color=colour,
-                      alpha=0.55, label=label + note)
-        else:
-            ax.stairs(counts[first:last], bins[first:last + 1], color=colour, lw=1.5,
-                      ls="--" if name == "ratio_empirical" else "-", label=label + note)
-    certified = study.column("ratio_certified")
-    above = int(np.sum(certified > 1.0)) if certified is not None else 0
-    if above:   # a few runs above the bound vanish in a bar of height 1: show each as a tick
-        ax.plot(certified[certified > 1.0], np.zeros(above), ls="", marker="|", ms=14,
-                mew=1.5, color="tab:red", clip_on=False, zorder=4,
-                label="runs with ratio_certified > 1 (one tick each)")
-    ax.axvline(1.0, color="k", lw=1.2,
-               label=f"bound (34): ratio = 1 ({above} run{'s' if above != 1 else ''} "
-                     "of ratio_certified above)")
+        main = study.column(panels[0][0])[applies]
+        bins = ratio_bins(main if main.size else finite, everything, log, max(applies.size, 1))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(FIGSIZE[0], 1.2 + 3.6 * len(panels)),
+                             sharex=True, squeeze=False)
+    sets = [(key, label, rows, colour) for key, label, rows, colour in groups]
+    if stray.size:
+        sets.append(("stray", "no or unknown class", stray, "magenta"))
+    handles = {}
+    above_total = 0
+    for ax, (name, empirical_name, panel_title) in zip(axes[:, 0], panels):
+        values = study.column(name)
+        empirical = study.column(empirical_name)
+        for key, label, rows, colour in sets:
+            ok = values[rows][np.isfinite(values[rows])]
+            share = 100.0 / rows.size if rows.size else 0.0
+            # A small group on the bars' bins is mostly noise: wider bins, the same scale.
+            merge = max(1, math.ceil(bins_per_span(applies.size) / bins_per_span(ok.size) - 0.01))
+            if key == "theorem_applies":
+                merge = 1
+            if bins is not None and ok.size:
+                if key == "theorem_applies":
+                    stairs_where_used(ax, ok, bins, share, fill=True, color=colour, alpha=0.55)
+                else:
+                    stairs_where_used(ax, ok, bins, share, merge, color=colour, lw=1.8,
+                                      ls=":" if key == "stray" else "-")
+            if key not in handles:
+                nan = rows.size - ok.size
+                words = f"{label}: {count_text(rows.size)} run{'s' if rows.size != 1 else ''}"
+                if rows.size and ok.size == 0:
+                    words += ", no finite ratio"
+                    if key == "assumptions_not_met":
+                        words += " (no bound (34) without its assumptions)"
+                elif nan:
+                    words += f", {count_text(nan)} of them without a finite ratio"
+                if key == "theorem_applies":
+                    words += ", certified d0"
+                    handle = matplotlib.patches.Patch(color=colour, alpha=0.55)
+                elif ok.size == 0:   # nothing drawn: no line in the legend either
+                    handle = matplotlib.patches.Patch(fill=False, edgecolor="none")
+                else:
+                    if merge > 1:
+                        words += f" (outline on {merge}x wider bins, height per bar width)"
+                    handle = matplotlib.lines.Line2D([], [], color=colour, lw=1.8,
+                                                     ls=":" if key == "stray" else "-")
+                handles[key] = (handle, words)
+            above = ok[ok > 1.0]
+            if above.size:
+                ax.plot(above, np.zeros(above.size), ls="", marker="|", ms=14, mew=1.5,
+                        color="tab:red" if key == "theorem_applies" else colour,
+                        clip_on=False, zorder=4)
+                if key == "theorem_applies" and name == panels[0][0]:
+                    above_total = above.size
+        if empirical is not None and applies.size and bins is not None:
+            ok = empirical[applies][np.isfinite(empirical[applies])]
+            if ok.size:
+                stairs_where_used(ax, ok, bins, 100.0 / applies.size, color="tab:green", lw=1.4,
+                                  ls="--")
+            handles.setdefault("empirical", (
+                matplotlib.lines.Line2D([], [], color="tab:green", lw=1.4, ls="--"),
+                f"{groups[0][1]}: empirical d0 (dashed)"))
+        ax.axvline(1.0, color="k", lw=1.2)
+        if bins is None:
+            ax.text(0.5, 0.5, "no finite ratio in any run", transform=ax.transAxes,
+                    ha="center", va="center")
+        ax.set_ylim(bottom=0)
+        headroom(ax, 0.1)
+        ax.set_ylabel("share of the group's runs\nper bin [%]")
+        ax.grid(True, alpha=0.4)
+        ax.set_title(panel_title, fontsize="medium")
+    ax = axes[-1, 0]
     if log:
         ax.set_xscale("log")
         ratio_ticks(ax.xaxis)
     ax.set_xlim(*ratio_limits(finite, log))
-    ax.set_ylim(bottom=0)
-    headroom(ax, 0.35)
-    ax.yaxis.set_major_locator(
-        matplotlib.ticker.MaxNLocator(integer=True, steps=[1, 2, 2.5, 5, 10]))
-    ax.set_xlabel("max$_t$ ||e(t)|| / B(t)" + ("  (log-spaced bins)" if log else ""))
-    ax.set_ylabel("runs per bin")
-    ax.grid(True, alpha=0.4)
-    ax.legend(loc="upper right", fontsize="small")
-    ax.set_title(f"{study.heading()}: max over t of ||e(t)|| / bound\n"
-                 f"{study.class_line(int(13.5 * fig.get_figwidth()))}", fontsize="medium")
-    return fig
+    ax.set_xlabel("max of ||e(t)|| / B(t) per run" + ("  (log-spaced bins)" if log else ""))
+    order = [k for k in ("theorem_applies", "empirical", "assumptions_not_met", "undecided",
+                         "stray") if k in handles]
+    legend = [handles[k] for k in order]
+    above_text = (f"{count_text(above_total)} run{'s' if above_total != 1 else ''} of "
+                  f"{groups[0][1]} above it, a red tick each" if above_total else
+                  f"no run of {groups[0][1]} above it")
+    legend.append((matplotlib.lines.Line2D([], [], color="k", lw=1.2),
+                   f"bound (34): ratio = 1 ({above_text})"))
+    fig.legend(*zip(*legend), loc="lower left", bbox_to_anchor=(0.02, 0.0), ncol=1,
+               fontsize="small", frameon=False, borderaxespad=0.3)
+    fig.suptitle(f"{study.heading()}: max over t of ||e(t)|| / bound (34), by class group\n"
+                 f"{study.group_line(title_width(fig))}", fontsize="medium")
+    return fig, (0, (0.15 + 0.2 * len(legend)) / fig.get_figheight(), 1, 1)
 
 
 def scatter_selection(cls, keep=()):
@@ -706,24 +957,19 @@ def scatter_selection(cls, keep=()):
     return holds, others
 
 
-def class_groups(study, holds, others):
-    """[(legend label, indices, colour, marker, size)] per class, in code order."""
-    groups = []
+def class_sets(study, holds, others):
+    """[(class code or None, indices, colour, marker, size)] per class in code order (empty
+    ones too, for the legend), then the rows with no class or an unknown one."""
+    sets = []
     big = study.n > 2000
-    for code, (name, colour, marker) in enumerate(STUDY_CLASSES):
+    for code, (_, colour, marker) in enumerate(STUDY_CLASSES):
         idx = holds if code == 0 else others[study.cls[others] == code]
-        if idx.size:
-            size = (3 if big else 12) if code == 0 else 18
-            total = int(np.sum(study.cls == code))
-            groups.append((f"{name.replace('_', ' ')} ({total})", idx, colour, marker, size))
-    missing = others[~np.isfinite(study.cls[others])]
-    if missing.size:
-        groups.append((f"no class ({missing.size})", missing, "magenta", "D", 18))
-    unknown = others[np.isfinite(study.cls[others])
-                     & ~np.isin(study.cls[others], np.arange(len(STUDY_CLASSES)))]
-    if unknown.size:
-        groups.append((f"unknown class ({unknown.size})", unknown, "magenta", "*", 30))
-    return groups
+        size = (3 if big else 12) if code == 0 else 18
+        sets.append((code, idx, colour, marker, size))
+    stray = others[~np.isin(study.cls[others], np.arange(len(STUDY_CLASSES)))]
+    if stray.size:
+        sets.append((None, stray, "magenta", "*", 30))
+    return sets
 
 
 def legend_proxy(marker, colour, size, **style):
@@ -732,19 +978,21 @@ def legend_proxy(marker, colour, size, **style):
 
 
 def fig_study_ratio_vs_params(study):
-    """ratio_certified against each uncertain parameter, coloured by class, with the
-    worst runs (open diamonds) and the nominal run (green plus)."""
+    """ratio_certified against each uncertain parameter, coloured by class (all seven, the
+    legend grouped by class group), with the worst runs of the theorem_applies group (open
+    diamonds) and the nominal run (green plus). Runs without a finite ratio sit in a grey
+    strip at the bottom of each panel."""
     ratio = study.column("ratio_certified")
     params = study.params
     n = len(params)
     ncols = n if n <= 3 else (3 if n <= 6 else 4)
     nrows = max(1, math.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols + 0.6, 2.6 * nrows + 1.3),
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols + 0.6, 2.6 * nrows + 1.9),
                              sharey=True, squeeze=False)
     worst = [g for _, g in study.worst_runs() if "ratio_certified" in g.attrs]
     keep = [r for r in (study.row(g) for g in worst) if r >= 0]
     holds, others = scatter_selection(study.cls, keep)
-    groups = class_groups(study, holds, others)
+    sets = class_sets(study, holds, others)
     nominal = study.nominal()
     if nominal is not None and "ratio_certified" not in nominal.attrs:
         nominal = None
@@ -754,24 +1002,31 @@ def fig_study_ratio_vs_params(study):
     shown = np.concatenate([ratio[np.concatenate([holds, others])], extra])
     finite = ratio[np.isfinite(ratio)]
     log = bool(finite.size) and finite.min() > 0 and spans_decades(finite, 0.5)
+    nan_rows = np.concatenate([idx[~np.isfinite(ratio[idx])] for _, idx, _, _, _ in sets])
+    strip = 0.08 if nan_rows.size else 0.0
     y_limits = ratio_limits(shown, log)
-    any_nan = False
+    if strip:
+        y_limits = below(y_limits, log, strip)
     for k, ax in enumerate(axes.flat):
         if k >= n:
             ax.set_visible(False)
             continue
         p = params[k]
         x = study.column(p)
-        for label, idx, colour, marker, size in groups:
+        if strip:
+            ax.add_patch(matplotlib.patches.Rectangle((0.0, 0.0), 1.0, strip, color="0.88",
+                                                      lw=0, zorder=0, transform=ax.transAxes))
+        for _, idx, colour, marker, size in sets:
+            if idx.size == 0:
+                continue
             y = ratio[idx]
             good = np.isfinite(y)
             ax.scatter(x[idx[good]], y[good], s=size, c=colour, marker=marker, lw=0,
                        alpha=0.45 if size <= 3 else 0.85)
-            if (~good).any():   # no finite ratio: drawn on the bottom edge of the panel
-                any_nan = True
-                ax.scatter(x[idx[~good]], np.full(int((~good).sum()), 0.0), s=24, c=colour,
-                           marker="v", transform=ax.get_xaxis_transform(), clip_on=False,
-                           zorder=3)
+            if (~good).any():   # no finite ratio: drawn in the strip at the bottom
+                ax.scatter(x[idx[~good]], np.full(int((~good).sum()), strip / 2), s=14,
+                           c=colour, marker=marker, lw=0, alpha=0.8,
+                           transform=ax.get_xaxis_transform(), zorder=3)
         w = [(float(g.attrs[p]), float(g.attrs["ratio_certified"])) for g in worst if p in g.attrs]
         if w:
             ax.scatter(*zip(*w), s=60, facecolors="none", edgecolors="black", lw=1.0,
@@ -789,27 +1044,53 @@ def fig_study_ratio_vs_params(study):
         ax.grid(True, alpha=0.4)
         if k % ncols == 0:
             ax.set_ylabel("ratio_certified")
-    handles = [(legend_proxy(marker, colour, 6 if size > 3 else 4), label)
-               for label, _, colour, marker, size in groups]
-    if any_nan:
-        handles.append((legend_proxy("v", "grey", 6), "no finite ratio (bottom edge)"))
+    # One legend column per class group, titled with its count, and one for the markers.
+    legends = []
+    for key, label, codes, _ in CLASS_GROUPS:
+        entries = []
+        for code in codes:
+            _, colour, marker = STUDY_CLASSES[code]
+            total = int(np.sum(study.cls == code))
+            size = 6 if code != 0 or study.n <= 2000 else 5
+            entries.append((legend_proxy(marker, colour, size), f"{class_text(code)} ({count_text(total)})"))
+        count = int(np.sum(np.isin(study.cls, codes)))
+        legends.append((f"{label}: {count_text(count)}", entries))
+    marks = []
+    stray = next((s for s in sets if s[0] is None), None)
+    if stray is not None:
+        marks.append((legend_proxy("*", "magenta", 7), f"no or unknown class ({count_text(stray[1].size)})"))
+    if nan_rows.size:
+        marks.append((matplotlib.patches.Patch(color="0.88"),
+                      f"no finite ratio ({count_text(nan_rows.size)} runs)"))
     if worst:
-        handles.append((legend_proxy("D", "black", 7, markerfacecolor="none"),
-                        f"worst runs (rank 1-{len(worst)})"))
+        marks.append((legend_proxy("D", "black", 7, markerfacecolor="none"),
+                      f"{len(worst)} worst runs ({CLASS_GROUPS[0][1]})"))
     if nominal is not None:
-        handles.append((legend_proxy("P", "tab:green", 8), "nominal run"))
-    handles.append((matplotlib.lines.Line2D([], [], color="k", ls="--", lw=1.0),
-                    "bound (34): ratio = 1"))
-    per_row = min(len(handles), 5 if ncols >= 3 else 3)
-    fig.legend(*zip(*handles), loc="lower center", ncol=per_row, fontsize="small",
-               frameon=False, borderaxespad=0.3)
+        marks.append((legend_proxy("P", "tab:green", 8), "nominal run"))
+    marks.append((matplotlib.lines.Line2D([], [], color="k", ls="--", lw=1.0),
+                  "bound (34): ratio = 1"))
+    legends.append(("", marks))
+    width = fig.get_figwidth()
+    tallest = max(len(e) + (1 if t else 0) for t, e in legends)
+    row_h = 0.2   # inches per legend row
+    if ncols >= 3:   # the four legends side by side
+        spots = [(0.02 + 0.235 * i, 1) for i in range(4)]
+        levels = 1
+    else:            # two by two
+        spots = [(0.02, 2), (0.52, 2), (0.02, 1), (0.52, 1)]
+        levels = 2
+    for (title, entries), (x, level) in zip(legends, spots):
+        top = (0.1 + row_h * tallest * level) / fig.get_figheight()
+        fig.legend(*zip(*entries), title=title or None, loc="upper left",
+                   bbox_to_anchor=(x, top), fontsize="small", title_fontsize="small",
+                   frameon=False, borderaxespad=0.0, alignment="left")
     n_holds = int(np.sum(study.cls == 0))
-    subset = "" if holds.size == n_holds else f"; holds: {holds.size} of {n_holds} drawn (random)"
+    subset = "" if holds.size == n_holds else \
+        f"; holds: {count_text(holds.size)} of {count_text(n_holds)} drawn (random)"
     fig.suptitle(f"{study.heading()}: ratio_certified = max$_t$ ||e||/B(t) against the "
                  f"uncertain parameters\n"
-                 f"{study.class_line(int(13.5 * fig.get_figwidth()), subset)}", fontsize="medium")
-    legend_rows = math.ceil(len(handles) / per_row)
-    return fig, (0, (0.1 + 0.24 * legend_rows) / fig.get_figheight(), 1, 1)
+                 f"{study.group_line(int(13.5 * width), subset)}", fontsize="medium")
+    return fig, (0, (0.2 + row_h * tallest * levels) / fig.get_figheight(), 1, 1)
 
 
 def plot_study_file(h5, h5_path):
@@ -822,7 +1103,8 @@ def plot_study_file(h5, h5_path):
         print(f"trackbound_plot: note: '{h5_path}' has no envelope group, "
               "no envelope figure", file=sys.stderr)
     if study.column("ratio_certified") is not None:
-        paths.append(save(fig_study_ratio_hist(study), study.out("ratio_hist")))
+        fig, rect = fig_study_ratio_hist(study)
+        paths.append(save(fig, study.out("ratio_hist"), rect=rect))
         if study.params:
             fig, rect = fig_study_ratio_vs_params(study)
             paths.append(save(fig, study.out("ratio_vs_params"), rect=rect))
