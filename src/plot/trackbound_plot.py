@@ -4,11 +4,14 @@ Usage:  python3 trackbound_plot.py FILE.h5
 
 A "trackbound/hysteresis" file gives Fig. 1 (the loop u against v of (2)).
 A "trackbound/simulate" file gives five figures: state against reference,
-tracking error (linear and log scale, the log one with the bound (34)),
+tracking error (linear and log scale, the log one with the bound (34) and
+where ratio_certified and ratio_certified_after_transient are reached),
 parameter estimate theta_hat, and the control v / actuator output u.
 They are numbered as in the paper (example1: 2-5, example2: 6-9; any
 other run: a-e). Each PNG is written next to FILE.h5 as
-<stem>_fig<N>_<what>.png and its path is printed on its own line.
+<stem>_fig<N>_<what>.png and its path is printed on its own line. With a
+hysteresis or dead-zone actuator it also gives <stem>_deviation.png: the
+deviation u - c v (Lemma 1) or N(v) - m v (Lemma 2) against its band.
 A "trackbound/study" file (Monte Carlo study) gives three figures, written
 as <stem>_<what>.png, each keeping the class groups apart (theorem applies =
 holds, violates_certified, violates_empirical_only; assumptions not met;
@@ -239,8 +242,18 @@ def log_limits(values, bound):
     return low / 2.0, pos.max() * 2.0
 
 
+def number_attr(summary, key):
+    """A finite float summary attribute, or None."""
+    try:
+        value = float(summary[key])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
 def fig_error_log(run, number, summary):
-    """||e(t)|| on a log scale with the exponential bound (34)."""
+    """||e(t)|| on a log scale with the exponential bound (34), and where the largest
+    ||e||/B(t) is reached over the whole horizon and after the transient."""
     t, t_units = run["t"]
     en, units = run["e_norm"]
     bound, _ = run["B"]
@@ -248,16 +261,37 @@ def fig_error_log(run, number, summary):
     ax.semilogy(t, np.where(en > 0, en, np.nan), lw=1.0, label="||e(t)||")
     ax.semilogy(t, np.where(bound > 0, bound, np.nan), "r--", lw=1.4,
                 label="bound (34), certified d0")
+    ratio = number_attr(summary, "ratio_certified")
+    after = number_attr(summary, "ratio_certified_after_transient")
+    for key, value, marker, what in (
+            ("ratio_certified_argmax_t", ratio, "o", "max ||e||/B"),
+            ("ratio_certified_after_transient_argmax_t", after, "s", "max ||e||/B after the transient")):
+        at = number_attr(summary, key)
+        if at is None or value is None:
+            continue
+        e_at = float(np.interp(at, t, en))
+        if e_at > 0:
+            ax.semilogy([at], [e_at], ls="", marker=marker, ms=7, mfc="none", mec="black",
+                        mew=1.2, label=f"{what} = {value:.3g} (t = {at:.3g} s)")
     limits = log_limits(en, bound)
     if limits:
         ax.set_ylim(*limits)
     ax.set_ylabel(with_units("||e(t)||", units))
     time_axis(ax, t, t_units)
     ax.grid(True, which="minor", alpha=0.15)
-    ax.legend(loc="lower left")
-    ratio = summary.get("bound_ratio_max")
-    ratio_text = f", max ||e||/bound = {float(ratio):.3g}" if ratio is not None else ""
-    ax.set_title(f"Fig. {number}: {run['_label']}: tracking error, log scale{ratio_text}")
+    ax.legend(loc="lower left", fontsize="small")
+    facts = []
+    if ratio is not None:
+        facts.append(f"ratio_certified {ratio:.3g}")
+    if after is not None:
+        facts.append(f"after the transient {after:.3g}")
+    cls = summary.get("class")
+    if isinstance(cls, str) and cls:
+        facts.append(f"class {cls}")
+    title = f"Fig. {number}: {run['_label']}: tracking error, log scale"
+    if facts:
+        title += "\n" + ", ".join(facts)
+    ax.set_title(title, fontsize="medium")
     return fig
 
 
@@ -345,6 +379,53 @@ def fig_control(run, number, params):
     return control_plain(run, number)
 
 
+LEMMA_BANDS = {   # actuator: (deviation, lemma, band formula)
+    "hysteresis": ("u - c v", "Lemma 1", "max(|u0 - c v0|, (c - B1)/alpha)"),
+    "deadzone": ("N(v) - m v", "Lemma 2", "m max(b_r, -b_l)"),
+}
+
+
+def fig_deviation(run, params, summary):
+    """The actuator's deviation from its linear part, u - c v (hysteresis) or N(v) - m v (dead
+    zone), against the band that Lemma 1 / Lemma 2 put on it; None when the file has no
+    deviation trace or no finite band (no actuator nonlinearity)."""
+    actuator = params.get("actuator", "none")
+    band = number_attr(summary, "deviation_band")
+    if "deviation" not in run or actuator not in LEMMA_BANDS or band is None:
+        return None
+    t, t_units = run["t"]
+    dev, units = run["deviation"]
+    what, lemma, formula = LEMMA_BANDS[actuator]
+    fig, ax = plt.subplots(figsize=FIGSIZE)
+    ax.axhspan(-band, band, color="tab:green", alpha=0.12, lw=0)
+    for edge in (-band, band):
+        ax.axhline(edge, color="tab:green", ls="--", lw=1.2)
+    ax.plot(t, dev, lw=0.9, color="tab:blue", label=f"deviation {what}")
+    ax.plot([], [], color="tab:green", ls="--", lw=1.2,
+            label=f"{lemma}'s band: |{what}| \u2264 {formula} = {band:.5g}")
+    largest = number_attr(summary, "deviation_max")
+    if largest is not None:
+        broken = summary.get("invariant_break") in ("hysteresis_band", "dead_zone_band")
+        at = number_attr(summary, "t_invariant_break")
+        if broken:
+            verdict = "outside the band" + (f" from t = {at:.4g} s" if at is not None else "")
+        elif largest > band:
+            verdict = f"{largest - band:.2g} over, within the checked tolerance"
+        else:
+            verdict = "within the band"
+        ax.plot([], [], ls="", label=f"max |{what}| = {largest:.8g} ({verdict})")
+    ax.set_ylabel(with_units(f"deviation {what}", units))
+    time_axis(ax, t, t_units)
+    low, high = ax.get_ylim()
+    reach = max(abs(low), abs(high), 1.15 * band)
+    ax.set_ylim(-reach, reach)
+    headroom(ax, 0.3)
+    ax.legend(loc="upper right", fontsize="small")
+    ax.set_title(f"{run['_label']}: actuator deviation {what} against {lemma}'s band",
+                 fontsize="medium")
+    return fig
+
+
 def run_label(name):
     """'example1' -> 'Example 1'; other names as they are."""
     if name.startswith("example") and name[7:].isdigit():
@@ -367,8 +448,16 @@ def plot_simulate_file(h5, h5_path):
         ("theta_hat", lambda nr: fig_theta_hat(run, nr)),
         ("control", lambda nr: fig_control(run, nr, params)),
     ]
-    return [save(make(nr), out_path(h5_path, nr, what))
-            for (what, make), nr in zip(makers, numbers)]
+    paths = [save(make(nr), out_path(h5_path, nr, what))
+             for (what, make), nr in zip(makers, numbers)]
+    fig = fig_deviation(run, params, summary)
+    if fig is not None:
+        stem, _ = os.path.splitext(h5_path)
+        paths.append(save(fig, f"{stem}_deviation.png"))
+    else:
+        print(f"trackbound_plot: note: '{h5_path}' has no actuator deviation with a band, "
+              "no deviation figure", file=sys.stderr)
+    return paths
 
 
 # ---------------------------------------------------------------- studies
