@@ -30,7 +30,10 @@ and the design variables of every evaluation below it.
 A "trackbound/falsify" file gives <stem>_falsification.png: the best measure
 so far against the number of simulations for every repeat of the search and
 of random sampling at the same budget, with the threshold and each run's first
-confirmed counterexample marked.
+confirmed point above it marked. Such a point is called a counterexample only
+when the file's falsified_kind is "counterexample" (the paper's bound (34) with
+the certified d0); otherwise it is a falsified point (a scaled, planted bound)
+or a suspected violation (the empirical reading).
 Exit status: 0 on success, 2 when FILE.h5 is not a trackbound result.
 """
 
@@ -1289,11 +1292,23 @@ def plot_tune_file(h5, h5_path):
 # ---------------------------------------------------------------- falsification
 
 
+# What a confirmed point above the threshold is, by the summary's falsified_kind: only a
+# violation of the paper's own bound is a counterexample.
+FALSIFIED_KINDS = {
+    "counterexample": "first confirmed counterexample",
+    "suspected": "first confirmed suspected violation",
+    "falsified": "first confirmed falsified point",
+}
+
+
 def fig_falsification(h5):
     """Best-so-far against simulations, search and random sampling side by side."""
     summary = json.loads(text(h5.attrs["summary_json"]))
+    kind = summary.get("falsified_kind")
+    hit_label = FALSIFIED_KINDS.get(kind, FALSIFIED_KINDS["falsified"])
     fig, ax = plt.subplots(figsize=(FIGSIZE[0] * 1.2, FIGSIZE[1]))
     styles = {"search": ("tab:blue", "search"), "random": ("tab:orange", "random sampling")}
+    starred = False   # the legend names the star once, whichever run has it first
     for method in ("search", "random"):
         if method not in h5:
             continue
@@ -1317,7 +1332,8 @@ def fig_falsification(h5):
             if hit.size:
                 i = hit[0]
                 ax.plot(sim[sel][i], best[sel][i], "*", ms=11, color=colour, mec="black", mew=0.6,
-                        label="first confirmed counterexample" if first and method == "search" else None)
+                        label=None if starred else f"{hit_label} (one per run)")
+                starred = True
             first = False
     threshold = summary.get("threshold", 1.0)
     scale = summary.get("bound_scale", 1.0)
@@ -1333,7 +1349,7 @@ def fig_falsification(h5):
         ylabel = f"best {what} / {scale:g} so far"
     ax.set_ylabel(ylabel)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize="small", loc="lower right")
+    ax.legend(fontsize="small", loc="best")
     fig.suptitle(f"{summary.get('study', '')}: falsification with {summary.get('algorithm')} + "
                  f"{summary.get('local')} against random sampling, budget {summary.get('budget')} "
                  f"simulations per run", fontsize="medium")
