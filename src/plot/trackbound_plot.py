@@ -272,6 +272,10 @@ def fig_error_log(run, number, summary):
         at = number_attr(summary, key)
         if at is None or value is None:
             continue
+        if not t[0] <= at <= t[-1]:   # reached between the last output point and the stop
+            ax.plot([], [], ls="", label=f"{what} = {value:.3g} (t = {at:.4g} s, after the last "
+                                        "output point)")
+            continue
         e_at = float(np.interp(at, t, en))
         if e_at > 0:
             ax.semilogy([at], [e_at], ls="", marker=marker, ms=7, mfc="none", mec="black",
@@ -443,6 +447,8 @@ def plot_simulate_file(h5, h5_path):
     run = read_traces(h5["traces"])
     name = params.get("name", "")
     run["_label"] = run_label(name)
+    if params.get("control_sign") == "printed":
+        run["_label"] += " (sign of (21) as printed)"
     numbers = PAPER_NUMBERS.get(name, OTHER_NUMBERS)
     makers = [
         ("state", lambda nr: fig_state(run, nr)),
@@ -693,9 +699,15 @@ def envelope_of_rows(study, ds, rows):
 def smallest_bound(study, rows, t):
     """min over the rows of B(t) = B(0) exp(-sigma1 t) with the certified B(0), or None."""
     b0 = study.column("bound0_certified")
-    sigma1 = study.column("sigma1")
-    if sigma1 is None and isinstance(study.summary.get("sigma1"), (int, float)):
-        sigma1 = np.full(study.n, float(study.summary["sigma1"]))
+    sigma1 = study.column("sigma1")   # sampled, or else the same for every run:
+    if sigma1 is None:
+        fixed = study.summary.get("sigma1")
+        nominal = study.nominal()
+        if not isinstance(fixed, (int, float)) and nominal is not None \
+                and isinstance(nominal.get("parameters"), h5py.Group):
+            fixed = nominal["parameters"].attrs.get("sigma1")
+        if isinstance(fixed, (int, float, np.floating)):
+            sigma1 = np.full(study.n, float(fixed))
     if b0 is None or sigma1 is None or rows.size == 0:
         return None
     b0, s1 = b0[rows], sigma1[rows]
@@ -775,7 +787,7 @@ def fig_study_envelope(study):
         else:
             ax.text(0.5, 0.5, f"no run in the group '{label}'", transform=ax.transAxes,
                     ha="center", va="center")
-        bound = smallest_bound(study, rows, t)
+        bound = smallest_bound(study, rows, t) if rows.size else np.full(t.size, np.nan)
         bound_label = "bound (34): smallest over these runs"
     else:   # an old file without per-sample rows: the file's quantiles over every run
         curves = {k: np.asarray(env[f"e_norm_{k}"][()], dtype=float) for k in ENVELOPE_QUANTILES
@@ -800,11 +812,13 @@ def fig_study_envelope(study):
                     label=f"worst run ({wlabel.replace('_', ' ')}: sample "
                           f"{int(group.attrs.get('sample', -1))}{ratio_text})")
         drawn.append(en)
+    if bound is not None and not np.any(np.isfinite(bound) & (bound > 0)):
+        bound = None   # no run with a bound (34): nothing to draw, nothing in the legend
     if bound is not None:
         ax.semilogy(t, positive(bound), "--", color="tab:red", lw=1.4, label=bound_label)
         drawn.append(bound)
-    if "B_nominal" in env:
-        b_nominal = np.asarray(env["B_nominal"][()], dtype=float)
+    b_nominal = np.asarray(env["B_nominal"][()], dtype=float) if "B_nominal" in env else None
+    if b_nominal is not None and np.any(np.isfinite(b_nominal) & (b_nominal > 0)):
         ax.semilogy(t, positive(b_nominal), "--", color="grey", lw=1.2,
                     label="bound (34): nominal run, B_nominal")
         drawn.append(b_nominal)
@@ -1079,7 +1093,9 @@ def fig_study_ratio_vs_params(study):
     n = len(params)
     ncols = n if n <= 3 else (3 if n <= 6 else 4)
     nrows = max(1, math.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols + 0.6, 2.6 * nrows + 1.9),
+    # At least FIGSIZE wide: the title and the four legends need it with one or two panels.
+    fig, axes = plt.subplots(nrows, ncols, figsize=(max(3.3 * ncols + 0.6, FIGSIZE[0]),
+                                                    2.6 * nrows + 1.9),
                              sharey=True, squeeze=False)
     worst = [g for _, g in study.worst_runs() if "ratio_certified" in g.attrs]
     keep = [r for r in (study.row(g) for g in worst) if r >= 0]
