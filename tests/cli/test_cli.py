@@ -3,6 +3,7 @@
 Usage: test_cli.py PATH/TO/trackbound WORKDIR
 """
 
+import importlib.util
 import json
 import os
 import shutil
@@ -31,6 +32,49 @@ def run(*args):
 def simulate_json(*args):
     p = run("simulate", "--json", *args)
     return p, (json.loads(p.stdout) if p.stdout.strip().startswith("{") else None)
+
+
+PLOT_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "src", "plot",
+                           "trackbound_plot.py")
+
+
+def plot_module():
+    """The plotting script as a module, to look inside the figures it draws."""
+    spec = importlib.util.spec_from_file_location("trackbound_plot", PLOT_SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def figure_texts(fig):
+    """Every legend entry and legend title, axes title and suptitle of a matplotlib figure."""
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    texts = [t.get_text() for leg in legends for t in leg.get_texts()]
+    texts += [leg.get_title().get_text() for leg in legends]
+    texts += [ax.get_title() for ax in fig.axes]
+    if fig._suptitle is not None:
+        texts.append(fig._suptitle.get_text())
+    return texts
+
+
+def plotted(test, p, suffixes, min_bytes=10000):
+    """`plot` succeeded and printed one PNG path per line, the paths ending in suffixes, each
+    file there and larger than min_bytes."""
+    test.assertEqual(p.returncode, 0, p.stderr)
+    lines = p.stdout.strip().splitlines()
+    test.assertEqual(len(lines), len(suffixes), lines)
+    for line, suffix in zip(lines, suffixes):
+        test.assertTrue(line.endswith(suffix), (line, suffix))
+        path = os.path.join(WORK, line)
+        test.assertGreater(os.path.getsize(path), min_bytes, path)
+    return [os.path.join(WORK, line) for line in lines]
+
+
+def has_colour(png, rgb, tolerance=0.03):
+    """True when some pixel of the PNG is within tolerance of the colour rgb (0-1 floats)."""
+    import matplotlib.image
+    pixels = matplotlib.image.imread(png)[..., :3]
+    return bool(np.any(np.all(np.abs(pixels - np.asarray(rgb)) < tolerance, axis=-1)))
 
 
 class SimulateTest(unittest.TestCase):
@@ -195,10 +239,21 @@ class StudyTest(unittest.TestCase):
 
     def test_plot_draws_the_study_figures(self):
         p = run("plot", self.out1)
-        self.assertEqual(p.returncode, 0, p.stderr)
-        for suffix in ("_envelope.png", "_ratio_hist.png", "_ratio_vs_params.png"):
-            path = os.path.join(WORK, "quick_t1" + suffix)
-            self.assertTrue(os.path.getsize(path) > 10000, path)
+        plotted(self, p, ("quick_t1_envelope.png", "quick_t1_ratio_hist.png",
+                          "quick_t1_ratio_vs_params.png"))
+        # Every run holds: one envelope panel, and no orange (the assumption_not_met colour).
+        self.assertFalse(has_colour(os.path.join(WORK, "quick_t1_envelope.png"), (1.0, 0.498, 0.055)))
+        tp = plot_module()
+        with h5py.File(self.out1, "r") as f:
+            study = tp.Study(f, self.out1)
+            fig = tp.fig_study_envelope(study)
+            self.assertEqual(len(fig.axes), 1)
+            self.assertIn("theorem applies 40, assumptions not met 0, undecided 0",
+                          fig._suptitle.get_text())
+            fig, _ = tp.fig_study_ratio_hist(study)
+            titles = [ax.get_title() for ax in fig.axes]
+            self.assertEqual(len(titles), 2)
+            self.assertIn("ratio_certified_after_transient", titles[1])
 
     def test_provenance_attributes(self):
         with h5py.File(self.out1, "r") as f:
@@ -570,7 +625,7 @@ max_evaluations = 10
         p = run("plot", os.path.join(WORK, "tune_t1.h5"))
         self.assertEqual(p.returncode, 0, p.stderr)
         png = os.path.join(WORK, "tune_t1_convergence.png")
-        self.assertIn(png, p.stdout)
+        self.assertEqual(p.stdout.strip().splitlines(), [png])
         self.assertGreater(os.path.getsize(png), 10000)
         p = run("tune", os.path.join(STUDIES, "quick.toml"))
         self.assertEqual(p.returncode, 2)
@@ -608,8 +663,12 @@ class FalsifyTest(unittest.TestCase):
             self.assertTrue(np.all(np.diff(s["best_so_far"][:][s["repeat"][:] == 0]) >= 0))
             self.assertIn("random", f)
         p = run("plot", out)
-        self.assertEqual(p.returncode, 0, p.stderr)
-        self.assertTrue(os.path.isfile(os.path.join(WORK, "planted_falsification.png")))
+        plotted(self, p, ("planted_falsification.png",))
+        # A planted (scaled) bound is falsified, never labelled a counterexample to Theorem 1.
+        with h5py.File(out, "r") as f:
+            texts = figure_texts(plot_module().fig_falsification(f))
+        self.assertIn("first confirmed falsified point (one per run)", texts)
+        self.assertFalse([t for t in texts if "counterexample" in t], texts)
         # Never overwritten without --force.
         p = run("falsify", os.path.join(STUDIES, "falsify_planted.toml"), "-o", out)
         self.assertEqual(p.returncode, 2)
@@ -672,9 +731,30 @@ class PlotTest(unittest.TestCase):
             self.assertEqual(run("simulate", "--example", example, "-o",
                                  os.path.join(WORK, "plots", f"example{example}.h5")).returncode, 0)
         self.assertEqual(run("hysteresis", "-o", os.path.join(WORK, "plots", "fig1.h5")).returncode, 0)
-        for name in ("example1.h5", "example2.h5", "fig1.h5"):
+        figures = {"example1.h5": ("_fig2_state.png", "_fig3_error.png", "_fig3_error_log.png",
+                                   "_fig4_theta_hat.png", "_fig5_control.png", "_deviation.png"),
+                   "example2.h5": ("_fig6_state.png", "_fig7_error.png", "_fig7_error_log.png",
+                                   "_fig8_theta_hat.png", "_fig9_control.png", "_deviation.png"),
+                   "fig1.h5": ("_fig1_hysteresis.png",)}
+        for name, suffixes in figures.items():
             p = run("plot", os.path.join(WORK, "plots", name))
-            self.assertEqual(p.returncode, 0, p.stderr)
+            plotted(self, p, suffixes)
+        # The deviation figures draw Lemma 1's / Lemma 2's band of the file, in its words.
+        tp = plot_module()
+        for name, lemma, what in (("example1.h5", "Lemma 1", "u - c v"),
+                                  ("example2.h5", "Lemma 2", "N(v) - m v")):
+            path = os.path.join(WORK, "plots", name)
+            with h5py.File(path, "r") as f:
+                band = float(f["summary"].attrs["deviation_band"])
+                run_ = tp.read_traces(f["traces"])
+                run_["_label"] = name
+                fig = tp.fig_deviation(run_, tp.attrs_dict(f["parameters"]), tp.attrs_dict(f["summary"]))
+            texts = figure_texts(fig)
+            self.assertTrue(any(f"{lemma}'s band: |{what}|" in t and f"{band:.5g}" in t for t in texts),
+                            texts)
+            self.assertEqual(sorted(abs(line.get_ydata()[0]) for line in fig.axes[0].lines
+                                    if line.get_linestyle() == "--" and len(line.get_ydata()) == 2),
+                             [band, band])
         pngs = sorted(os.listdir(os.path.join(WORK, "plots")))
         for n in range(1, 10):
             self.assertTrue(any(f"_fig{n}_" in png and png.endswith(".png") for png in pngs),
@@ -695,6 +775,75 @@ class PlotTest(unittest.TestCase):
         self.assertEqual(p.returncode, 2)
         self.assertIn("not a readable HDF5 file", p.stderr)
         self.assertEqual(run("plot", os.path.join(WORK, "missing.h5")).returncode, 2)
+
+    def test_study_outside_the_assumptions_is_drawn_apart(self):
+        # quick.toml with b down to -0.5: b <= 0 breaks an assumption of Theorem 1.
+        with open(os.path.join(STUDIES, "quick.toml")) as f:
+            text = f.read()
+        self.assertIn("b = { uniform = [0.7, 1.3] }", text)
+        text = text.replace("b = { uniform = [0.7, 1.3] }", "b = { uniform = [-0.5, 2.0] }")
+        text = text.replace("samples = 40", "samples = 60").replace('name = "quick"', 'name = "mixed"')
+        study = os.path.join(WORK, "mixed.toml")
+        with open(study, "w") as f:
+            f.write(text)
+        out = os.path.join(WORK, "mixed.h5")
+        p = run("run", study, "-o", out, "--json")
+        self.assertIn(p.returncode, (0, 1), p.stderr)
+        j = json.loads(p.stdout)
+        counts = {g: j["groups"][g]["count"] for g in ("theorem_applies", "assumptions_not_met",
+                                                       "undecided")}
+        self.assertGreater(counts["assumptions_not_met"], 0)
+        self.assertGreater(counts["theorem_applies"], 0)
+        p = run("plot", out)
+        envelope, _, _ = plotted(self, p, ("mixed_envelope.png", "mixed_ratio_hist.png",
+                                           "mixed_ratio_vs_params.png"))
+        # The runs outside the assumptions are drawn, in their own colour (orange).
+        self.assertTrue(has_colour(envelope, (1.0, 0.498, 0.055)))
+        line = (f"theorem applies {counts['theorem_applies']}, assumptions not met "
+                f"{counts['assumptions_not_met']}, undecided {counts['undecided']}")
+        tp = plot_module()
+        with h5py.File(out, "r") as f:
+            study = tp.Study(f, out)
+            # Envelope: (a) the theorem's runs, (b) the others, each group by name and count.
+            fig = tp.fig_study_envelope(study)
+            self.assertEqual(len(fig.axes), 2)
+            self.assertIn(line, fig._suptitle.get_text().replace("\n", " "))
+            first = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+            second = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
+            self.assertTrue(all("assumptions not met" not in t for t in first), first)
+            self.assertIn(f"assumptions not met ({counts['assumptions_not_met']}): median", second)
+            self.assertIn(f"theorem applies ({counts['theorem_applies']}): median", first)
+            # Histograms: one entry per group with its count, and the after-transient panel.
+            fig, _ = tp.fig_study_ratio_hist(study)
+            texts = figure_texts(fig)
+            self.assertIn(line, fig._suptitle.get_text().replace("\n", " "))
+            for group, label in (("theorem_applies", "theorem applies"),
+                                 ("assumptions_not_met", "assumptions not met")):
+                self.assertTrue(any(t.startswith(f"{label}: {counts[group]} runs") for t in texts), texts)
+            self.assertIn("ratio_certified_after_transient", fig.axes[1].get_title())
+            # Scatter: all seven classes in the legend, under the title of their group.
+            fig, _ = tp.fig_study_ratio_vs_params(study)
+            titles = [leg.get_title().get_text() for leg in fig.legends]
+            for group, label in (("theorem_applies", "theorem applies"),
+                                 ("assumptions_not_met", "assumptions not met"),
+                                 ("undecided", "undecided")):
+                self.assertIn(f"{label}: {counts[group]}", titles)
+            groups = {leg.get_title().get_text().split(":")[0]:
+                      [t.get_text().split(" (")[0] for t in leg.get_texts()] for leg in fig.legends}
+            self.assertEqual(groups["theorem applies"], ["holds", "violates certified",
+                                                         "violates empirical only"])
+            self.assertEqual(groups["assumptions not met"], ["assumption not met"])
+            self.assertEqual(groups["undecided"], ["numerical failure", "inaccurate", "inconclusive"])
+
+    def test_the_script_has_no_corrected_ratio(self):
+        # ratio_corrected and r_bar had no basis and are gone from the files: not one word of
+        # them may come back into the figures.
+        with open(PLOT_SCRIPT) as f:
+            lines = f.read().lower().splitlines()
+        for word in ("corrected", "r_bar", "bound_ratio_max", "ratio_printed", "counterexample_"):
+            found = [f"{PLOT_SCRIPT}:{i + 1}: {line.strip()}" for i, line in enumerate(lines)
+                     if word in line]
+            self.assertEqual(found, [], word)
 
 
 if __name__ == "__main__":
