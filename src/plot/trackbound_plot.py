@@ -416,7 +416,7 @@ def fig_deviation(run, params, summary):
         at = number_attr(summary, "t_invariant_break")
         if broken:
             verdict = "outside the band" + (f" from t = {at:.4g} s" if at is not None else "")
-        elif largest > band:
+        elif largest > band * (1.0 + 1e-12):   # more than rounding
             verdict = f"{largest - band:.2g} over, within the checked tolerance"
         else:
             verdict = "within the band"
@@ -1102,8 +1102,9 @@ def fig_study_ratio_vs_params(study):
     holds, others = scatter_selection(study.cls, keep)
     sets = class_sets(study, holds, others)
     nominal = study.nominal()
-    if nominal is not None and "ratio_certified" not in nominal.attrs:
-        nominal = None
+    if nominal is not None and not math.isfinite(float(nominal.attrs.get("ratio_certified",
+                                                                          math.nan))):
+        nominal = None   # no ratio to draw it at (e.g. outside the assumptions)
     extra = [float(g.attrs["ratio_certified"]) for g in worst]
     if nominal is not None:
         extra.append(float(nominal.attrs["ratio_certified"]))
@@ -1147,6 +1148,13 @@ def fig_study_ratio_vs_params(study):
             ax.set_yscale("log")
             ratio_ticks(ax.yaxis)
         ax.set_ylim(*y_limits)
+        drawn = x[np.concatenate([holds, others])]
+        drawn = drawn[np.isfinite(drawn)]
+        if drawn.size:   # the strip's points do not widen the x range by themselves
+            low, high = drawn.min(), drawn.max()
+            pad = 0.05 * (high - low) if high > low else 0.5 * max(abs(low), 1.0)
+            ax.set_xlim(min(ax.get_xlim()[0], low - pad) if finite.size else low - pad,
+                        max(ax.get_xlim()[1], high + pad) if finite.size else high + pad)
         ax.set_xlabel(f"{p}  ({study.distribution(p)})", fontsize="small")
         ax.tick_params(labelsize="small")
         ax.grid(True, alpha=0.4)
@@ -1169,7 +1177,7 @@ def fig_study_ratio_vs_params(study):
         marks.append((legend_proxy("*", "magenta", 7), f"no or unknown class ({count_text(stray[1].size)})"))
     if nan_rows.size:
         marks.append((matplotlib.patches.Patch(color="0.88"),
-                      f"no finite ratio ({count_text(nan_rows.size)} runs)"))
+                      f"no finite ratio, in the grey strip ({count_text(nan_rows.size)} runs)"))
     if worst:
         marks.append((legend_proxy("D", "black", 7, markerfacecolor="none"),
                       f"{len(worst)} worst runs ({CLASS_GROUPS[0][1]})"))
