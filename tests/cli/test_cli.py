@@ -834,6 +834,11 @@ class PlotTest(unittest.TestCase):
                                                          "violates empirical only"])
             self.assertEqual(groups["assumptions not met"], ["assumption not met"])
             self.assertEqual(groups["undecided"], ["numerical failure", "inaccurate", "inconclusive"])
+            # The runs with b <= 0 have no ratio; their panel still spans all of b.
+            b = f["samples/b"][:]
+            panel = next(ax for ax in fig.axes if ax.get_xlabel().startswith("b  ("))
+            self.assertLessEqual(panel.get_xlim()[0], b.min())
+            self.assertGreaterEqual(panel.get_xlim()[1], b.max())
 
     def test_the_script_has_no_corrected_ratio(self):
         # ratio_corrected and r_bar had no basis and are gone from the files: not one word of
