@@ -258,7 +258,8 @@ void TrajectoryChecker::AcceptedStep() {
     const double mv = std::abs(p.u.v - p.deviation);
     const double allowance = s_.hysteresis ? s_.rtol * std::max(dev, s_.deviation_band) + s_.atol
                                            : kUnitRoundoff * (std::abs(p.u.v) + mv + s_.deviation_band);
-    const double tolerance = kInvariantFactor * allowance;
+    const double tolerance = std::max(kInvariantFactor * allowance,
+                                      s_.hysteresis ? kBandRelativeFloor * s_.deviation_band : 0.0);
     if (dev > s_.deviation_band + tolerance) {
       Break(s_.hysteresis ? InvariantBreak::kHysteresisBand : InvariantBreak::kDeadZoneBand, p.t,
             Format(s_.hysteresis ? "Lemma 1: |u - c v| = %.9g > band %.9g + tolerance %.3g at t = %.6g"

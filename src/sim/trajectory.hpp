@@ -28,6 +28,10 @@ inline constexpr double kFloorFactor = 1e4;
 // checked quantity: BDF methods of order ≥ 2 are not monotone and overshoot Lemma 1's band edge by
 // up to 17x the allowance (measured, docs/theory.md, "Invariants").
 inline constexpr double kInvariantFactor = 100.0;
+// ... and never less than this fraction of Lemma 1's band: the overshoot at the band's edge does
+// not shrink in proportion to rtol (1.0e-6 of the band at rtol 1e-8, 103 rtol, measured on a
+// tuned Example 1 design), and at the defaults 100 rtol is this value.
+inline constexpr double kBandRelativeFloor = 1e-4;
 // (36): |v| ≤ θ̂ f + κ θ̂² f².
 inline constexpr double kKappa = 0.2785;
 
