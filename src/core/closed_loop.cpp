@@ -93,52 +93,104 @@ double ClosedLoop::DeviationBand() const {
 }
 
 template <class T>
-T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, T* Y, T* s,
-                      T* f) const {
+T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, const T& log_eps, const T& eps,
+                      T* Y, T* s, T* f) const {
   const int n = order();
   const int r = static_cast<int>(config_.plant.regressors.size());
   const Eigen::VectorXd& PB = controller_.PB();
   *s = T(0.0);
   for (int i = 0; i < n; ++i) *s += PB[i] * e[i];  // s = eᵀ P B
   for (int i = 0; i < r; ++i) Y[i] = config_.plant.regressors[i].Evaluate(X, t);
-  *f = controller_.F(Y, r, e, n);                     // (17)
-  return controller_.ControlV(*s, theta_hat * *f, t);  // (21)
+  *f = controller_.F(Y, r, e, n);                                    // (17)
+  return controller_.ControlV(*s, theta_hat * *f, log_eps, eps);  // (21)
+}
+
+template <class T>
+T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, T* Y, T* s, T* f) const {
+  using std::exp;
+  const T log_eps = controller_.LogBoundaryLayer(0.0) - 2.0 * config_.controller.sigma2 * t;  // log l − 2σ2 t
+  const T eps = Value(log_eps) > Controller::kLogEpsilonDirect ? exp(log_eps) : T(0.0);
+  return Control(e, X, theta_hat, t, log_eps, eps, Y, s, f);
+}
+
+void ClosedLoop::FillTimeTerms(double t, TimeTerms* terms) const {
+  terms->t = t;
+  config_.reference.Derivatives(t, order() + 1, terms->x_d);
+  terms->log_eps = controller_.LogBoundaryLayer(t);
+  terms->eps = terms->log_eps > Controller::kLogEpsilonDirect ? std::exp(terms->log_eps) : 0.0;
+  const double exponent = 2.0 * config_.controller.sigma1 * t;
+  terms->growth = exponent < 600.0 ? std::exp(exponent) : 0.0;
+  terms->d = config_.plant.disturbance(t);
+  terms->d_rate = config_.plant.disturbance.Rate(t);
 }
 
 void ClosedLoop::Rhs(double t, const double* z, double* dz) const {
+  TimeTerms terms;
+  Rhs(t, z, dz, &terms);
+}
+
+void ClosedLoop::Rhs(double t, const double* z, double* dz, TimeTerms* cache) const {
+  if (!(cache->t == t)) FillTimeTerms(t, cache);
+  const TimeTerms& tt = *cache;
   const int n = order();
   const Plant& plant = config_.plant;
-  double xd[kMaxOrder + 1];
-  config_.reference.Derivatives(t, n, xd);
-  double X[kMaxOrder], Y[kMaxRegressors], s, f;
+  const double* xd = tt.x_d;
+  double X[kMaxOrder] = {}, Y[kMaxRegressors], s, f;  // X zeroed: GCC cannot see the loop fills i < n
   for (int i = 0; i < n; ++i) X[i] = z[i] + xd[i];
   const double theta_hat = z[n];
-  const double v = Control(z, X, theta_hat, t, Y, &s, &f);
-
   const Actuator& act = config_.actuator;
-  double u = v;
-  if (act.kind == ActuatorKind::kBacklashHysteresis) {
-    u = act.hysteresis.c * v + z[n + 1];  // (4): u = c v + d1, with d1 = w the state
-  } else if (act.kind == ActuatorKind::kDeadZone) {
-    u = act.dead_zone.Apply(v);  // (3)
-  }
-  // (13): ė_i = e_{i+1} (companion form of X and of X_d), ė_n = x^{(n)} − x_d^{(n)} with x^{(n)}
-  // from (1).
-  for (int i = 0; i + 1 < n; ++i) dz[i] = z[i + 1];
-  dz[n - 1] = plant.HighestDerivative(t, u, Y) - xd[n];
-  dz[n] = controller_.ThetaHatRate(s, f, t);  // (22)
+  // (1) solved for x^{(n)}, with the disturbance of these time terms.
+  const auto highest = [&](double u) {
+    double acc = plant.b * u + tt.d;
+    for (std::size_t k = 0; k < plant.a.size(); ++k) acc -= plant.a[k] * Y[k];
+    return acc;
+  };
+  const double minus_two_sigma2 = -2.0 * config_.controller.sigma2;
 
   if (act.kind == ActuatorKind::kBacklashHysteresis) {
-    // dv/dt along the flow: seed each input of (21) with its time derivative. ė and θ̂̇ do not
-    // depend on u̇, so this is exact.
-    Dual ed[kMaxOrder], Xd[kMaxOrder], Yd[kMaxRegressors], sd, fd;
+    // (2) needs dv/dt along the flow. ė and θ̂̇ do not depend on ẇ, but ė_{n−1} depends on v
+    // (through u = c v + w) and θ̂̇ on s and f. v̇ is linear in the seeds, so one pass with three
+    // derivative slots gives v and all of v̇: slot 0 along the seeds known beforehand (ė_i and Ẋ_i
+    // for i < n − 1, x_d^{(n)} in Ẋ_{n−1}, t ↦ 1), slot 1 along a unit ė_{n−1} (in e_{n−1} and
+    // X_{n−1}), slot 2 along a unit θ̂̇.
+    using D3 = DualN<3>;
+    D3 e3[kMaxOrder], X3[kMaxOrder], Y3[kMaxRegressors], s3, f3;
     for (int i = 0; i < n; ++i) {
-      ed[i] = Dual(z[i], dz[i]);
-      Xd[i] = Dual(X[i], dz[i] + xd[i + 1]);
+      e3[i] = D3(z[i]);
+      X3[i] = D3(X[i]);
+      if (i + 1 < n) {
+        e3[i].d[0] = z[i + 1];
+        X3[i].d[0] = z[i + 1] + xd[i + 1];
+      } else {
+        e3[i].d[1] = 1.0;
+        X3[i].d[0] = xd[n];
+        X3[i].d[1] = 1.0;
+      }
     }
-    const Dual vd = Control(ed, Xd, Dual(theta_hat, dz[n]), Dual(t, 1.0), Yd, &sd, &fd);
-    dz[n + 1] = act.hysteresis.DeviationRate(vd.d, z[n + 1]);  // (2) for w = u − c v
+    D3 theta3(theta_hat);
+    theta3.d[2] = 1.0;
+    D3 t3(t), log_eps3(tt.log_eps), eps3(tt.eps);
+    t3.d[0] = 1.0;
+    log_eps3.d[0] = minus_two_sigma2;
+    eps3.d[0] = minus_two_sigma2 * tt.eps;
+    const D3 v3 = Control(e3, X3, theta3, t3, log_eps3, eps3, Y3, &s3, &f3);
+    const int r = static_cast<int>(plant.regressors.size());
+    for (int i = 0; i < r; ++i) Y[i] = Y3[i].v;
+    const double u = act.hysteresis.c * v3.v + z[n + 1];  // (4): u = c v + d1, with d1 = w the state
+    // (13): ė_i = e_{i+1} (companion form of X and of X_d), ė_n = x^{(n)} − x_d^{(n)} from (1).
+    for (int i = 0; i + 1 < n; ++i) dz[i] = z[i + 1];
+    dz[n - 1] = highest(u) - xd[n];
+    dz[n] = controller_.ThetaHatRate(s3.v, f3.v, t, tt.growth);  // (22)
+    const double v_dot = v3.d[0] + v3.d[1] * dz[n - 1] + v3.d[2] * dz[n];
+    dz[n + 1] = act.hysteresis.DeviationRate(v_dot, z[n + 1]);  // (2) for w = u − c v
+    return;
   }
+
+  const double v = Control(z, X, theta_hat, t, tt.log_eps, tt.eps, Y, &s, &f);
+  const double u = act.kind == ActuatorKind::kDeadZone ? act.dead_zone.Apply(v) : v;  // (3)
+  for (int i = 0; i + 1 < n; ++i) dz[i] = z[i + 1];
+  dz[n - 1] = highest(u) - xd[n];
+  dz[n] = controller_.ThetaHatRate(s, f, t, tt.growth);  // (22)
 }
 
 LoopSignals ClosedLoop::Evaluate(double t, const double* z) const {
@@ -186,18 +238,26 @@ LoopSignals ClosedLoop::Evaluate(double t, const double* z) const {
 }
 
 CheckPoint ClosedLoop::Check(double t, const double* z, const double* z_dot) const {
+  TimeTerms terms;
+  return Check(t, z, z_dot, &terms);
+}
+
+CheckPoint ClosedLoop::Check(double t, const double* z, const double* z_dot, TimeTerms* cache) const {
+  if (!(cache->t == t)) FillTimeTerms(t, cache);
+  const TimeTerms& tt = *cache;
   const int n = order();
   CheckPoint p;
   p.t = t;
-  double xd[kMaxOrder + 2];
-  config_.reference.Derivatives(t, n + 1, xd);
+  const double* xd = tt.x_d;
   Dual e[kMaxOrder], X[kMaxOrder], Y[kMaxRegressors], s, f;
   for (int i = 0; i < n; ++i) {
     e[i] = Dual(z[i], z_dot[i]);
     X[i] = Dual(z[i] + xd[i], z_dot[i] + xd[i + 1]);
   }
   const Dual theta_hat(z[n], z_dot[n]);
-  p.v = Control(e, X, theta_hat, Dual(t, 1.0), Y, &s, &f);
+  const double minus_two_sigma2 = -2.0 * config_.controller.sigma2;
+  p.v = Control(e, X, theta_hat, Dual(t, 1.0), Dual(tt.log_eps, minus_two_sigma2),
+                Dual(tt.eps, minus_two_sigma2 * tt.eps), Y, &s, &f);
   p.a = theta_hat * f;
   Dual e2(0.0);
   for (int i = 0; i < n; ++i) e2 += e[i] * e[i];
@@ -220,8 +280,7 @@ CheckPoint ClosedLoop::Check(double t, const double* z, const double* z_dot) con
     }
     case ActuatorKind::kNone: p.u = p.v; break;
   }
-  const Disturbance& d = config_.plant.disturbance;
-  p.D = config_.plant.b * p.u - rho() * p.v + Dual(d(t), d.Rate(t));  // (9)/(10)
+  p.D = config_.plant.b * p.u - rho() * p.v + Dual(tt.d, tt.d_rate);  // (9)/(10)
   p.x_d_n = Dual(xd[n], xd[n + 1]);
   return p;
 }

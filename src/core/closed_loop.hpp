@@ -11,6 +11,7 @@
 // about what u does (docs/performance.md).
 
 #include <Eigen/Dense>
+#include <limits>
 #include <string>
 
 #include "core/actuator.hpp"
@@ -79,6 +80,17 @@ struct CheckPoint {
   double deviation = 0.0;      // as LoopSignals::deviation
 };
 
+// The terms of the right-hand side that depend on t alone: the integrator asks for the
+// right-hand side several times at one time (Newton iterations, the Jacobian's difference
+// quotients), so a simulation keeps the last ones it computed (ClosedLoopSystem).
+struct TimeTerms {
+  double t = std::numeric_limits<double>::quiet_NaN();
+  double x_d[kMaxOrder + 2] = {};  // x_d^{(k)}(t), k = 0..n+1
+  double log_eps = 0.0, eps = 0.0;  // of (21): ε = l e^{−2σ2 t} (eps is 0 where it is not used)
+  double growth = 0.0;             // e^{2σ1 t} of (22) (0 where it would overflow)
+  double d = 0.0, d_rate = 0.0;    // d(t) and its rate
+};
+
 // Immutable after construction: Rhs and Evaluate are const and thread-safe, so one ClosedLoop
 // may be shared by TBB workers.
 class ClosedLoop {
@@ -95,9 +107,13 @@ class ClosedLoop {
   Eigen::VectorXd InitialState() const;
   // dz/dt at (t, z). z and dz have state_size() entries. Never throws.
   void Rhs(double t, const double* z, double* dz) const;
+  // The same with the time terms of t, refilled in *cache when it holds another time.
+  void Rhs(double t, const double* z, double* dz, TimeTerms* cache) const;
+  void FillTimeTerms(double t, TimeTerms* terms) const;
   LoopSignals Evaluate(double t, const double* z) const;
   // z_dot: dz/dt at (t, z), from Rhs or from an integrator's dense output.
   CheckPoint Check(double t, const double* z, const double* z_dot) const;
+  CheckPoint Check(double t, const double* z, const double* z_dot, TimeTerms* cache) const;
   // Lemma 1's band of |u − c v| (hysteresis, with α > 0 and c > B1) or Lemma 2's of |N(v) − m v|
   // (dead zone); NaN where neither applies.
   double DeviationBand() const;
@@ -106,6 +122,10 @@ class ClosedLoop {
   // (21) at error e and state X = e + X_d (for the regressors); also returns Y, s = eᵀPB, f.
   template <class T>
   T Control(const T* e, const T* X, const T& theta_hat, const T& t, T* Y, T* s, T* f) const;
+  // With log ε and ε (time terms) given.
+  template <class T>
+  T Control(const T* e, const T* X, const T& theta_hat, const T& t, const T& log_eps, const T& eps, T* Y,
+            T* s, T* f) const;
 
   ClosedLoopConfig config_;
   Controller controller_;

@@ -72,17 +72,22 @@ class Controller {
   // value is computed as v = −sgn(s) a R(y, a), y = |s|/ε, R = y a / (y tanh(y) a + 1).
   template <class T>
   T ControlV(const T& s, const T& a, const T& t) const {
+    using std::exp;
+    const T log_eps = log_l_ - 2.0 * params_.sigma2 * t;
+    return ControlV(s, a, log_eps, Value(log_eps) > kLogEpsilonDirect ? exp(log_eps) : T(0.0));
+  }
+  // The same with log ε and ε = l e^{−2σ2 t} given (ε only used where log ε > kLogEpsilonDirect):
+  // they depend on t alone, and the loop computes them once per time (ClosedLoop::TimeTerms).
+  template <class T>
+  T ControlV(const T& s, const T& a, const T& log_eps, const T& eps) const {
     using std::exp, std::log, std::tanh, std::abs;
     const double sign = (params_.sign == ControlSign::kMinus) ? -1.0 : 1.0;
     if (Value(s) == 0.0 || Value(a) == 0.0) {
       // v vanishes; its derivative (needed by (2)) is that of the linear part −s a²/ε.
-      const T log_eps = log_l_ - 2.0 * params_.sigma2 * t;
       if (Value(log_eps) <= kLogEpsilonDirect) return T(0.0) * s;
-      return sign * s * a * a / exp(log_eps);
+      return sign * s * a * a / eps;
     }
-    const T log_eps = log_l_ - 2.0 * params_.sigma2 * t;
     if (Value(log_eps) > kLogEpsilonDirect) {
-      const T eps = exp(log_eps);
       return sign * s * a * a / (s * tanh(s / eps) * a + eps);
     }
     // Switching regime: ε < 1e−261, far below the resolution of s.
@@ -97,9 +102,16 @@ class Controller {
   // (22): dθ̂/dt = γ e^{2σ1 t} |s| f, evaluated as exp(2σ1 t + log|s| + log(γ f)) so that the
   // product stays finite when e^{2σ1 t} alone would overflow; clipped at e^700.
   double ThetaHatRate(double s, double f, double t) const {
+    const double exponent = 2.0 * params_.sigma1 * t;
+    return ThetaHatRate(s, f, t, exponent < 600.0 ? std::exp(exponent) : 0.0);
+  }
+  // The same with e^{2σ1 t} given (0 where 2σ1 t ≥ 600: then the logarithmic form is used).
+  double ThetaHatRate(double s, double f, double t, double growth) const {
     if (s == 0.0) return 0.0;
-    double exponent =
-        2.0 * params_.sigma1 * t + std::log(std::abs(s) * params_.gamma * f);
+    const double base = std::abs(s) * params_.gamma * f;
+    // Far from overflow (e^600 · 1e40 < e^700) the product needs no logarithm.
+    if (growth > 0.0 && base < 1e40) return base * growth;
+    double exponent = 2.0 * params_.sigma1 * t + std::log(base);
     if (exponent > kMaxExponent) exponent = kMaxExponent;
     return std::exp(exponent);
   }
@@ -108,6 +120,7 @@ class Controller {
   double BoundaryLayer(double t) const {
     return std::exp(log_l_ - 2.0 * params_.sigma2 * t);
   }
+  double LogBoundaryLayer(double t) const { return log_l_ - 2.0 * params_.sigma2 * t; }
 
  private:
   ControllerParams params_;

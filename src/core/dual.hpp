@@ -55,3 +55,113 @@ inline Dual pow(Dual a, int p) {
 }
 
 }  // namespace trackbound
+
+namespace trackbound {
+
+// A value with N directional derivatives at once. The hysteresis needs dv/dt along the flow,
+// where one seed (dė_{n−1}) depends on v itself; v̇ is linear in the seeds, so one pass with a
+// slot per unknown seed gives v and every term of v̇, and each transcendental is evaluated once
+// (ClosedLoop::Rhs).
+template <int N>
+struct DualN {
+  double v = 0.0;
+  double d[N] = {};
+
+  constexpr DualN() = default;
+  constexpr DualN(double value) : v(value) {}  // NOLINT: constants promote implicitly
+};
+
+template <int N>
+inline double Value(const DualN<N>& x) { return x.v; }
+
+template <int N>
+inline DualN<N> Scaled(const DualN<N>& a, double value, double factor) {
+  DualN<N> r(value);
+  for (int k = 0; k < N; ++k) r.d[k] = factor * a.d[k];
+  return r;
+}
+template <int N>
+inline DualN<N> operator+(const DualN<N>& a, const DualN<N>& b) {
+  DualN<N> r(a.v + b.v);
+  for (int k = 0; k < N; ++k) r.d[k] = a.d[k] + b.d[k];
+  return r;
+}
+template <int N>
+inline DualN<N> operator-(const DualN<N>& a, const DualN<N>& b) {
+  DualN<N> r(a.v - b.v);
+  for (int k = 0; k < N; ++k) r.d[k] = a.d[k] - b.d[k];
+  return r;
+}
+template <int N>
+inline DualN<N> operator-(const DualN<N>& a) { return Scaled(a, -a.v, -1.0); }
+template <int N>
+inline DualN<N> operator*(const DualN<N>& a, const DualN<N>& b) {
+  DualN<N> r(a.v * b.v);
+  for (int k = 0; k < N; ++k) r.d[k] = a.d[k] * b.v + a.v * b.d[k];
+  return r;
+}
+template <int N>
+inline DualN<N> operator/(const DualN<N>& a, const DualN<N>& b) {
+  const double q = a.v / b.v;
+  DualN<N> r(q);
+  for (int k = 0; k < N; ++k) r.d[k] = (a.d[k] - q * b.d[k]) / b.v;
+  return r;
+}
+// With a constant on either side (template deduction does not convert the double).
+template <int N>
+inline DualN<N> operator+(const DualN<N>& a, double b) { return Scaled(a, a.v + b, 1.0); }
+template <int N>
+inline DualN<N> operator+(double a, const DualN<N>& b) { return Scaled(b, a + b.v, 1.0); }
+template <int N>
+inline DualN<N> operator-(const DualN<N>& a, double b) { return Scaled(a, a.v - b, 1.0); }
+template <int N>
+inline DualN<N> operator-(double a, const DualN<N>& b) { return Scaled(b, a - b.v, -1.0); }
+template <int N>
+inline DualN<N> operator*(const DualN<N>& a, double b) { return Scaled(a, a.v * b, b); }
+template <int N>
+inline DualN<N> operator*(double a, const DualN<N>& b) { return Scaled(b, a * b.v, a); }
+template <int N>
+inline DualN<N> operator/(const DualN<N>& a, double b) { return Scaled(a, a.v / b, 1.0 / b); }
+template <int N>
+inline DualN<N> operator/(double a, const DualN<N>& b) {
+  const double q = a / b.v;
+  return Scaled(b, q, -q / b.v);
+}
+template <int N>
+inline DualN<N>& operator+=(DualN<N>& a, const DualN<N>& b) { return a = a + b; }
+template <int N>
+inline DualN<N>& operator-=(DualN<N>& a, const DualN<N>& b) { return a = a - b; }
+template <int N>
+inline DualN<N>& operator*=(DualN<N>& a, const DualN<N>& b) { return a = a * b; }
+
+template <int N>
+inline DualN<N> sqrt(const DualN<N>& a) {
+  const double r = std::sqrt(a.v);
+  return Scaled(a, r, r > 0.0 ? 0.5 / r : 0.0);
+}
+template <int N>
+inline DualN<N> exp(const DualN<N>& a) {
+  const double e = std::exp(a.v);
+  return Scaled(a, e, e);
+}
+template <int N>
+inline DualN<N> log(const DualN<N>& a) { return Scaled(a, std::log(a.v), 1.0 / a.v); }
+template <int N>
+inline DualN<N> sin(const DualN<N>& a) { return Scaled(a, std::sin(a.v), std::cos(a.v)); }
+template <int N>
+inline DualN<N> cos(const DualN<N>& a) { return Scaled(a, std::cos(a.v), -std::sin(a.v)); }
+template <int N>
+inline DualN<N> tanh(const DualN<N>& a) {
+  const double th = std::tanh(a.v);
+  return Scaled(a, th, 1.0 - th * th);
+}
+// As Dual's abs: the derivative of the branch a ≥ 0 at a = 0.
+template <int N>
+inline DualN<N> abs(const DualN<N>& a) { return a.v < 0.0 ? -a : a; }
+template <int N>
+inline DualN<N> pow(const DualN<N>& a, int p) {
+  const double pm1 = std::pow(a.v, p - 1);
+  return Scaled(a, pm1 * a.v, p * pm1);
+}
+
+}  // namespace trackbound

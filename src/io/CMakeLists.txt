@@ -3,6 +3,7 @@ add_library(trackbound_io
   h5.cpp
   simulate_io.cpp
   study_file.cpp
+  study_sections.cpp
   study_io.cpp
   tune_io.cpp
   falsify_io.cpp)

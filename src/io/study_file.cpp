@@ -11,8 +11,11 @@
 
 #include "core/examples.hpp"
 #include "core/validate.hpp"
+#include "io/toml_reader.hpp"
 
 namespace trackbound::io {
+
+using detail::Reader;
 
 std::string StudyHash(const std::string& text) {
   std::uint64_t h = 14695981039346656037ULL;  // FNV-1a 64 offset basis
@@ -27,156 +30,6 @@ std::string StudyHash(const std::string& text) {
 
 namespace {
 
-class Reader {
- public:
-  explicit Reader(std::string file) : file_(std::move(file)) {}
-
-  [[noreturn]] void Fail(const toml::node* node, const std::string& key, const std::string& msg) const {
-    std::ostringstream os;
-    os << file_;
-    if (node != nullptr && node->source().begin.line > 0) os << ":" << node->source().begin.line;
-    os << ": ";
-    if (!key.empty() && msg.rfind(key + " = ", 0) != 0) os << key << ": ";  // no "k: k = ..."
-    os << msg;
-    throw InvalidInput(os.str());
-  }
-
-  void CheckKeys(const toml::table& t, const std::string& prefix,
-                 const std::set<std::string>& allowed) const {
-    for (const auto& [k, v] : t) {
-      const std::string key(k.str());
-      if (!allowed.count(key)) {
-        std::string list;
-        for (const std::string& a : allowed) list += (list.empty() ? "" : ", ") + a;
-        Fail(&v, prefix + key, "unknown key (allowed here: " + list + ")");
-      }
-    }
-  }
-
-  const toml::table* Table(const toml::table& root, const std::string& name) const {
-    const toml::node* n = root.get(name);
-    if (n == nullptr) return nullptr;
-    if (!n->is_table()) Fail(n, name, "must be a table [" + name + "]");
-    return n->as_table();
-  }
-
-  double Number(const toml::node& n, const std::string& key) const {
-    if (const auto* i = n.as_integer()) return static_cast<double>(i->get());
-    if (const auto* f = n.as_floating_point()) {
-      if (!std::isfinite(f->get())) Fail(&n, key, "value must be finite");
-      return f->get();
-    }
-    Fail(&n, key, std::string("wrong type: expected a number, got ") + TypeName(n));
-  }
-
-  std::int64_t Integer(const toml::node& n, const std::string& key) const {
-    if (const auto* i = n.as_integer()) return i->get();
-    Fail(&n, key, std::string("wrong type: expected an integer, got ") + TypeName(n));
-  }
-
-  // table.key, if present, as an integer in [lo, hi] written to *out.
-  template <typename T>
-  void IntegerIn(const toml::table& t, const std::string& prefix, const char* key, std::int64_t lo,
-                 std::int64_t hi, T* out) const {
-    if (const toml::node* v = t.get(key)) {
-      const std::int64_t x = Integer(*v, prefix + key);
-      if (x < lo || x > hi) {
-        Fail(v, prefix + key, "= " + std::to_string(x) + ". Violated constraint: " + std::to_string(lo) +
-                                  " <= " + key + " <= " + std::to_string(hi));
-      }
-      *out = static_cast<T>(x);
-    }
-  }
-
-  std::string String(const toml::node& n, const std::string& key) const {
-    if (const auto* s = n.as_string()) return s->get();
-    Fail(&n, key, std::string("wrong type: expected a string, got ") + TypeName(n));
-  }
-
-  bool Bool(const toml::node& n, const std::string& key) const {
-    if (const auto* b = n.as_boolean()) return b->get();
-    Fail(&n, key, std::string("wrong type: expected true or false, got ") + TypeName(n));
-  }
-
-  const toml::array& Array(const toml::node& n, const std::string& key) const {
-    if (const auto* a = n.as_array()) return *a;
-    Fail(&n, key, std::string("wrong type: expected an array, got ") + TypeName(n));
-  }
-
-  std::vector<double> Numbers(const toml::node& n, const std::string& key) const {
-    std::vector<double> out;
-    const toml::array& a = Array(n, key);
-    for (std::size_t i = 0; i < a.size(); ++i) out.push_back(Number(*a.get(i), key + "[" + std::to_string(i) + "]"));
-    return out;
-  }
-
-  // A number (fixed) or { uniform | normal | truncated_normal | log_uniform | choice = [...] }.
-  Uncertain GetUncertain(const toml::node& n, const std::string& key) const {
-    if (n.is_number()) return Number(n, key);
-    const toml::table* t = n.as_table();
-    if (t == nullptr) {
-      Fail(&n, key, std::string("wrong type: expected a number or a distribution such as "
-                                "{ uniform = [lo, hi] }, got ") + TypeName(n));
-    }
-    if (t->size() != 1) {
-      Fail(&n, key, "a distribution table has exactly one of uniform, normal, truncated_normal, "
-                    "log_uniform, choice");
-    }
-    std::string kind;
-    const toml::node* vp = nullptr;
-    for (auto&& [k, node] : *t) {
-      kind = std::string(k.str());
-      vp = &node;
-    }
-    const toml::node& v = *vp;
-    const std::vector<double> p = Numbers(v, key + "." + kind);
-    const auto need = [&](std::size_t count, const char* form) {
-      if (p.size() != count) Fail(&v, key + "." + kind, std::string("expected ") + form);
-    };
-    Uncertain q;
-    if (kind == "uniform") {
-      need(2, "[lo, hi]");
-      q = Uniform{p[0], p[1]};
-    } else if (kind == "normal") {
-      need(2, "[mean, sd]");
-      q = Normal{p[0], p[1]};
-    } else if (kind == "truncated_normal") {
-      need(4, "[mean, sd, lo, hi]");
-      q = TruncatedNormal{p[0], p[1], p[2], p[3]};
-    } else if (kind == "log_uniform") {
-      need(2, "[lo, hi]");
-      q = LogUniform{p[0], p[1]};
-    } else if (kind == "choice") {
-      q = Choice{p};
-    } else {
-      Fail(&v, key + "." + kind, "unknown distribution (uniform, normal, truncated_normal, "
-                                 "log_uniform, choice)");
-    }
-    try {
-      Validate(q, key);
-    } catch (const InvalidInput& e) {
-      Fail(&v, key, e.what());
-    }
-    return q;
-  }
-
-  static const char* TypeName(const toml::node& n) {
-    switch (n.type()) {
-      case toml::node_type::string: return "a string";
-      case toml::node_type::integer: return "an integer";
-      case toml::node_type::floating_point: return "a number";
-      case toml::node_type::boolean: return "a boolean";
-      case toml::node_type::array: return "an array";
-      case toml::node_type::table: return "a table";
-      default: return "a date or time";
-    }
-  }
-
-  const std::string& file() const { return file_; }
-
- private:
-  std::string file_;
-};
 
 // Adds q as a parameter (uncertain) or applies it to the base config (fixed).
 void Add(StudySpec& spec, const std::string& name, const std::string& key, const Uncertain& q,
@@ -630,7 +483,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [simulation]
   if (const toml::table* sm = r.Table(root, "simulation")) {
     r.CheckKeys(*sm, "simulation.", {"horizon", "output_dt", "transient", "method", "rtol", "atol",
-                                     "max_steps", "max_step"});
+                                     "max_steps", "max_step", "newton_coefficient"});
     SimulationOptions& o = spec.simulation;
     if (const toml::node* v = sm->get("horizon")) o.horizon = r.Number(*v, "simulation.horizon");
     if (const toml::node* v = sm->get("output_dt")) o.output_dt = r.Number(*v, "simulation.output_dt");
@@ -638,6 +491,9 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     if (const toml::node* v = sm->get("rtol")) o.integrator.rtol = r.Number(*v, "simulation.rtol");
     if (const toml::node* v = sm->get("atol")) o.integrator.atol = r.Number(*v, "simulation.atol");
     if (const toml::node* v = sm->get("max_step")) o.integrator.max_step = r.Number(*v, "simulation.max_step");
+    if (const toml::node* v = sm->get("newton_coefficient")) {
+      o.integrator.newton_coefficient = r.Number(*v, "simulation.newton_coefficient");
+    }
     if (const toml::node* v = sm->get("max_steps")) o.integrator.max_steps = r.Integer(*v, "simulation.max_steps");
     if (const toml::node* v = sm->get("method")) {
       const std::string m = r.String(*v, "simulation.method");
@@ -663,181 +519,6 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     const Controller controller(design_check.controller, n);  // (15): Hurwitz, P > 0
   } catch (const InvalidInput& e) {
     throw InvalidInput(source_name + ": " + e.what());
-  }
-  return spec;
-}
-
-namespace {
-
-// The study's text as TOML again, for the sections only tune and falsify read (ParseStudy has
-// already accepted its syntax).
-toml::table ParsedAgain(const StudySpec& study, const std::string& source_name) {
-  try {
-    return toml::parse(study.source_text, source_name);
-  } catch (const toml::parse_error& e) {
-    throw InvalidInput(source_name + ": syntax error: " + std::string(e.description()));
-  }
-}
-
-// `algorithm` (a global one) and `local` (a local one, or "none") of [tune] or [falsify].
-void ParseAlgorithms(const Reader& r, const toml::table& t, const std::string& prefix, OptimizerOptions& o) {
-  if (const toml::node* v = t.get("algorithm")) {
-    const std::string a = r.String(*v, prefix + "algorithm");
-    const std::optional<Algorithm> alg = ParseAlgorithm(a);
-    if (!alg || (*alg != Algorithm::kDirectL && *alg != Algorithm::kCrs2 && *alg != Algorithm::kIsres)) {
-      r.Fail(v, prefix + "algorithm", "'" + a + "' is not a global algorithm (direct_l, crs2, isres)");
-    }
-    o.global = *alg;
-  }
-  if (const toml::node* v = t.get("local")) {
-    const std::string a = r.String(*v, prefix + "local");
-    if (a == "none") {
-      o.local.reset();
-    } else {
-      const std::optional<Algorithm> alg = ParseAlgorithm(a);
-      if (!alg || (*alg != Algorithm::kBobyqa && *alg != Algorithm::kCobyla && *alg != Algorithm::kSbplx)) {
-        r.Fail(v, prefix + "local", "'" + a + "' is not one of bobyqa, cobyla, sbplx, none");
-      }
-      o.local = *alg;
-    }
-  }
-}
-
-}  // namespace
-
-std::optional<TuneSpec> ParseTune(const StudySpec& study, const std::string& source_name) {
-  const Reader r(source_name);
-  const toml::table root = ParsedAgain(study, source_name);
-  const toml::table* t = r.Table(root, "tune");
-  if (t == nullptr) return std::nullopt;
-  r.CheckKeys(*t, "tune.", {"variables", "sigma1", "sigma2_gap", "l", "gamma", "objective", "effort",
-                            "effort_weight", "v_max", "scenarios", "out_of_sample_factor",
-                            "out_of_sample_seed", "algorithm", "local", "epigraph",
-                            "max_evaluations", "max_seconds", "seed", "scenario_max_steps"});
-  TuneSpec spec;
-  spec.out_of_sample_seed = study.seed + 1;
-  const toml::node* vars = t->get("variables");
-  if (vars == nullptr) r.Fail(t, "tune.variables", "missing (a list of sigma1, sigma2, l, gamma)");
-  const toml::array& va = r.Array(*vars, "tune.variables");
-  std::set<std::string> chosen;
-  for (std::size_t i = 0; i < va.size(); ++i) {
-    const std::string name = r.String(*va.get(i), "tune.variables[" + std::to_string(i) + "]");
-    if (name != "sigma1" && name != "sigma2" && name != "l" && name != "gamma") {
-      r.Fail(va.get(i), "tune.variables", "'" + name + "' is not one of sigma1, sigma2, l, gamma");
-    }
-    if (!chosen.insert(name).second) r.Fail(va.get(i), "tune.variables", "'" + name + "' listed twice");
-  }
-  if (chosen.empty()) r.Fail(vars, "tune.variables", "at least one of sigma1, sigma2, l, gamma");
-  const ControllerParams& base = study.base.controller;
-  for (const char* name : {"sigma1", "sigma2", "l", "gamma"}) {
-    if (!chosen.count(name)) continue;
-    const std::string key = std::string(name) == "sigma2" ? "sigma2_gap" : name;
-    const toml::node* b = t->get(key);
-    if (b == nullptr) r.Fail(t, "tune." + key, "missing: bounds [lo, hi] for the design variable " + std::string(name));
-    const std::vector<double> lh = r.Numbers(*b, "tune." + key);
-    if (lh.size() != 2 || !(lh[0] < lh[1]) || !(lh[0] > 0.0)) {
-      r.Fail(b, "tune." + key, "bounds [lo, hi] with 0 < lo < hi");
-    }
-    DesignVariable v{name, lh[0], lh[1], lh[1] / lh[0] >= 10.0};  // log scale over a decade or more
-    spec.variables.push_back(v);
-  }
-  if (chosen.count("sigma1") && !chosen.count("sigma2")) {
-    const double hi = spec.variables.front().hi;
-    if (!(hi < base.sigma2)) {
-      r.Fail(t->get("sigma1"), "tune.sigma1", "upper bound " + FormatValue(hi) + " must stay below the fixed sigma2 = " +
-                                                  FormatValue(base.sigma2) + " (or tune sigma2 too)");
-    }
-  }
-  if (const toml::node* v = t->get("objective")) {
-    const std::string o = r.String(*v, "tune.objective");
-    if (o == "e_norm_max_after_transient") spec.metric = TuneMetric::kMaxErrorAfterTransient;
-    else if (o == "itae") spec.metric = TuneMetric::kItae;
-    else if (o == "rms") spec.metric = TuneMetric::kRms;
-    else r.Fail(v, "tune.objective", "'" + o + "' is not one of e_norm_max_after_transient, itae, rms");
-  }
-  if (const toml::node* v = t->get("effort")) {
-    const std::string e = r.String(*v, "tune.effort");
-    if (e == "none") spec.effort = EffortMetric::kNone;
-    else if (e == "v_abs_max") spec.effort = EffortMetric::kMaxV;
-    else if (e == "v2_integral") spec.effort = EffortMetric::kV2Integral;
-    else r.Fail(v, "tune.effort", "'" + e + "' is not one of none, v_abs_max, v2_integral");
-  }
-  if (const toml::node* v = t->get("effort_weight")) {
-    spec.effort_weight = r.Number(*v, "tune.effort_weight");
-    if (!(spec.effort_weight >= 0.0)) r.Fail(v, "tune.effort_weight", "must be >= 0");
-  }
-  if (const toml::node* v = t->get("v_max")) {
-    spec.v_max = r.Number(*v, "tune.v_max");
-    if (!(*spec.v_max > 0.0)) r.Fail(v, "tune.v_max", "must be > 0");
-  }
-  r.IntegerIn(*t, "tune.", "scenarios", 1, 100000, &spec.scenarios);
-  r.IntegerIn(*t, "tune.", "out_of_sample_factor", 10, 1000, &spec.out_of_sample_factor);
-  r.IntegerIn(*t, "tune.", "out_of_sample_seed", 0, std::numeric_limits<std::int64_t>::max(), &spec.out_of_sample_seed);
-  r.IntegerIn(*t, "tune.", "max_evaluations", 1, 1000000, &spec.optimizer.max_evaluations);
-  r.IntegerIn(*t, "tune.", "seed", 0, 0xffffffffLL, &spec.optimizer.seed);
-  r.IntegerIn(*t, "tune.", "scenario_max_steps", 1, 1000000000, &spec.scenario_max_steps);
-  if (spec.out_of_sample_seed == study.seed) {
-    r.Fail(t->get("out_of_sample_seed"), "tune.out_of_sample_seed", "must differ from study.seed (fresh scenarios)");
-  }
-  if (const toml::node* v = t->get("max_seconds")) {
-    spec.optimizer.max_seconds = r.Number(*v, "tune.max_seconds");
-    if (!(spec.optimizer.max_seconds >= 0.0)) r.Fail(v, "tune.max_seconds", "must be >= 0 (0: none)");
-  }
-  ParseAlgorithms(r, *t, "tune.", spec.optimizer);
-  if (const toml::node* v = t->get("epigraph")) spec.optimizer.epigraph = r.Bool(*v, "tune.epigraph");
-  if (spec.optimizer.epigraph &&
-      (!TakesConstraints(spec.optimizer.global) || (spec.optimizer.local && !TakesConstraints(*spec.optimizer.local)))) {
-    r.Fail(t, "tune.epigraph", "the epigraph form needs algorithm = \"isres\" and local = \"cobyla\" (or none)");
-  }
-  return spec;
-}
-
-FalsifySpec ParseFalsify(const StudySpec& study, const std::string& source_name) {
-  const Reader r(source_name);
-  const toml::table root = ParsedAgain(study, source_name);
-  FalsifySpec spec;
-  const toml::table* t = r.Table(root, "falsify");
-  if (t == nullptr) return spec;
-  r.CheckKeys(*t, "falsify.", {"measure", "threshold", "bound_scale", "tail", "budget", "repeat",
-                               "random_baseline", "stop_at_falsification", "algorithm", "local",
-                               "local_share", "seed"});
-  if (const toml::node* v = t->get("measure")) {
-    const std::string m = r.String(*v, "falsify.measure");
-    const std::optional<Measure> measure = ParseMeasure(m);
-    if (!measure) {
-      r.Fail(v, "falsify.measure", "'" + m + "' is not one of " + MeasureNames());
-    }
-    spec.measure = *measure;
-  }
-  if (const toml::node* v = t->get("threshold")) {
-    spec.threshold = r.Number(*v, "falsify.threshold");
-    if (!std::isfinite(spec.threshold)) r.Fail(v, "falsify.threshold", "must be finite");
-  } else if (!IsBoundRatio(spec.measure)) {
-    r.Fail(t, "falsify.threshold", "missing: a run metric such as " + ToString(spec.measure) +
-                                       " needs the threshold above which a run falsifies");
-  }
-  if (const toml::node* v = t->get("bound_scale")) {
-    spec.bound_scale = r.Number(*v, "falsify.bound_scale");
-    if (!(spec.bound_scale > 0.0)) r.Fail(v, "falsify.bound_scale", "must be > 0 (1: the bounds as they are)");
-    if (!IsBoundRatio(spec.measure)) r.Fail(v, "falsify.bound_scale", "applies only to the bound ratios");
-  }
-  if (const toml::node* v = t->get("tail")) {
-    spec.tail = r.Number(*v, "falsify.tail");
-    if (!(spec.tail > 0.0 && spec.tail < 0.5)) r.Fail(v, "falsify.tail", "must be in (0, 0.5): the [tail, 1 - tail] quantile range of unbounded distributions");
-  }
-  r.IntegerIn(*t, "falsify.", "budget", 1, 10000000, &spec.budget);
-  r.IntegerIn(*t, "falsify.", "repeat", 1, 10000, &spec.repeat);
-  r.IntegerIn(*t, "falsify.", "seed", 0, 0xffffffffLL, &spec.optimizer.seed);
-  if (const toml::node* v = t->get("random_baseline")) spec.random_baseline = r.Bool(*v, "falsify.random_baseline");
-  if (const toml::node* v = t->get("stop_at_falsification")) {
-    spec.stop_at_falsification = r.Bool(*v, "falsify.stop_at_falsification");
-  }
-  ParseAlgorithms(r, *t, "falsify.", spec.optimizer);
-  if (const toml::node* v = t->get("local_share")) {
-    spec.optimizer.local_share = r.Number(*v, "falsify.local_share");
-    if (!(spec.optimizer.local_share >= 0.0 && spec.optimizer.local_share < 1.0)) {
-      r.Fail(v, "falsify.local_share", "must be in [0, 1): the share of the budget for the local polish");
-    }
   }
   return spec;
 }

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -70,6 +71,9 @@ namespace {
 struct CallbackData {
   const OdeSystem* system = nullptr;
   std::string last_error;  // last message from the solver's error handler
+  // The last right-hand-side evaluation the solver asked for (DenseOutput::LastDerivative).
+  double last_t = std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> last_dz;
 };
 
 // Non-finite derivatives are reported as a recoverable failure: the solver retries with a
@@ -86,6 +90,8 @@ int RhsCallback(sunrealtype t, N_Vector y, N_Vector ydot, void* user_data) {
   for (int i = 0; i < n; ++i) {
     if (!std::isfinite(dz[i])) return 1;
   }
+  data->last_t = t;
+  std::copy(dz, dz + n, data->last_dz.begin());
   return 0;
 }
 
@@ -129,19 +135,28 @@ FlagClass Classify(int flag) {
 // One solver behind a uniform interface, advanced one step at a time.
 class Stepper : public DenseOutput {
  public:
+  explicit Stepper(const CallbackData* data) : data_(data) {}
   ~Stepper() override = default;
+  bool LastDerivative(double t, double* out) const override {
+    if (!(data_->last_t == t)) return false;
+    std::copy(data_->last_dz.begin(), data_->last_dz.end(), out);
+    return true;
+  }
   // One internal step toward t_end (never past it: the stop time is t_end).
   virtual int Step(double t_end, double* t_ret) = 0;
   virtual void SetStopTime(double t) = 0;
   virtual void SetMinStep(double h) = 0;
   virtual void Stats(SimStats* s) const = 0;
+
+ private:
+  const CallbackData* data_;
 };
 
 class CvodeStepper : public Stepper {
  public:
   CvodeStepper(SUNContext ctx, N_Vector y, double t0, CallbackData* data,
                const IntegratorOptions& o)
-      : y_(y), n_(static_cast<int>(N_VGetLength(y))) {
+      : Stepper(data), y_(y), n_(static_cast<int>(N_VGetLength(y))) {
     const auto n = static_cast<sunindextype>(N_VGetLength(y));
     mem_ = CVodeCreate(CV_BDF, ctx);
     CVodeInit(mem_, RhsCallback, t0, y);
@@ -197,7 +212,7 @@ class ErkStepper : public Stepper {
  public:
   ErkStepper(SUNContext ctx, N_Vector y, double t0, CallbackData* data,
              const IntegratorOptions& o)
-      : y_(y), n_(static_cast<int>(N_VGetLength(y))) {
+      : Stepper(data), y_(y), n_(static_cast<int>(N_VGetLength(y))) {
     mem_ = ERKStepCreate(RhsCallback, t0, y, ctx);
     ERKStepSetUserData(mem_, data);
     ERKStepSetErrHandlerFn(mem_, ErrorHandler, data);
@@ -297,6 +312,7 @@ IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd&
   N_VEnableFusedOps_Serial(y.get(), SUNTRUE);
 
   CallbackData data{&system, {}};
+  data.last_dz.assign(static_cast<std::size_t>(n), 0.0);
   std::unique_ptr<Stepper> stepper;
   switch (options.method) {
     case Method::kBdf:

@@ -94,6 +94,10 @@ class DenseOutput {
   // out (size() entries) receives the k-th time derivative of the solution at t, k = 0 or 1,
   // t in [t_left, t_right]. At t_right with k = 0 it is the accepted solution itself.
   virtual void At(double t, int k, double* out) const = 0;
+  // If the solver's last right-hand-side evaluation was at time t, copies it to out and returns
+  // true. At t_right that is CVODE's final Newton iterate (within the Newton tolerance of the
+  // accepted solution) or the explicit method's last stage; cheaper than At(t, 1, out).
+  virtual bool LastDerivative(double t, double* out) const = 0;
 };
 
 // Sees the solution at every accepted step, not only at output times: the sups a verdict rests

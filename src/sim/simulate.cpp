@@ -94,8 +94,8 @@ class SimulationObserver : public StepObserver {
  public:
   SimulationObserver(const ClosedLoop& loop, const TheoremBound& bound,
                      const SimulationOptions& options, const std::vector<double>& grid,
-                     TrajectoryChecker& checker, RunSummary& sum, Trace* trace)
-      : loop_(loop), bound_(bound), options_(options), grid_(grid), checker_(checker), sum_(sum),
+                     TrajectoryChecker& checker, RunSummary& sum, Trace* trace, TimeTerms* terms)
+      : loop_(loop), terms_(terms), bound_(bound), options_(options), grid_(grid), checker_(checker), sum_(sum),
         trace_(trace), n_(loop.order()), z_(static_cast<std::size_t>(loop.state_size())),
         z_dot_(static_cast<std::size_t>(loop.state_size())) {
     sum_.grid_e_norm.assign(grid.size(), kNaN);
@@ -104,8 +104,9 @@ class SimulationObserver : public StepObserver {
 
   void OnStart(double t0, const double* z0) override {
     loop_.Rhs(t0, z0, z_dot_.data());  // exact dz/dt at the start
-    checker_.Start(loop_.Check(t0, z0, z_dot_.data()));
-    Output(0, z0);
+    const CheckPoint p0 = loop_.Check(t0, z0, z_dot_.data());
+    Output(0, z0, p0);
+    checker_.Start(p0);
     next_ = 1;
   }
 
@@ -113,7 +114,7 @@ class SimulationObserver : public StepObserver {
     const auto at = [&](double t) {
       dense.At(t, 0, z_.data());
       dense.At(t, 1, z_dot_.data());
-      return loop_.Check(t, z_.data(), z_dot_.data());
+      return loop_.Check(t, z_.data(), z_dot_.data(), terms_);
     };
     // The pieces end at each output time inside the step, at t = transient, and at t_right.
     double cut = t_left;
@@ -123,28 +124,24 @@ class SimulationObserver : public StepObserver {
       if (g < grid_.size() && grid_[g] < b) b = grid_[g];
       if (options_.transient > cut && options_.transient < b) b = options_.transient;
       CheckPoint pb;
+      const double* zb = z;
       if (b == t_right) {
-        dense.At(t_right, 1, z_dot_.data());
-        pb = loop_.Check(t_right, z, z_dot_.data());
+        // dz/dt only guides the search for interior maxima: the solver's own last evaluation at
+        // t_right serves, within the Newton tolerance of the accepted solution.
+        if (!dense.LastDerivative(t_right, z_dot_.data())) dense.At(t_right, 1, z_dot_.data());
+        pb = loop_.Check(t_right, z, z_dot_.data(), terms_);
       } else {
         pb = at(b);
+        zb = z_.data();
       }
+      // An output time: its signals before the search below moves z_ elsewhere.
+      if (g < grid_.size() && grid_[g] == b) Output(g++, zb, pb);
       checker_.Segment(pb, at);
       cut = b;
-      if (g < grid_.size() && grid_[g] == b) ++g;
       if (b == t_right) break;
     }
+    next_ = g;
     checker_.AcceptedStep();
-    // Output times in (t_left, t_right].
-    while (next_ < grid_.size() && grid_[next_] <= t_right) {
-      if (grid_[next_] == t_right) {
-        Output(next_, z);
-      } else {
-        dense.At(grid_[next_], 0, z_.data());
-        Output(next_, z_.data());
-      }
-      ++next_;
-    }
   }
 
   double last_output_time() const { return prev_t_; }
@@ -153,9 +150,19 @@ class SimulationObserver : public StepObserver {
   double int_te = 0.0, int_e2 = 0.0, int_v2 = 0.0;
 
  private:
-  void Output(std::size_t i, const double* z) {
+  // The signals at output time i. The check point already holds what the grid metrics need;
+  // the traces need every signal, so only then is the loop evaluated in full.
+  void Output(std::size_t i, const double* z, const CheckPoint& p) {
     const double t = grid_[i];
-    const LoopSignals sig = loop_.Evaluate(t, z);
+    LoopSignals sig;
+    if (trace_ != nullptr) {
+      sig = loop_.Evaluate(t, z);
+    } else {
+      sig.e = p.e;
+      sig.e_norm = p.e_norm.v;
+      sig.v = p.v.v;
+      sig.epsilon = loop_.controller().BoundaryLayer(t);
+    }
     if (!ts_.empty()) {
       const double dt = t - prev_t_;
       int_te += 0.5 * dt * (prev_t_ * prev_e_ + t * sig.e_norm);
@@ -200,6 +207,7 @@ class SimulationObserver : public StepObserver {
   }
 
   const ClosedLoop& loop_;
+  TimeTerms* terms_;  // shared with the system: the last right-hand side's time terms
   const TheoremBound& bound_;
   const SimulationOptions& options_;
   const std::vector<double>& grid_;
@@ -233,8 +241,8 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
   settings.hysteresis = loop.config().actuator.kind == ActuatorKind::kBacklashHysteresis;
   settings.windows = grid;
   TrajectoryChecker checker(std::move(settings));
-  SimulationObserver observer(loop, bound, options, grid, checker, sum, trace);
   const ClosedLoopSystem system(loop);
+  SimulationObserver observer(loop, bound, options, grid, checker, sum, trace, system.terms());
   const IntegrationResult r =
       IntegrateSteps(system, loop.InitialState(), grid.front(), grid.back(), options.integrator, observer);
   sum.status = r.status;

@@ -85,15 +85,19 @@ std::vector<double> OutputGrid(double horizon, double dt);
 // The indices of `points` output times spread evenly over a grid of `grid_size` times.
 std::vector<std::size_t> EnvelopeIndices(std::size_t grid_size, int points);
 
-// A loop as an OdeSystem for Integrate().
+// A loop as an OdeSystem for Integrate(). It keeps the time terms of the last time it was asked
+// about (ClosedLoop::TimeTerms), so it belongs to one simulation and one thread; the loop itself
+// stays shared.
 class ClosedLoopSystem : public OdeSystem {
  public:
   explicit ClosedLoopSystem(const ClosedLoop& loop) : loop_(loop) {}
   int size() const override { return loop_.state_size(); }
-  void Rhs(double t, const double* z, double* dz) const override { loop_.Rhs(t, z, dz); }
+  void Rhs(double t, const double* z, double* dz) const override { loop_.Rhs(t, z, dz, &terms_); }
+  TimeTerms* terms() const { return &terms_; }
 
  private:
   const ClosedLoop& loop_;
+  mutable TimeTerms terms_;
 };
 
 }  // namespace trackbound

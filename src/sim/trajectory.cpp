@@ -99,10 +99,11 @@ void TrajectoryChecker::Count(const Point& x) {
     }
   }
   // The windows of (34) and the floor.
+  const double floor_here = ErrorFloor(p, s_.rtol, s_.atol);
   if (!record_.window_max.empty()) {
     const double scaled = x.q[kEScaled].v;
     const double growth = p.e_norm.v > 0.0 ? scaled / p.e_norm.v : std::exp(s_.sigma1 * p.t);
-    const double floor = ErrorFloor(p, s_.rtol, s_.atol) * growth;
+    const double floor = floor_here * growth;
     const std::vector<double>& w = s_.windows;
     while (window_ + 1 < record_.window_max.size() && p.t > w[window_ + 1]) ++window_;
     while (window_ > 0 && p.t < w[window_]) --window_;
@@ -127,7 +128,7 @@ void TrajectoryChecker::Count(const Point& x) {
   record_.t_last = p.t;
   record_.e_norm_last = p.e_norm.v;
   record_.theta_hat_last = p.theta_hat;
-  record_.floor_final = ErrorFloor(p, s_.rtol, s_.atol);
+  record_.floor_final = floor_here;
 }
 
 void TrajectoryChecker::Start(const CheckPoint& p0) {

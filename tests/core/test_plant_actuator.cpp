@@ -98,3 +98,45 @@ TEST_CASE("Plant and actuator inputs are validated", "[plant][actuator]") {
   REQUIRE_THROWS_WITH(ClosedLoop(c), Contains("plant.b"));
   REQUIRE_THROWS_WITH(ExampleByNumber(3), Contains("example = 3"));
 }
+
+TEST_CASE("The hysteresis rate uses dv/dt along the flow, checked by finite differences", "[plant]") {
+  // Rhs computes v̇ in one pass with three derivative slots (dual.hpp). Two references:
+  //  - Evaluate's v_rate, a separate one-slot dual pass seeded with Rhs's ė and θ̂̇ (which do not
+  //    involve v̇): the same derivative by another evaluation order, to rounding (1e-12);
+  //  - a central difference of v along (ė, θ̂̇, 1), independent of dual numbers, Richardson-
+  //    extrapolated from h = 1e-6 and 5e-7 s: (21)'s large gain leaves about 1e-5 of truncation
+  //    on Example 1, hence 1e-4 stated.
+  const int which = GENERATE(1, 2);
+  ClosedLoopConfig c = which == 1 ? Example1() : Example2();
+  if (which == 2) {  // a second-order plant behind the hysteresis exercises ė_i = e_{i+1}
+    c.actuator.kind = ActuatorKind::kBacklashHysteresis;
+    c.actuator.hysteresis = {.alpha = 1.0, .c = 3.1635, .B1 = 0.345, .u0 = 0.2};
+  }
+  const ClosedLoop loop(c);
+  const int n = loop.order();
+  for (double t : {0.3, 2.0, 7.5}) {
+    Eigen::VectorXd z = loop.InitialState();
+    for (int i = 0; i < n; ++i) z[i] = 0.01 * (i + 1) * std::cos(t + i);  // a small error
+    z[n] = 1.5 + t;                                                       // θ̂
+    z[n + 1] = -0.7;                                                      // w
+    std::vector<double> dz(static_cast<std::size_t>(loop.state_size()));
+    loop.Rhs(t, z.data(), dz.data());
+    const auto central = [&](double h) {
+      Eigen::VectorXd zp = z, zm = z;
+      for (int i = 0; i <= n; ++i) {
+        zp[i] += h * dz[static_cast<std::size_t>(i)];
+        zm[i] -= h * dz[static_cast<std::size_t>(i)];
+      }
+      return (loop.Evaluate(t + h, zp.data()).v - loop.Evaluate(t - h, zm.data()).v) / (2 * h);
+    };
+    const double v_dot = (4.0 * central(5e-7) - central(1e-6)) / 3.0;  // Richardson: O(h⁴)
+    const double w_dot = c.actuator.hysteresis.DeviationRate(v_dot, z[n + 1]);
+    INFO("plant " << which << ", t = " << t);
+    const LoopSignals sig = loop.Evaluate(t, z.data());
+    const double w_dot_dual = c.actuator.hysteresis.DeviationRate(sig.v_rate, z[n + 1]);
+    CHECK(dz[static_cast<std::size_t>(n + 1)] == Approx(w_dot_dual).epsilon(1e-12));
+    CHECK(dz[static_cast<std::size_t>(n + 1)] == Approx(w_dot).epsilon(1e-4));
+    // And ė_{n−1} sees u = c v + w (Lemma 1's decomposition).
+    CHECK(sig.u == Approx(c.actuator.hysteresis.c * sig.v + z[n + 1]).epsilon(1e-15));
+  }
+}

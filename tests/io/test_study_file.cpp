@@ -133,6 +133,8 @@ TEST_CASE("Bad study files are rejected with file, key, line and constraint", "[
   Rejects(With("[actuator]\nkind = \"deadzone\"\nm = { uniform = [1.0, 1.0] }\n"), "actuator.m", "lo < hi");
   Rejects(With("[actuator]\nkind = \"deadzone\"\nm = { gamma = [1.0, 1.0] }\n"), "unknown distribution");
   Rejects(With("[simulation]\nrtol = -1e-6\n"), "rtol", "rtol > 0");
+  Rejects(With("[simulation]\nnewton_coefficient = 0\n"), "newton_coefficient", "0 < newton_coefficient <= 1");
+  Rejects(With("[simulation]\nnewton_coefficient = 1.5\n"), "newton_coefficient", "0 < newton_coefficient <= 1");
   Rejects("[study]\nsamples = 5\nseed = 1\n[plant]\nexample = 3\n", "plant.example", "1 and 2");
   Rejects(With("[actuator]\nkind = \"backlash\"\n"), "actuator.kind", "hysteresis, deadzone, none");
   Rejects(With("[controller]\nk = [1.0, -1.1]\n"), "Hurwitz");
@@ -332,4 +334,16 @@ TEST_CASE("A step or noise disturbance gives every key that defines d(t)", "[stu
   const StudySpec ok = io::ParseStudy(base + "kind = \"noise\"\nrms = 0.1\nbandwidth = 5\ncomponents = 8\n", "d.toml");
   CHECK(ok.noise.components == 8);
   CHECK(ok.noise.bandwidth == 5.0);
+}
+
+TEST_CASE("[simulation] reads every integrator key, newton_coefficient included", "[study_file]") {
+  const StudySpec defaults = Parse(kMinimal);
+  CHECK(defaults.simulation.integrator.newton_coefficient == 1e-3);
+  const StudySpec s = Parse(With("[simulation]\nrtol = 1e-7\natol = 1e-11\nmax_step = 0.5\n"
+                                 "max_steps = 1234\nnewton_coefficient = 0.1\n"));
+  CHECK(s.simulation.integrator.rtol == 1e-7);
+  CHECK(s.simulation.integrator.atol == 1e-11);
+  CHECK(s.simulation.integrator.max_step == 0.5);
+  CHECK(s.simulation.integrator.max_steps == 1234);
+  CHECK(s.simulation.integrator.newton_coefficient == 0.1);
 }
