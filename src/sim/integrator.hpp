@@ -23,8 +23,9 @@ struct IntegratorOptions {
   Method method = Method::kBdf;
   // Defaults chosen by measurement (docs/performance.md). The loop is integrated in the error
   // coordinates e (ClosedLoop), so atol bounds the error of e itself. At these values θ̂(20 s) of
-  // Example 1 is within 2.5e-6 and of Example 2 within 2.7e-7 of a reference at rtol 1e-11, at
-  // the cost per run the previous defaults (1e-7, 1e-10 in X coordinates) had.
+  // Example 1 is within 1.4e-5 and of Example 2 within 3.7e-7 of a reference at rtol 1e-12
+  // (bench_accuracy), at about the step count the previous defaults (1e-7, 1e-10 in X
+  // coordinates) had.
   double rtol = 1e-6;         // relative tolerance, > 0
   double atol = 1e-9;         // absolute tolerance, > 0, for every state
   // CVODE's Newton iteration stops when its estimated error is below this fraction of the error

@@ -20,9 +20,10 @@
 namespace trackbound {
 
 // The resolution floor of ‖e(t)‖ is kFloorFactor times the integrator's per-step error allowance
-// ‖(rtol |e_i| + atol)_i‖. The global error of ‖e‖ exceeds that allowance: against a run at
-// rtol 1e-12 by up to 340x on Example 1 at the defaults and 729x at rtol 1e-8 (Example 2: 6x
-// and 7x; docs/theory.md, "Resolution floor"), so the factor keeps a margin of 14 over the worst.
+// ‖(rtol |e_i| + atol)_i‖. The global error of ‖e‖ exceeds that allowance. Where a verdict can
+// turn on it, near the bound, it is at most 59x the allowance of an e of the bound's size over 30
+// loops of Example 1's study box at the defaults (bench_accuracy --box; docs/theory.md,
+// "Resolution floor"), so the factor keeps a margin of about 170 over the worst.
 inline constexpr double kFloorFactor = 1e4;
 // An invariant counts as broken beyond kInvariantFactor times the per-step error allowance of the
 // checked quantity: BDF methods of order ≥ 2 are not monotone and overshoot Lemma 1's band edge by
@@ -38,7 +39,7 @@ inline constexpr double kKappa = 0.2785;
 struct TrajectorySettings {
   double sigma1 = 0.01;     // ‖e‖ e^{σ1 t} is what (34) bounds by a constant
   double transient = 1.0;   // the "after the transient" sups start here (s)
-  double rtol = 1e-7, atol = 1e-10;  // of the run: the floor and the invariant tolerances
+  double rtol = 1e-6, atol = 1e-9;  // of the run (the integrator's): floor and invariant tolerances
   double deviation_band = std::numeric_limits<double>::quiet_NaN();  // ClosedLoop::DeviationBand
   bool hysteresis = false;  // the deviation is Lemma 1's (else Lemma 2's, if a band is given)
   std::vector<double> windows;  // the output grid: window k is [windows[k], windows[k + 1]]
