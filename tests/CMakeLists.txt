@@ -38,3 +38,10 @@ if(TRACKBOUND_WITH_MPI AND TRACKBOUND_MPIEXEC)
             $<TARGET_FILE:trackbound> ${TRACKBOUND_MPIEXEC} ${CMAKE_CURRENT_BINARY_DIR}/mpi_work)
   set_tests_properties("mpi: 2 ranks equal 1 process" PROPERTIES RUN_SERIAL TRUE)
 endif()
+
+# Crash safety: SIGKILL at the writer's fault points, full disk, signals, damaged files
+# (docs/reliability.md). TRACKBOUND_FAULT_STRIDE=1 in the environment tries every point.
+add_test(NAME "faults: kill, full disk, damage, resume"
+  COMMAND ${TRACKBOUND_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_faults.py
+          $<TARGET_FILE:trackbound> ${CMAKE_CURRENT_BINARY_DIR}/faults_work)
+set_tests_properties("faults: kill, full disk, damage, resume" PROPERTIES RUN_SERIAL TRUE)

@@ -221,7 +221,11 @@ int RunHysteresis(const HysteresisArgs& args) {
 int RunPlot(const std::string& file, const std::string& script, const std::string& python) {
   try {
     h5::File f = h5::File::OpenReadOnly(file);
-    const std::string format = f.HasAttribute("format") ? f.GetStringAttribute("format") : "";
+    if (!f.HasAttribute("format")) {
+      return BadInput("plot", h5::Damaged(file, "no format attribute can be read (damaged, or not a trackbound "
+                                                "results file)").what());
+    }
+    const std::string format = f.GetStringAttribute("format");
     if (format.rfind("trackbound/", 0) != 0) {
       return BadInput("plot", "'" + file + "' is an HDF5 file but not a trackbound result "
                               "(no attribute format = trackbound/...)");
@@ -241,7 +245,10 @@ int RunPlot(const std::string& file, const std::string& script, const std::strin
   }
   int status = 0;
   if (pid < 0 || waitpid(pid, &status, 0) < 0) return kExitInternal;
-  return (WIFEXITED(status) && WEXITSTATUS(status) == 0) ? kExitOk : kExitRunFailed;
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return kExitOk;
+  // The script's own exit 2: the file is not one it can plot (it said why).
+  if (WIFEXITED(status) && WEXITSTATUS(status) == kExitBadInput) return kExitBadInput;
+  return kExitRunFailed;
 }
 
 }  // namespace trackbound::cli

@@ -7,6 +7,7 @@
 
 #include <optional>
 
+#include "io/h5.hpp"
 #include "cli/commands.hpp"
 #include "io/simulate_io.hpp"
 #ifdef TRACKBOUND_HAVE_MPI
@@ -189,6 +190,10 @@ int Main(int argc, char** argv) {
     if (*replay_cmd) return cli::RunReplayCommand(replay_file, replay_sample, replay_output, replay_json, replay_force);
     if (*hysteresis) return cli::RunHysteresis(hys);
     if (*plot) return cli::RunPlot(plot_file, plot_script, plot_python);
+  } catch (const h5::Damaged& e) {
+    std::fprintf(stderr, "trackbound %s: error: %s\n", app.get_subcommands().front()->get_name().c_str(), e.what());
+    if (cli::Distributed()) cli::Dist()->Abort(cli::kExitBadInput);
+    return cli::kExitBadInput;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "trackbound: internal error: %s\n", e.what());
     if (cli::Distributed()) cli::Dist()->Abort(cli::kExitInternal);  // the other ranks may be waiting

@@ -17,6 +17,7 @@
 #include "core/validate.hpp"
 #include "io/simulate_io.hpp"
 #include "io/study_file.hpp"
+#include "io/output_lock.hpp"
 #include "io/study_io.hpp"
 #include "io/tune_io.hpp"
 #include "study/runner.hpp"
@@ -59,7 +60,11 @@ class Progress {
 };
 
 std::atomic<bool> g_stop{false};
-extern "C" void OnSigint(int) { g_stop.store(true); }
+std::atomic<int> g_signal{0};
+extern "C" void OnSigint(int sig) {
+  g_signal.store(sig);
+  g_stop.store(true);
+}
 
 bool EndsWith(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
@@ -109,20 +114,40 @@ int RunStudyCommand(const RunArgs& args) {
   std::error_code ec;
   std::string output = args.output.empty() ? "results/" + spec.name + ".h5" : args.output;
   std::string resume_from;
+  std::string resume_final;  // the final name of the study being resumed
   if (!args.resume.empty()) {
     const std::string given = args.resume;
-    const std::string final_name = EndsWith(given, ".partial") ? given.substr(0, given.size() - 8) : given;
-    if (args.output.empty()) output = final_name;
-    const std::string partial = final_name + ".partial";
-    // A resume that died while copying left its source under ".resume": start from that.
-    resume_from = std::filesystem::exists(partial + ".resume", ec) ? partial + ".resume" : partial;
-    if (!std::filesystem::exists(resume_from, ec)) {
-      if (std::filesystem::exists(final_name, ec)) {
-        return Announce(BadInput("run", "--resume " + given + ": nothing to resume, '" + final_name + "' is complete"));
+    resume_final = EndsWith(given, ".partial") ? given.substr(0, given.size() - 8) : given;
+    if (args.output.empty()) output = resume_final;
+  }
+  const auto parent = std::filesystem::path(output).parent_path();
+  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  // One writer per results file, for as long as this process lives (docs/reliability.md).
+  std::optional<io::OutputLock> lock;
+  std::optional<io::OutputLock> source_lock;
+  try {
+    lock.emplace(output);
+    if (!resume_final.empty() && resume_final != output) source_lock.emplace(resume_final, /*keep_file=*/true);
+  } catch (const InvalidInput& e) {
+    return Announce(BadInput("run", e.what()));
+  }
+  if (!resume_final.empty()) {
+    const std::string partial = resume_final + ".partial";
+    if (std::filesystem::exists(partial, ec)) {
+      resume_from = partial;
+    } else if (std::filesystem::exists(partial + ".new", ec)) {
+      // Killed before its first rows were safe: there is nothing to keep.
+      if (!args.quiet) {
+        std::fprintf(stderr, "trackbound run: '%s' was interrupted before any finished row was saved; starting over\n",
+                     resume_final.c_str());
       }
-      return Announce(BadInput("run", "--resume " + given + ": '" + partial + "' not found (no interrupted run there)"));
+      std::filesystem::remove(partial + ".new", ec);
+    } else if (std::filesystem::exists(resume_final, ec)) {
+      return Announce(BadInput("run", "--resume " + args.resume + ": nothing to resume, '" + resume_final + "' is complete"));
+    } else {
+      return Announce(BadInput("run", "--resume " + args.resume + ": '" + partial + "' not found (no interrupted run there)"));
     }
-    if (output != final_name && RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
+    if (output != resume_final && RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
   } else {
     if (RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
     if (!args.force && std::filesystem::exists(output + ".partial", ec)) {
@@ -130,28 +155,34 @@ int RunStudyCommand(const RunArgs& args) {
                                      output + ", or start over with --force"));
     }
   }
-  const auto parent = std::filesystem::path(output).parent_path();
-  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
   nlohmann::json summary;
   std::string partial_path = output + ".partial";
   bool announced = false;
-  try {
-    std::string source;
-    if (!resume_from.empty()) {
-      // Move the interrupted file aside, copy its finished rows into a fresh one, then drop it.
-      source = EndsWith(resume_from, ".resume") ? resume_from : resume_from + ".resume";
-      if (source != resume_from) std::filesystem::rename(resume_from, source);
+  // SIGINT and SIGTERM stop the study after the current batch, and never during the final write.
+  struct sigaction sa {};
+  sa.sa_handler = OnSigint;
+  sigemptyset(&sa.sa_mask);
+  struct sigaction previous_int {}, previous_term {};
+  sigaction(SIGINT, &sa, &previous_int);
+  sigaction(SIGTERM, &sa, &previous_term);
+  struct RestoreSignals {
+    struct sigaction* i;
+    struct sigaction* t;
+    ~RestoreSignals() {
+      sigaction(SIGINT, i, nullptr);
+      sigaction(SIGTERM, t, nullptr);
     }
+  } restore{&previous_int, &previous_term};
+  try {
     std::optional<io::StudyWriter> writer;
     try {
-      writer.emplace(output, spec, threads, source);
+      writer.emplace(output, spec, threads, resume_from);
     } catch (const InvalidInput& e) {
-      // Nothing changes: drop the fresh file, put the interrupted one back where it was.
-      std::filesystem::remove(output + ".partial", ec);
-      if (!source.empty() && source != resume_from) std::filesystem::rename(source, resume_from, ec);
-      return Announce(BadInput("run", e.what()));
+      return Announce(BadInput("run", e.what()));  // the writer left every existing file as it was
+    } catch (const h5::Damaged& e) {
+      return Announce(BadInput("run", std::string(e.what()) +
+                                          "; it cannot be resumed: move it away, or start over with --force"));
     }
-    if (!source.empty()) std::filesystem::remove(source, ec);
     Progress progress(spec.samples);
     RunnerOptions options;
     options.threads = threads;
@@ -172,31 +203,30 @@ int RunStudyCommand(const RunArgs& args) {
     if (Distributed() && !args.quiet) {
       std::fprintf(stderr, "MPI: %d ranks x %d threads; rank 0 writes\n", Dist()->size(), threads);
     }
-    struct sigaction sa {};
-    sa.sa_handler = OnSigint;
-    sigemptyset(&sa.sa_mask);
-    struct sigaction previous {};
-    sigaction(SIGINT, &sa, &previous);
     const StudyOutcome outcome = RunStudy(spec, options, *writer);
-    sigaction(SIGINT, &previous, nullptr);
     if (outcome.interrupted) {
       writer.reset();  // closes the partial file cleanly
+      const int sig = g_signal.load();
       std::fprintf(stderr,
-                   "trackbound run: interrupted after %llu of %llu samples; they are in '%s'.\n"
+                   "trackbound run: interrupted (%s) after %llu of %llu samples; they are in '%s'.\n"
                    "  resume with: trackbound run %s --resume %s\n",
-                   static_cast<unsigned long long>(outcome.next), static_cast<unsigned long long>(spec.samples),
-                   partial_path.c_str(), args.study.c_str(), output.c_str());
-      return kExitInterrupted;
+                   sig == SIGTERM ? "SIGTERM" : "SIGINT", static_cast<unsigned long long>(outcome.next),
+                   static_cast<unsigned long long>(spec.samples), partial_path.c_str(), args.study.c_str(),
+                   output.c_str());
+      return sig == SIGTERM ? 128 + SIGTERM : kExitInterrupted;
     }
     summary = writer->Finish(outcome);
-  } catch (const h5::Error& e) {
+  } catch (const std::exception& e) {
+    // h5::Error (a full disk, an unwritable directory) or a filesystem error. Whatever was
+    // finished is in the partial, which nothing here has damaged.
+    const bool damaged = dynamic_cast<const h5::Damaged*>(&e) != nullptr;
     std::fprintf(stderr, "trackbound run: error: %s\n", e.what());
+    if (std::filesystem::exists(partial_path, ec)) {
+      std::fprintf(stderr, "  the finished rows are in '%s'; once the cause is fixed, resume with: trackbound run %s --resume %s\n",
+                   partial_path.c_str(), args.study.c_str(), output.c_str());
+    }
     if (announced && Distributed()) Dist()->Abort(kExitRunFailed);  // the others wait for the next batch
-    return Announce(kExitRunFailed);
-  } catch (const std::filesystem::filesystem_error& e) {
-    std::fprintf(stderr, "trackbound run: error: %s\n", e.what());
-    if (announced && Distributed()) Dist()->Abort(kExitRunFailed);
-    return Announce(kExitRunFailed);
+    return Announce(damaged ? kExitBadInput : kExitRunFailed);
   }
   summary["output"] = output;
   if (Distributed()) summary["mpi_ranks"] = Dist()->size();
@@ -276,6 +306,8 @@ int RunSummaryCommand(const std::string& file, bool json) {
     return BadInput("summary", e.what());
   } catch (const h5::Error& e) {
     return BadInput("summary", e.what());
+  } catch (const nlohmann::json::exception&) {
+    return BadInput("summary", h5::Damaged(file, "its summary is not what trackbound writes").what());
   }
   return kExitOk;
 }
@@ -300,7 +332,7 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   const SampleResult r = RunLoop(spec, config, static_cast<std::uint64_t>(sample), values, &trace);
   const auto row = io::SampleRow(spec, r);
   std::vector<std::string> differ;
-  for (std::size_t i = 0; i < row.size() && i < stored.values.size(); ++i) {
+  for (std::size_t i = 0; stored.computed && i < row.size() && i < stored.values.size(); ++i) {
     const double a = row[i].second, b = stored.values[i].second;
     const bool same = (std::isnan(a) && std::isnan(b)) || a == b;
     if (!same) differ.push_back(row[i].first);
@@ -321,7 +353,8 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   }
   nlohmann::json j;
   j["sample"] = sample;
-  j["identical"] = differ.empty();
+  j["stored_row"] = stored.computed ? "finished" : "not computed yet";
+  j["identical"] = stored.computed ? nlohmann::json(differ.empty()) : nlohmann::json(nullptr);
   j["differing"] = differ;
   j["class"] = ToString(r.cls);
   j["ratio_certified"] = std::isfinite(r.checks.certified.ratio) ? nlohmann::json(r.checks.certified.ratio) : nlohmann::json(nullptr);
@@ -333,7 +366,9 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
     std::cout << j.dump(2) << std::endl;
   } else {
     std::printf("replay of sample %lld of %s: %s\n", sample, file.c_str(),
-                differ.empty() ? "identical to the stored row, bit for bit" : "DIFFERS from the stored row");
+                !stored.computed ? "not computed yet in that file (its study stopped before it); nothing to compare"
+                : differ.empty() ? "identical to the stored row, bit for bit"
+                                 : "DIFFERS from the stored row");
     for (const std::string& d : differ) std::printf("  differs: %s\n", d.c_str());
     std::printf("  class %s, ratio_certified %.6g; traces written to %s\n", ToString(r.cls).c_str(),
                 r.checks.certified.ratio, output.c_str());

@@ -1,6 +1,7 @@
 # File formats: HDF5 results, JSON summaries. The only layer that knows them.
 add_library(trackbound_io
   h5.cpp
+  output_lock.cpp
   simulate_io.cpp
   study_file.cpp
   study_sections.cpp

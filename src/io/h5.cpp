@@ -3,6 +3,12 @@
 #include <hdf5.h>
 
 #include <algorithm>
+#include <atomic>
+#include <csignal>
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 
@@ -21,6 +27,50 @@ void SilenceHdf5() {
   (void)silenced;
 }
 
+struct FaultPlan {
+  long at = 0;          // 0: no fault
+  bool enospc = false;  // fail like a full disk instead of SIGKILL
+  int signal = SIGKILL;  // or SIGINT, SIGTERM: what a user or a batch system sends
+  bool trace = false;
+};
+
+const FaultPlan& Plan() {
+  static const FaultPlan plan = [] {
+    FaultPlan p;
+    if (const char* at = std::getenv("TRACKBOUND_FAULT_AT")) {
+      p.at = std::strtol(at, nullptr, 10);
+      p.enospc = std::strstr(at, ":enospc") != nullptr;
+      if (std::strstr(at, ":sigint") != nullptr) p.signal = SIGINT;
+      if (std::strstr(at, ":sigterm") != nullptr) p.signal = SIGTERM;
+    }
+    const char* trace = std::getenv("TRACKBOUND_FAULT_TRACE");
+    p.trace = trace != nullptr && trace[0] == '1';
+    return p;
+  }();
+  return plan;
+}
+
+std::atomic<long> g_fault_points{0};
+
+void Point(const char* what, bool write) {
+  const FaultPlan& plan = Plan();
+  if (plan.at == 0 && !plan.trace) return;
+  const long k = ++g_fault_points;
+  if (plan.trace) std::fprintf(stderr, "fault point %ld: %s\n", k, what);
+  if (plan.at == 0 || k < plan.at) return;
+  if (!plan.enospc) {
+    if (k == plan.at) std::raise(plan.signal);
+    return;
+  }
+  if (write) {
+    static std::atomic<bool> fired{false};
+    if (!fired.exchange(true)) {
+      throw Error(std::string("HDF5: ") + what + ": No space left on device (injected at fault point " +
+                  std::to_string(k) + ")");
+    }
+  }
+}
+
 hid_t Check(hid_t id, const std::string& what) {
   if (id < 0) throw Error("HDF5: " + what);
   return id;
@@ -29,7 +79,15 @@ hid_t Check(hid_t id, const std::string& what) {
 void CheckStatus(herr_t status, const std::string& what) {
   if (status < 0) throw Error("HDF5: " + what);
 }
+
+std::string FileName(hid_t id) {
+  char buf[4096] = {};
+  if (H5Fget_name(id, buf, sizeof buf) < 0) return "?";
+  return buf;
+}
 }  // namespace
+
+void FaultPoint(const char* what) { Point(what, true); }
 
 Object& Object::operator=(Object&& o) noexcept {
   if (this != &o) {
@@ -55,6 +113,7 @@ void Object::Close() {
 
 // Variable-length UTF-8, so h5py returns str (not bytes) and pandas shows text.
 void Object::SetAttribute(const std::string& name, const std::string& value) const {
+  Point("set attribute", true);
   const hid_t type = Check(H5Tcopy(H5T_C_S1), "copy string type");
   H5Tset_size(type, H5T_VARIABLE);
   H5Tset_cset(type, H5T_CSET_UTF8);
@@ -74,6 +133,7 @@ void Object::SetAttribute(const std::string& name, const std::string& value) con
 namespace {
 void WriteNumericAttribute(hid_t loc, const std::string& name, hid_t mem_type, hid_t file_type,
                            const void* data, hsize_t count, bool scalar) {
+  Point("set attribute", true);
   const hid_t space = scalar ? H5Screate(H5S_SCALAR) : H5Screate_simple(1, &count, nullptr);
   Check(space, "attribute space");
   if (H5Aexists(loc, name.c_str()) > 0) H5Adelete(loc, name.c_str());
@@ -135,6 +195,7 @@ double Object::GetDoubleAttribute(const std::string& name) const {
 }
 
 Group Group::CreateGroup(const std::string& name) const {
+  Point("create group", true);
   return Group(Check(H5Gcreate2(id(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                      "create group " + name));
 }
@@ -150,6 +211,7 @@ bool Group::Has(const std::string& name) const {
 Object Group::WriteDataset(const std::string& name, const std::vector<double>& data,
                            const std::string& units, const std::string& description,
                            std::size_t cols) const {
+  Point("write dataset", true);
   const int rank = cols == 0 ? 1 : 2;
   const hsize_t width = cols == 0 ? 1 : cols;
   const hsize_t rows = data.size() / width;
@@ -161,6 +223,7 @@ Object Group::WriteDataset(const std::string& name, const std::vector<double>& d
     H5Pset_chunk(dcpl, rank, chunk);
     H5Pset_shuffle(dcpl);
     H5Pset_deflate(dcpl, 4);
+    H5Pset_fletcher32(dcpl);  // a damaged chunk fails to read instead of reading wrong numbers
   }
   const hid_t ds =
       H5Dcreate2(id(), name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
@@ -183,6 +246,7 @@ Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size
                             const std::string& units, const std::string& description,
                             std::size_t chunk_rows, std::size_t chunk_cols,
                             std::size_t cache_bytes) const {
+  Point("create dataset", true);
   const int rank = cols == 0 ? 1 : 2;
   const hsize_t width = cols == 0 ? 1 : cols;
   const hsize_t dims[2] = {rows, width};
@@ -197,6 +261,7 @@ Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size
     H5Pset_chunk(dcpl, rank, chunk);
     H5Pset_shuffle(dcpl);
     H5Pset_deflate(dcpl, 4);
+    H5Pset_fletcher32(dcpl);
   }
   const hid_t dapl = H5Pcreate(H5P_DATASET_ACCESS);
   H5Pset_chunk_cache(dapl, 521, cache_bytes, 1.0);
@@ -211,6 +276,7 @@ Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size
 }
 
 void Group::WriteRows(const Object& dataset, std::size_t first, const std::vector<double>& data) {
+  Point("write rows", true);
   const hid_t file_space = H5Dget_space(dataset.id());
   hsize_t dims[2] = {0, 1};
   const int rank = H5Sget_simple_extent_ndims(file_space);
@@ -241,6 +307,7 @@ Object Group::OpenDataset(const std::string& name, std::size_t cache_bytes) cons
 
 std::vector<double> Group::ReadRows(const std::string& name, std::size_t first,
                                     std::size_t count) const {
+  Point("read rows", false);
   const Object ds = OpenDataset(name);
   const hid_t file_space = H5Dget_space(ds.id());
   hsize_t dims[2] = {0, 1};
@@ -259,11 +326,12 @@ std::vector<double> Group::ReadRows(const std::string& name, std::size_t first,
   const herr_t st = H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, out.data());
   H5Sclose(mem_space);
   H5Sclose(file_space);
-  CheckStatus(st, "read rows of " + name);
+  if (st < 0) throw Damaged(FileName(ds.id()), "cannot read the rows of " + name);
   return out;
 }
 
 std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* cols) const {
+  Point("read dataset", false);
   Object ds(Check(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), "open dataset " + name));
   const hid_t space = H5Dget_space(ds.id());
   hsize_t dims[2] = {0, 1};
@@ -276,8 +344,9 @@ std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* col
   H5Sclose(space);
   std::vector<double> out(static_cast<std::size_t>(dims[0] * (rank == 2 ? dims[1] : 1)));
   if (!out.empty()) {
-    CheckStatus(H5Dread(ds.id(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()),
-                "read dataset " + name);
+    if (H5Dread(ds.id(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0) {
+      throw Damaged(FileName(ds.id()), "cannot read dataset " + name);
+    }
   }
   if (cols != nullptr) *cols = rank == 2 ? static_cast<std::size_t>(dims[1]) : 0;
   return out;
@@ -285,6 +354,7 @@ std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* col
 
 File File::Create(const std::string& path) {
   SilenceHdf5();
+  Point("create file", true);
   // A small, fixed metadata cache: the default adapts up to 32 MB as the chunk index of a large
   // study grows, which would make memory grow with the number of samples.
   const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
@@ -307,22 +377,39 @@ File File::Create(const std::string& path) {
 
 File File::OpenReadOnly(const std::string& path) {
   SilenceHdf5();
-  if (H5Fis_hdf5(path.c_str()) <= 0) throw Error("'" + path + "' is not a readable HDF5 file");
-  hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  if (id < 0) id = H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT);
-  if (id < 0) throw Error("cannot open HDF5 file '" + path + "'");
+  Point("open file", false);
+  std::FILE* probe = std::fopen(path.c_str(), "rb");
+  if (probe == nullptr) throw Error("cannot read '" + path + "': " + std::strerror(errno));
+  std::fclose(probe);
+  if (H5Fis_hdf5(path.c_str()) <= 0) throw Damaged(path, "not a readable HDF5 file");
+  // SWMR read retries a metadata read whose checksum fails, sleeping longer each time (100
+  // attempts by default): on a damaged file that is a hang. A few attempts are enough for a file
+  // whose writer is alive, because the writer's flushes are ordered.
+  const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
+  H5Pset_metadata_read_attempts(fapl, 4);
+  hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, fapl);
+  if (id < 0) id = H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, fapl);
+  H5Pclose(fapl);
+  if (id < 0) throw Damaged(path, "HDF5 cannot open it (truncated or damaged)");
   return File(id);
 }
 
 File File::OpenReadWrite(const std::string& path) {
   SilenceHdf5();
+  Point("open file for writing", true);
   const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
   if (id < 0) throw Error("cannot open HDF5 file '" + path + "' for writing");
   return File(id);
 }
 
 void File::StartSwmrWrite() const {
+  Point("start SWMR write", true);
   CheckStatus(H5Fstart_swmr_write(id()), "start SWMR write");
+}
+
+void File::Flush() const {
+  Point("flush", true);
+  CheckStatus(H5Fflush(id(), H5F_SCOPE_GLOBAL), "flush");
 }
 
 std::string LibraryVersion() {

@@ -15,6 +15,22 @@ class Error : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// A results file that cannot be read as what it claims to be: truncated, bytes damaged, or
+// left inconsistent. Commands report it as bad input (exit 2), never as an internal error.
+class Damaged : public Error {
+ public:
+  explicit Damaged(const std::string& path, const std::string& detail)
+      : Error("damaged or incomplete results file '" + path + "'" + (detail.empty() ? "" : ": " + detail)) {}
+};
+
+// Fault injection for the crash-safety tests (tests/cli/test_faults.py); inert unless the
+// environment asks for it. Every operation that writes or opens a file first passes a numbered
+// fault point. TRACKBOUND_FAULT_AT=N makes the N-th point (1-based) SIGKILL the process;
+// TRACKBOUND_FAULT_AT=N:enospc makes the first write at or after it fail like a full disk
+// instead, N:sigint and N:sigterm send that signal; TRACKBOUND_FAULT_TRACE=1 prints every point
+// ("fault point N: WHAT") to stderr.
+void FaultPoint(const char* what);
+
 class Object {
  public:
   Object() = default;
@@ -77,11 +93,14 @@ class File : public Group {
   static File Create(const std::string& path);
   // Read-only; falls back to SWMR read for a file whose writer was killed (its superblock still
   // says "open for write", which a plain open refuses).
+  // Fails within seconds with Damaged on a truncated or damaged file.
   static File OpenReadOnly(const std::string& path);
   static File OpenReadWrite(const std::string& path);
   // From here on the file is written in single-writer/multiple-reader mode: what was flushed
   // stays readable (with SWMR read) even if the process is killed. No new objects or attributes.
   void StartSwmrWrite() const;
+  // Writes every buffer to the operating system: what is flushed survives a killed process.
+  void Flush() const;
   explicit File(std::int64_t id) : Group(id) {}
 };
 

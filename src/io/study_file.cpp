@@ -187,10 +187,30 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   if (st == nullptr) r.Fail(nullptr, "[study]", "missing (it holds samples and seed)");
   r.CheckKeys(*st, "study.", {"name", "samples", "seed", "design", "scramble", "keep_worst",
                               "envelope_points"});
-  if (const toml::node* v = st->get("name")) spec.name = r.String(*v, "study.name");
+  if (const toml::node* v = st->get("name")) {
+    spec.name = r.String(*v, "study.name");
+    // The name becomes results/NAME.h5 when no -o is given: one path component, nothing that a
+    // shell or a file system could read otherwise.
+    const auto safe = [](char c) {
+      return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-' ||
+             c == '.';
+    };
+    const bool ok = !spec.name.empty() && spec.name.size() <= kMaxNameLength && spec.name.front() != '.' &&
+                    spec.name.front() != '-' && std::all_of(spec.name.begin(), spec.name.end(), safe);
+    if (!ok) {
+      std::string shown;
+      for (char c : spec.name) shown += (c >= 32 && c < 127) ? std::string(1, c) : "?";
+      r.Fail(v, "study.name",
+             "= \"" + shown + "\". Violated constraint: 1 to " + std::to_string(kMaxNameLength) +
+                 " of the characters A-Z a-z 0-9 _ - . , not starting with . or - (it names results/NAME.h5)");
+    }
+  }
   if (const toml::node* v = st->get("samples")) {
     const std::int64_t n = r.Integer(*v, "study.samples");
-    if (n < 1) r.Fail(v, "study.samples", "= " + std::to_string(n) + ". Violated constraint: samples >= 1");
+    if (n < 1 || n > kMaxSamples) {
+      r.Fail(v, "study.samples", "= " + std::to_string(n) + ". Violated constraint: 1 <= samples <= " +
+                                     std::to_string(kMaxSamples));
+    }
     spec.samples = static_cast<std::uint64_t>(n);
   } else {
     r.Fail(st, "study.samples", "missing");
@@ -474,7 +494,12 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       const toml::node* bw = ds->get("bandwidth");
       if (bw == nullptr) r.Fail(ds, "disturbance.bandwidth", "missing (noise needs rms, bandwidth and components)");
       spec.noise.bandwidth = r.Number(*bw, "disturbance.bandwidth");
-      if (!(spec.noise.bandwidth > 0.0)) r.Fail(bw, "disturbance.bandwidth", "must be > 0 (rad/s)");
+      // The integrator has to resolve the fastest component: beyond 1e4 rad/s a 20 s run would
+      // need millions of steps, each summing every component.
+      if (!(spec.noise.bandwidth > 0.0 && spec.noise.bandwidth <= 1e4)) {
+        r.Fail(bw, "disturbance.bandwidth",
+               "= " + FormatValue(spec.noise.bandwidth) + ". Violated constraint: 0 < bandwidth <= 1e4 (rad/s)");
+      }
     } else {
       r.Fail(kv, "disturbance.kind", "'" + kind + "' is not one of none, sinusoids, step, noise");
     }
@@ -483,7 +508,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [simulation]
   if (const toml::table* sm = r.Table(root, "simulation")) {
     r.CheckKeys(*sm, "simulation.", {"horizon", "output_dt", "transient", "method", "rtol", "atol",
-                                     "max_steps", "max_step", "newton_coefficient"});
+                                     "max_steps", "max_rhs_evals", "max_step", "newton_coefficient"});
     SimulationOptions& o = spec.simulation;
     if (const toml::node* v = sm->get("horizon")) o.horizon = r.Number(*v, "simulation.horizon");
     if (const toml::node* v = sm->get("output_dt")) o.output_dt = r.Number(*v, "simulation.output_dt");
@@ -495,6 +520,9 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       o.integrator.newton_coefficient = r.Number(*v, "simulation.newton_coefficient");
     }
     if (const toml::node* v = sm->get("max_steps")) o.integrator.max_steps = r.Integer(*v, "simulation.max_steps");
+    if (const toml::node* v = sm->get("max_rhs_evals")) {
+      o.integrator.max_rhs_evals = r.Integer(*v, "simulation.max_rhs_evals");
+    }
     if (const toml::node* v = sm->get("method")) {
       const std::string m = r.String(*v, "simulation.method");
       const std::optional<Method> method = ParseMethod(m);
@@ -505,6 +533,17 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       o.Validate();
     } catch (const InvalidInput& e) {
       r.Fail(sm, "simulation", e.what());
+    }
+  }
+
+  // Noise costs one sinusoid per component at every right-hand side, and the integrator must
+  // follow its fastest one: bounded so that one run stays within seconds.
+  if (spec.noise.components > 0) {
+    const double work = spec.noise.components * spec.noise.bandwidth * spec.simulation.horizon;
+    if (work > 1e7) {
+      r.Fail(nullptr, "disturbance",
+             "components * bandwidth * horizon = " + FormatValue(work) +
+                 ". Violated constraint: components * bandwidth (rad/s) * horizon (s) <= 1e7");
     }
   }
 

@@ -1,6 +1,8 @@
 #pragma once
 // Study files (TOML): the format users copy and edit. Reference: docs/study-files.md.
 
+#include <cstddef>
+#include <cstdint>
 #include <string>
 
 #include <optional>
@@ -10,6 +12,12 @@
 #include "tune/tuner.hpp"
 
 namespace trackbound::io {
+
+// The largest study: 1e8 rows of about 60 columns is a results file of tens of GB and days of
+// core time for Example 1 (docs/study-files.md).
+inline constexpr std::int64_t kMaxSamples = 100'000'000;
+// A study's name is at most this long (it names results/NAME.h5).
+inline constexpr std::size_t kMaxNameLength = 100;
 
 // Parses and validates a study. Throws InvalidInput with "FILE:LINE: key: value. Violated
 // constraint: ..." for every malformed, unknown, mistyped or out-of-range entry.

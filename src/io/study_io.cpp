@@ -5,7 +5,9 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <sstream>
+#include <string_view>
 
 #include "core/validate.hpp"
 #include "io/simulate_io.hpp"
@@ -39,7 +41,10 @@ std::vector<std::pair<std::string, double>> SampleRow(const StudySpec& spec, con
 }
 
 struct StudyWriter::Impl {
-  std::string path, tmp;
+  // path: the final name; tmp: FILE.h5.partial, the rows so far (SWMR or closed cleanly);
+  // fresh: FILE.h5.partial.new, a partial being made; finishing: FILE.h5.finishing, the final
+  // file being written. docs/reliability.md has the protocol.
+  std::string path, tmp, fresh, finishing;
   const StudySpec* spec = nullptr;
   int threads = 0;
   h5::File file{-1};
@@ -57,6 +62,7 @@ struct StudyWriter::Impl {
   std::vector<double> env_min, env_max;
   std::uint64_t first_missing = 0;
   bool finished = false;
+  bool in_finish = false;  // the file written to is the final one (Finish)
   double write_s = 0.0;  // time spent in Write (datasets, envelope histograms, flush)
 
   void CloseHandles() {
@@ -72,6 +78,15 @@ struct StudyWriter::Impl {
       for (std::size_t c = 0; c < g; ++c) Accumulate(c, rows[r * g + c]);
   }
   void CopyFrom(const std::string& old_path, const StudySpec& study);
+  // Creates file_path with the study's metadata and all per-sample datasets (NaN-filled) and
+  // makes it the file written to.
+  void CreateLayout(const std::string& file_path);
+  void ResetHistograms() {
+    std::fill(histogram.begin(), histogram.end(), 0);
+    std::fill(finite_count.begin(), finite_count.end(), 0);
+    std::fill(env_min.begin(), env_min.end(), std::numeric_limits<double>::infinity());
+    std::fill(env_max.begin(), env_max.end(), -std::numeric_limits<double>::infinity());
+  }
 
   void Accumulate(std::size_t column, double e) {
     if (!std::isfinite(e)) return;
@@ -103,8 +118,14 @@ struct StudyWriter::Impl {
 
 void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& study) {
   const h5::File old = h5::File::OpenReadOnly(old_path);
-  if (!old.HasAttribute("format") || old.GetStringAttribute("format") != "trackbound/study") {
+  if (!old.HasAttribute("format")) {
+    throw h5::Damaged(old_path, "no format attribute can be read (damaged, or not a trackbound results file)");
+  }
+  if (old.GetStringAttribute("format") != "trackbound/study") {
     throw InvalidInput(old_path + ": not a trackbound study results file; cannot resume from it");
+  }
+  if (!old.HasAttribute("study_hash") || !old.Has("samples") || !old.Has("envelope") || !old.Has("timing")) {
+    throw h5::Damaged(old_path, "its study metadata or groups are missing");
   }
   const std::string hash = StudyHash(study.source_text);
   if (old.GetStringAttribute("study_hash") != hash) {
@@ -113,10 +134,17 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
                        "); refusing to resume. Violated constraint: the same study file");
   }
   const h5::Group os = old.OpenGroup("samples");
-  // Batches are written in index order, so the finished rows are a prefix.
+  // Batches are written in index order, and a batch's `index` column only after all its other
+  // columns are flushed (Write): a row is finished when its index is its own number. Its class
+  // is checked too, in case a file was damaged in some other way.
   const std::vector<double> index = os.ReadDataset("index");
+  const std::vector<double> cls = os.ReadDataset("class");
+  if (index.size() != study.samples || cls.size() != study.samples) {
+    throw h5::Damaged(old_path, "its per-sample datasets do not have the study's " +
+                                    std::to_string(study.samples) + " rows");
+  }
   std::uint64_t k = 0;
-  while (k < index.size() && std::isfinite(index[k])) ++k;
+  while (k < index.size() && index[k] == static_cast<double>(k) && std::isfinite(cls[k])) ++k;
   first_missing = k;
   const auto copy = [&](const h5::Group& from, const std::string& name, const h5::Object& to) {
     for (std::uint64_t r = 0; r < k; r += 4096) {
@@ -136,6 +164,50 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
   }
 }
 
+
+void StudyWriter::Impl::CreateLayout(const std::string& file_path) {
+  const StudySpec& st = *spec;
+  CloseHandles();
+  file = h5::File(-1);
+  file = h5::File::Create(file_path);
+  WriteProvenance(file, "trackbound/study");
+  file.SetAttribute("study_name", st.name);
+  file.SetAttribute("study_text", st.source_text);
+  file.SetAttribute("study_hash", StudyHash(st.source_text));
+  file.SetAttribute("seed", static_cast<long>(st.seed));
+  file.SetAttribute("samples", static_cast<long>(st.samples));
+  file.SetAttribute("design", ToString(st.design));
+  file.SetAttribute("complete", 0L);
+  file.SetAttribute("library_versions", LibraryVersions() + "; HDF5 " + h5::LibraryVersion());
+  const auto n = static_cast<std::size_t>(st.samples);
+  samples = file.CreateGroup("samples");
+  parameter_names = ParameterNames(st);
+  for (std::size_t i = 0; i < parameter_names.size(); ++i) {
+    const std::string desc = i < st.parameters.size()
+                                 ? "sampled " + Describe(st.parameters[i].distribution)
+                                 : "sampled noise rms " + Describe(st.noise.rms);
+    parameter_sets.push_back(samples.CreateDataset(parameter_names[i], n, 0, "", desc, 1024, 0, kColumnCache));
+  }
+  for (const Metric& c : SampleMetrics()) {
+    column_sets.push_back(samples.CreateDataset(c.name, n, 0, c.units, c.description, 1024, 0, kColumnCache));
+  }
+  const h5::Group env = file.CreateGroup("envelope");
+  const std::vector<double> grid = OutputGrid(st.simulation.horizon, st.simulation.output_dt);
+  envelope_index = EnvelopeIndices(grid.size(), st.envelope_points);
+  std::vector<double> env_t;
+  for (std::size_t i : envelope_index) env_t.push_back(grid[i]);
+  env.WriteDataset("t", env_t, "s", "common time grid of the envelope");
+  envelope_set = env.CreateDataset("e_norm_samples", n, envelope_index.size(), "x",
+                                   "||e(t)|| of every sample on the envelope grid (NaN past t_reached)",
+                                   512, 0, kEnvelopeCache);  // one chunk per batch of 512 rows
+  histogram.assign(envelope_index.size() * Impl::kBins, 0);
+  finite_count.assign(envelope_index.size(), 0);
+  env_min.assign(envelope_index.size(), std::numeric_limits<double>::infinity());
+  env_max.assign(envelope_index.size(), -std::numeric_limits<double>::infinity());
+  wall_set = file.CreateGroup("timing").CreateDataset(
+      "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart", 1024, 0, kColumnCache);
+}
+
 std::uint64_t StudyWriter::first_missing() const { return impl_->first_missing; }
 const std::string& StudyWriter::partial_path() const { return impl_->tmp; }
 
@@ -145,64 +217,52 @@ StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int thr
   Impl& m = *impl_;
   m.path = path;
   m.tmp = path + ".partial";
+  m.fresh = m.tmp + ".new";
+  m.finishing = path + ".finishing";
   m.spec = &spec;
   m.threads = threads;
-  m.file = h5::File::Create(m.tmp);
-  WriteProvenance(m.file, "trackbound/study");
-  m.file.SetAttribute("study_name", spec.name);
-  m.file.SetAttribute("study_text", spec.source_text);
-  m.file.SetAttribute("study_hash", StudyHash(spec.source_text));
-  m.file.SetAttribute("seed", static_cast<long>(spec.seed));
-  m.file.SetAttribute("samples", static_cast<long>(spec.samples));
-  m.file.SetAttribute("design", ToString(spec.design));
-  m.file.SetAttribute("complete", 0L);
-  m.file.SetAttribute("library_versions", LibraryVersions() + "; HDF5 " + h5::LibraryVersion());
-  const auto n = static_cast<std::size_t>(spec.samples);
-  m.samples = m.file.CreateGroup("samples");
-  m.parameter_names = ParameterNames(spec);
-  for (std::size_t i = 0; i < m.parameter_names.size(); ++i) {
-    const std::string desc = i < spec.parameters.size()
-                                 ? "sampled " + Describe(spec.parameters[i].distribution)
-                                 : "sampled noise rms " + Describe(spec.noise.rms);
-    m.parameter_sets.push_back(m.samples.CreateDataset(m.parameter_names[i], n, 0, "", desc, 1024, 0, kColumnCache));
+  std::error_code ec;
+  // The caller holds the file's lock (OutputLock): these are leftovers of a killed run.
+  std::filesystem::remove(m.fresh, ec);
+  std::filesystem::remove(m.finishing, ec);
+  try {
+    // The new partial is made under another name and takes the partial's name only once it is in
+    // SWMR mode, where every flush leaves it readable: FILE.h5.partial is never a half-made file,
+    // and a resume never touches its source until the copy has replaced it in one rename.
+    m.CreateLayout(m.fresh);
+    if (!resume_from.empty()) m.CopyFrom(resume_from, spec);
+    m.file.Flush();
+    // H5Fstart_swmr_write resets the chunk cache of every open dataset to the 1 MB default
+    // (HDFGroup/hdf5#1730), and 45 such caches filling up made memory grow with the number of
+    // samples. So the datasets are closed before and reopened with their small caches after it.
+    m.CloseHandles();
+    m.file.StartSwmrWrite();
+    m.samples = m.file.OpenGroup("samples");
+    for (const std::string& name : m.parameter_names) m.parameter_sets.push_back(m.samples.OpenDataset(name, kColumnCache));
+    for (const Metric& c : SampleMetrics()) m.column_sets.push_back(m.samples.OpenDataset(c.name, kColumnCache));
+    m.envelope_set = m.file.OpenGroup("envelope").OpenDataset("e_norm_samples", kEnvelopeCache);
+    m.wall_set = m.file.OpenGroup("timing").OpenDataset("wall_s", kColumnCache);
+    h5::FaultPoint("rename the new partial into place");
+    std::filesystem::rename(m.fresh, m.tmp);
+  } catch (...) {
+    m.CloseHandles();
+    m.file = h5::File(-1);
+    std::filesystem::remove(m.fresh, ec);
+    m.finished = true;  // nothing of ours to keep
+    throw;
   }
-  for (const Metric& c : SampleMetrics()) {
-    m.column_sets.push_back(m.samples.CreateDataset(c.name, n, 0, c.units, c.description, 1024, 0, kColumnCache));
-  }
-  const h5::Group env = m.file.CreateGroup("envelope");
-  const std::vector<double> grid = OutputGrid(spec.simulation.horizon, spec.simulation.output_dt);
-  m.envelope_index = EnvelopeIndices(grid.size(), spec.envelope_points);
-  std::vector<double> env_t;
-  for (std::size_t i : m.envelope_index) env_t.push_back(grid[i]);
-  env.WriteDataset("t", env_t, "s", "common time grid of the envelope");
-  m.envelope_set = env.CreateDataset("e_norm_samples", n, m.envelope_index.size(), "x",
-                                     "||e(t)|| of every sample on the envelope grid (NaN past t_reached)",
-                                     512, 0, kEnvelopeCache);  // one chunk per batch of 512 rows
-  m.histogram.assign(m.envelope_index.size() * Impl::kBins, 0);
-  m.finite_count.assign(m.envelope_index.size(), 0);
-  m.env_min.assign(m.envelope_index.size(), std::numeric_limits<double>::infinity());
-  m.env_max.assign(m.envelope_index.size(), -std::numeric_limits<double>::infinity());
-  m.wall_set = m.file.CreateGroup("timing").CreateDataset(
-      "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart", 1024, 0, kColumnCache);
-  if (!resume_from.empty()) m.CopyFrom(resume_from, spec);
-  H5Fflush(m.file.id(), H5F_SCOPE_GLOBAL);
-  // H5Fstart_swmr_write resets the chunk cache of every open dataset to the 1 MB default
-  // (HDFGroup/hdf5#1730), and 45 such caches filling up made memory grow with the number of
-  // samples. So the datasets are closed before and reopened with their small caches after it.
-  m.CloseHandles();
-  m.file.StartSwmrWrite();
-  m.samples = m.file.OpenGroup("samples");
-  for (const std::string& name : m.parameter_names) m.parameter_sets.push_back(m.samples.OpenDataset(name, kColumnCache));
-  for (const Metric& c : SampleMetrics()) m.column_sets.push_back(m.samples.OpenDataset(c.name, kColumnCache));
-  m.envelope_set = m.file.OpenGroup("envelope").OpenDataset("e_norm_samples", kEnvelopeCache);
-  m.wall_set = m.file.OpenGroup("timing").OpenDataset("wall_s", kColumnCache);
 }
 
 StudyWriter::~StudyWriter() {
   if (!impl_->finished) {
-    // Leave the partial file, closed properly: the rows written so far stay readable.
+    // Leave the partial file, closed properly: the rows written so far stay readable. A final
+    // file left half-written (Finish failed) is dropped: the partial still has every row.
     impl_->CloseHandles();
     impl_->file = h5::File(-1);
+    if (impl_->in_finish) {
+      std::error_code ec;
+      std::filesystem::remove(impl_->finishing, ec);
+    }
   }
 }
 
@@ -219,7 +279,12 @@ void StudyWriter::Write(std::span<const SampleResult> batch) {
     h5::Group::WriteRows(m.parameter_sets[p], first, col);
   }
   const std::vector<Metric>& cols = SampleMetrics();
+  std::size_t index_column = cols.size();
   for (std::size_t c = 0; c < cols.size(); ++c) {
+    if (std::string_view(cols[c].name) == "index") {
+      index_column = c;
+      continue;
+    }
     for (std::size_t k = 0; k < batch.size(); ++k) col[k] = cols[c].get(batch[k]);
     h5::Group::WriteRows(m.column_sets[c], first, col);
   }
@@ -231,9 +296,14 @@ void StudyWriter::Write(std::span<const SampleResult> batch) {
     const std::vector<double>& e = batch[k].summary.envelope;
     std::copy_n(e.begin(), std::min(e.size(), g), env.begin() + static_cast<std::ptrdiff_t>(k * g));
   }
-  m.AccumulateRows(env);
   h5::Group::WriteRows(m.envelope_set, first, env);
-  H5Fflush(m.file.id(), H5F_SCOPE_GLOBAL);  // rows finished so far survive a crash
+  // The batch's commit marker: `index` is written only once everything else of the batch has
+  // reached the file, so a row whose index is set is complete whenever the process dies.
+  m.file.Flush();
+  for (std::size_t k = 0; k < batch.size(); ++k) col[k] = static_cast<double>(batch[k].index);
+  h5::Group::WriteRows(m.column_sets[index_column], first, col);
+  m.file.Flush();  // rows finished so far survive a crash
+  m.AccumulateRows(env);
   m.write_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
@@ -259,11 +329,19 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   Impl& m = *impl_;
   const StudySpec& spec = *m.spec;
   const auto n = static_cast<std::size_t>(spec.samples);
-  // Leave SWMR mode (it allows no new objects) by closing; reopen for the final objects.
+  // Close the partial: from here on it is only read, so whatever happens to this process it
+  // stays a complete, cleanly closed copy of every row, and `--resume` finishes from it. The
+  // final file is written beside it, from its rows, and takes the final name in one rename.
   m.CloseHandles();
   m.file = h5::File(-1);
-  m.file = h5::File::OpenReadWrite(m.tmp);
-  m.samples = m.file.OpenGroup("samples");
+  m.ResetHistograms();
+  m.in_finish = true;
+  m.CreateLayout(m.finishing);
+  m.CopyFrom(m.tmp, spec);
+  if (m.first_missing != spec.samples) {
+    throw h5::Damaged(m.tmp, "it holds " + std::to_string(m.first_missing) + " finished rows of " +
+                                 std::to_string(spec.samples) + " at the end of the study");
+  }
 
   // Nominal run and the K worst, with full traces.
   const auto write_run = [&](const h5::Group& g, const ClosedLoopConfig& config, std::uint64_t index,
@@ -278,12 +356,13 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
     g.SetAttribute("status", ToString(r.summary.status.code));
     const std::vector<std::string> names = ParameterNames(spec);
     for (std::size_t i = 0; i < names.size() && i < r.values.size(); ++i) g.SetAttribute(names[i], r.values[i]);
+    std::optional<ClosedLoop> loop;
     try {
-      const ClosedLoop loop(config, false);
-      WriteParametersGroup(g.CreateGroup("parameters"), loop);
-    } catch (const std::exception&) {
+      loop.emplace(config, false);
+    } catch (const InvalidInput&) {
       // An ill-posed sample has no loop to describe; its status says why.
     }
+    if (loop) WriteParametersGroup(g.CreateGroup("parameters"), *loop);
     WriteTracesGroup(g.CreateGroup("traces"), trace);
     return r;
   };
@@ -448,6 +527,15 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   }
   s["excluded"] = excluded;
   const auto rate = [&](const std::string& what, std::uint64_t k) {
+    if (trials == 0) {
+      // Runs that could not decide carry no evidence either way: no rate, no confidence.
+      return nlohmann::json{
+          {"count", k},
+          {"rate", nullptr},
+          {"clopper_pearson_upper_95", nullptr},
+          {"statement", "no conclusive run (excluded: " + excluded_text + "): nothing can be said about the rate of " +
+                            what}};
+    }
     const double upper = ClopperPearsonUpper(k, trials, 0.95);
     return nlohmann::json{
         {"count", k},
@@ -505,25 +593,45 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   Sanitize(s);
   m.file.SetAttribute("summary_json", s.dump());
   m.file.SetAttribute("complete", 1L);
+  m.file.Flush();
   m.CloseHandles();
   m.file = h5::File(-1);  // close before the rename
   std::error_code ec;
-  std::filesystem::rename(m.tmp, m.path, ec);
+  h5::FaultPoint("rename the finished file into place");
+  std::filesystem::rename(m.finishing, m.path, ec);
   if (ec) throw h5::Error("cannot move results into '" + m.path + "': " + ec.message());
+  h5::FaultPoint("remove the partial");
+  std::filesystem::remove(m.tmp, ec);
   m.finished = true;
   return s;
 }
 
 nlohmann::json ReadStudySummary(const std::string& path) {
   const h5::File f = h5::File::OpenReadOnly(path);
-  if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
+  if (!f.HasAttribute("format")) {
+    throw h5::Damaged(path, "no format attribute can be read (damaged, or not a trackbound results file)");
+  }
+  if (f.GetStringAttribute("format") != "trackbound/study") {
     throw InvalidInput(path + ": not a trackbound study results file (attribute format is not "
                               "trackbound/study)");
   }
   if (!f.HasAttribute("summary_json")) {
     throw InvalidInput(path + ": the study in this file did not finish (no summary yet)");
   }
-  return nlohmann::json::parse(f.GetStringAttribute("summary_json"));
+  nlohmann::json s;
+  try {
+    s = nlohmann::json::parse(f.GetStringAttribute("summary_json"));
+  } catch (const nlohmann::json::exception&) {
+    throw h5::Damaged(path, "its summary_json attribute is not valid JSON");
+  }
+  // What FormatStudySummary and the plots rely on.
+  for (const char* key : {"study", "samples", "seed", "design", "classes", "decision_table", "violations", "groups",
+                          "threads", "wall_s", "runs_per_s", "reruns", "third_runs"}) {
+    if (!s.is_object() || !s.contains(key)) {
+      throw h5::Damaged(path, std::string("its summary has no '") + key + "'");
+    }
+  }
+  return s;
 }
 
 std::string FormatStudySummary(const nlohmann::json& s) {
@@ -592,18 +700,50 @@ std::string FormatStudySummary(const nlohmann::json& s) {
 
 StoredSample ReadStoredSample(const std::string& path, std::uint64_t i) {
   const h5::File f = h5::File::OpenReadOnly(path);
-  if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
+  if (!f.HasAttribute("format")) {
+    throw h5::Damaged(path, "no format attribute can be read (damaged, or not a trackbound results file)");
+  }
+  if (f.GetStringAttribute("format") != "trackbound/study") {
     throw InvalidInput(path + ": not a trackbound study results file");
   }
   StoredSample out;
+  for (const char* attr : {"study_text", "study_name", "samples"}) {
+    if (!f.HasAttribute(attr)) throw h5::Damaged(path, std::string("it has no '") + attr + "' attribute");
+  }
   out.study_text = f.GetStringAttribute("study_text");
   out.study_name = f.GetStringAttribute("study_name");
-  const auto n = static_cast<std::uint64_t>(f.GetDoubleAttribute("samples"));
+  StudySpec spec;
+  try {
+    spec = ParseStudy(out.study_text, out.study_name + " (stored in " + path + ")");
+  } catch (const InvalidInput& e) {
+    throw h5::Damaged(path, std::string("its stored study file does not parse: ") + e.what());
+  }
+  const double stored_n = f.GetDoubleAttribute("samples");
+  if (!(stored_n == static_cast<double>(spec.samples))) {
+    throw h5::Damaged(path, "its 'samples' attribute (" + FormatValue(stored_n) + ") is not its study's (" +
+                                std::to_string(spec.samples) + ")");
+  }
+  const std::uint64_t n = spec.samples;
   if (i >= n) ThrowViolation("--sample", i, "0 <= sample < " + std::to_string(n) + " (the study's samples)");
+  if (!f.Has("samples")) throw h5::Damaged(path, "it has no samples group");
   const h5::Group g = f.OpenGroup("samples");
-  const StudySpec spec = ParseStudy(out.study_text, out.study_name + " (stored in " + path + ")");
-  for (const std::string& name : ParameterNames(spec)) out.values.emplace_back(name, g.ReadDataset(name)[i]);
-  for (const Metric& c : SampleMetrics()) out.values.emplace_back(c.name, g.ReadDataset(c.name)[i]);
+  const auto read_one = [&](const std::string& name) {
+    if (!g.Has(name)) throw h5::Damaged(path, "it has no dataset samples/" + name);
+    const std::vector<double> column = g.ReadDataset(name);
+    if (column.size() != n) {
+      throw h5::Damaged(path, "samples/" + name + " has " + std::to_string(column.size()) + " rows, not " +
+                                  std::to_string(n));
+    }
+    return column[static_cast<std::size_t>(i)];
+  };
+  for (const std::string& name : ParameterNames(spec)) out.values.emplace_back(name, read_one(name));
+  for (const Metric& c : SampleMetrics()) out.values.emplace_back(c.name, read_one(c.name));
+  // A row is finished once its index is written (StudyWriter::Write): before that it is not a
+  // result that can differ from anything.
+  out.computed = false;
+  for (const auto& [name, value] : out.values) {
+    if (name == "index") out.computed = value == static_cast<double>(i);
+  }
   return out;
 }
 

@@ -47,6 +47,7 @@ struct StoredSample {
   std::string study_text;
   std::string study_name;
   std::vector<std::pair<std::string, double>> values;
+  bool computed = false;  // the row was finished (an interrupted study's later rows are not)
 };
 StoredSample ReadStoredSample(const std::string& path, std::uint64_t i);
 // The row of a fresh result in the same order and names as ReadStoredSample.

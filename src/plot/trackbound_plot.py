@@ -1404,7 +1404,7 @@ def plot_file(h5_path):
     try:
         h5 = h5py.File(h5_path, "r")
     except OSError as err:
-        raise NotOurs(f"cannot open as HDF5 ({err})") from err
+        raise NotOurs(f"damaged or incomplete results file: h5py cannot open it ({err})") from err
     with h5:
         fmt = read_format(h5)
         if fmt is None or not fmt.startswith(FORMAT_PREFIX):
@@ -1422,6 +1422,11 @@ def main(argv):
         plot_file(argv[1])
     except NotOurs as err:
         print(f"trackbound_plot: error: '{argv[1]}': {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as err:
+        # An unwritable directory, a full disk, a file h5py cannot read: say which, no traceback.
+        where = f" '{err.filename}'" if getattr(err, "filename", None) else ""
+        print(f"trackbound_plot: error:{where} {err.strerror or err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     return 0
 

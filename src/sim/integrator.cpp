@@ -49,8 +49,16 @@ std::string ToString(SimStatusCode c) {
 void IntegratorOptions::Validate() const {
   if (!(rtol > 0.0) || !std::isfinite(rtol)) ThrowViolation("integrator.rtol", rtol, "rtol > 0");
   if (rtol < 1e-14) ThrowViolation("integrator.rtol", rtol, "rtol >= 1e-14 (double precision)");
+  // Looser than 1e-2, and the 100x tighter confirmation run is itself too loose to confirm.
+  if (rtol > 1e-2) ThrowViolation("integrator.rtol", rtol, "rtol <= 1e-2");
   if (!(atol > 0.0) || !std::isfinite(atol)) ThrowViolation("integrator.atol", atol, "atol > 0");
-  if (max_steps < 1) ThrowViolation("integrator.max_steps", max_steps, "max_steps >= 1");
+  if (atol > 1e-2) ThrowViolation("integrator.atol", atol, "atol <= 1e-2 (it bounds the error of e)");
+  if (max_steps < 1 || max_steps > 100'000'000) {
+    ThrowViolation("integrator.max_steps", max_steps, "1 <= max_steps <= 1e8");
+  }
+  if (max_rhs_evals < 1 || max_rhs_evals > 1'000'000'000) {
+    ThrowViolation("integrator.max_rhs_evals", max_rhs_evals, "1 <= max_rhs_evals <= 1e9");
+  }
   if (max_error_test_failures < 1) {
     ThrowViolation("integrator.max_error_test_failures", max_error_test_failures, ">= 1");
   }
@@ -74,12 +82,18 @@ struct CallbackData {
   // The last right-hand-side evaluation the solver asked for (DenseOutput::LastDerivative).
   double last_t = std::numeric_limits<double>::quiet_NaN();
   std::vector<double> last_dz;
+  long rhs_evals = 0, max_rhs_evals = 0;  // the work budget (IntegratorOptions::max_rhs_evals)
+  bool over_budget = false;
 };
 
 // Non-finite derivatives are reported as a recoverable failure: the solver retries with a
 // smaller step and reports a repeated RHS failure if they persist.
 int RhsCallback(sunrealtype t, N_Vector y, N_Vector ydot, void* user_data) {
   auto* data = static_cast<CallbackData*>(user_data);
+  if (++data->rhs_evals > data->max_rhs_evals) {
+    data->over_budget = true;
+    return -1;  // unrecoverable: the solver stops at once
+  }
   const double* z = N_VGetArrayPointer(y);
   double* dz = N_VGetArrayPointer(ydot);
   const int n = data->system->size();
@@ -312,6 +326,7 @@ IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd&
   N_VEnableFusedOps_Serial(y.get(), SUNTRUE);
 
   CallbackData data{&system, {}};
+  data.max_rhs_evals = options.max_rhs_evals;
   data.last_dz.assign(static_cast<std::size_t>(n), 0.0);
   std::unique_ptr<Stepper> stepper;
   switch (options.method) {
@@ -345,6 +360,12 @@ IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd&
       result.status.t_reached = t_ret;
       if (t_ret >= t_end) break;
       continue;
+    }
+    if (data.over_budget) {
+      result.status.code = SimStatusCode::kMaxStepsExceeded;
+      result.status.message = "work budget max_rhs_evals = " + std::to_string(options.max_rhs_evals) +
+                              " used up at t = " + std::to_string(t_left);
+      break;
     }
     switch (fc) {
       case FlagClass::kOk:

@@ -34,6 +34,10 @@ struct IntegratorOptions {
   // Example 1 study; with 1e-3 by at most 4.4e-5 of it, at the same cost (docs/performance.md).
   double newton_coefficient = 1e-3;  // (0, 1]; BDF only
   long max_steps = 2'000'000; // total step budget over the whole run, ≥ 1
+  // Right-hand-side evaluations allowed over the whole run (Jacobian difference quotients
+  // included), ≥ 1: with max_steps, a deterministic bound on a run's work, so no single run of
+  // a study can take minutes (the steps of a stiff method can each cost many evaluations).
+  long max_rhs_evals = 20'000'000;
   double max_step = 0.0;      // largest step size (s); 0 means no limit
   double initial_step = 0.0;  // first step size (s); 0 lets the solver choose
   // Error-test failures allowed in one step before the solver gives up. CVODE's default of 7

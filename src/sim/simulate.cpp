@@ -15,7 +15,12 @@ void SimulationOptions::Validate() const {
   if (horizon / output_dt > 1e8) {
     ThrowViolation("output_dt", output_dt, "horizon / output_dt <= 1e8 output points");
   }
+  // (34) is judged window by window on the output grid: at least one whole window.
+  if (output_dt > horizon) ThrowViolation("output_dt", output_dt, "output_dt <= horizon (" + FormatValue(horizon) + ")");
   if (!(transient >= 0.0)) ThrowViolation("transient", transient, "transient >= 0");
+  if (!(transient < horizon)) {
+    ThrowViolation("transient", transient, "transient < horizon (" + FormatValue(horizon) + "): the reading after the transient needs a time after it");
+  }
   integrator.Validate();
 }
 

@@ -392,7 +392,7 @@ class ReliabilityTest(unittest.TestCase):
         if proc.returncode == 0:
             self.skipTest("the study finished before the interrupt")
         self.assertEqual(proc.returncode, 130, err)
-        self.assertIn("interrupted after", err)
+        self.assertIn("interrupted (SIGINT) after", err)
         self.assertIn("--resume " + out, err)
         with h5py.File(out + ".partial", "r") as f:  # closed cleanly: a plain open works
             self.assertEqual(f.attrs["complete"], 0)
@@ -445,7 +445,7 @@ BAD_STUDIES = [
     ("samples = 40", "samples = = 40", ["syntax error", ":5"]),
     ("keep_worst = 3", "keep_worst = 3\nworst = 2", ["study.worst", "unknown key"]),
     ("samples = 40", "samples = \"forty\"", ["study.samples", "integer"]),
-    ("samples = 40", "samples = 0", ["study.samples", "samples >= 1"]),
+    ("samples = 40", "samples = 0", ["study.samples", "1 <= samples <= 100000000"]),
     ("[controller]", "[controller]\nsigma2 = 0.001", ["sigma2", "sigma2 > sigma1"]),
     ("b_r = { uniform = [0.4, 0.6] }", "b_r = { uniform = [0.6, 0.4] }", ["b_r", "lo < hi"]),
     ("b_r = { uniform = [0.4, 0.6] }", "b_r = { uniform = [0.4, 0.4] }", ["b_r", "lo < hi"]),
@@ -496,6 +496,7 @@ omega = 1
 kind = "none"
 [simulation]
 horizon = 1
+transient = 0.5
 """
 
 MISSING_KEYS = [

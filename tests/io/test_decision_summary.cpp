@@ -26,6 +26,7 @@ b = { uniform = [0.9, 1.1] }
 [simulation]
 horizon = 1.0
 output_dt = 0.1
+transient = 0.5
 )";
 
 struct Outcome {
@@ -113,5 +114,37 @@ TEST_CASE("Each decision-table row is counted in the summary's JSON and text", "
     if (name == "decision") CHECK(v == 8.0);
     if (name == "class") CHECK(v == static_cast<double>(static_cast<int>(C::kInconclusive)));
   }
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("Runs that cannot decide give no statement of confidence", "[decision]") {
+  // Every first run violates just before its solver fails, and every rerun fails before that
+  // time (row 8): nothing was decided, so no rate and no confidence bound may be claimed.
+  using C = RunClass;
+  StudySpec spec = io::ParseStudy(kStudy, "undecided.toml");
+  spec.inject = [](std::uint64_t, int run, RunSummary& s, RunChecks& c) {
+    c.cls = run == 0 ? C::kViolatesCertified : C::kNumericalFailure;
+    c.certified.t_violation = c.empirical.t_violation = 0.5;
+    if (run == 1) s.status.t_reached = 0.3;
+  };
+  const std::string path = (std::filesystem::temp_directory_path() / "trackbound_undecided.h5").string();
+  std::filesystem::remove(path);
+  nlohmann::json s;
+  {
+    io::StudyWriter writer(path, spec, 1);
+    RunnerOptions options;
+    options.threads = 2;
+    s = writer.Finish(RunStudy(spec, options, writer));
+  }
+  CHECK(s["conclusive_runs"] == 0);
+  CHECK(s["classes"]["inconclusive"] == spec.samples);
+  for (const char* reading : {"certified", "empirical"}) {
+    CHECK(s["violations"][reading]["clopper_pearson_upper_95"].is_null());
+    CHECK(s["violations"][reading]["rate"].is_null());
+    CHECK_THAT(s["violations"][reading]["statement"].get<std::string>(), Contains("no conclusive run"));
+  }
+  const std::string text = io::FormatStudySummary(s);
+  CHECK_THAT(text, !Contains("confidence"));
+  CHECK_THAT(text, Contains("nothing can be said about the rate"));
   std::filesystem::remove(path);
 }

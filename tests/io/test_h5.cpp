@@ -60,7 +60,7 @@ TEST_CASE("Opening a file that is not HDF5 fails with a clear error", "[io]") {
   std::fputs("not hdf5\n", fp);
   std::fclose(fp);
   REQUIRE_THROWS_WITH(h5::File::OpenReadOnly(path),
-                      Catch::Matchers::Contains("is not a readable HDF5 file"));
+                      Catch::Matchers::Contains("not a readable HDF5 file") && Catch::Matchers::Contains("damaged or incomplete results file"));
   REQUIRE_THROWS_AS(h5::File::OpenReadOnly("/nonexistent/x.h5"), h5::Error);
   std::filesystem::remove(path);
 }

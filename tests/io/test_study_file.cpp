@@ -125,7 +125,7 @@ TEST_CASE("Bad study files are rejected with file, key, line and constraint", "[
   Rejects("[study]\nsamples = = 3\n", "bad.toml:2", "syntax error");
   Rejects(With("[actuator]\nkind = \"deadzone\"\nslope = 1\n"), "bad.toml:9", "actuator.slope");
   Rejects(With("[actuator]\nkind = \"deadzone\"\nm = \"one\"\n"), "actuator.m", "expected a number");
-  Rejects("[study]\nsamples = 0\nseed = 1\n[plant]\nexample = 2\n", "study.samples", "samples >= 1");
+  Rejects("[study]\nsamples = 0\nseed = 1\n[plant]\nexample = 2\n", "study.samples", "1 <= samples <= 100000000");
   Rejects("[study]\nsamples = 2.5\nseed = 1\n[plant]\nexample = 2\n", "study.samples", "integer");
   Rejects(With("[controller]\nsigma2 = 0.005\n"), "sigma2", "sigma2 > sigma1");
   Rejects(With("[plant.x]\n"), "plant.x", "unknown key");

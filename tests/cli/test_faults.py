@@ -1,0 +1,526 @@
+"""Crash safety of `trackbound run`: kill it at every fault point, fail its writes like a full
+disk, signal it during the final write, damage its files; every time, what the user does next
+(`--resume`, or any reading command) must end in the uninterrupted run's results, or in a clear
+exit 2 within seconds. docs/reliability.md describes the protocol under test.
+
+Usage: test_faults.py PATH/TO/trackbound WORKDIR
+
+Every fault point of the writer is numbered (h5::FaultPoint, inert unless the environment sets
+TRACKBOUND_FAULT_AT). TRACKBOUND_FAULT_STRIDE (default 4) tries every k-th point of the kill
+sweep, offset so that successive runs of the suite cover different points;
+TRACKBOUND_FAULT_STRIDE=1 tries them all (about 10 minutes on 2 cores).
+"""
+
+import concurrent.futures
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import unittest
+
+import h5py
+import numpy as np
+
+EXE = None
+WORK = None
+STUDY = None
+ARGS = ["-q", "--batch", "50", "--threads", "1"]
+# Attributes that differ between two correct runs by nature (time of day, timings).
+UNSTABLE_ATTRS = {"created_utc"}
+UNSTABLE_SUMMARY = {"wall_s", "write_s", "runs_per_s", "output"}
+
+
+def run(cwd, *args, env=None, timeout=120):
+    full_env = dict(os.environ)
+    for k in ("TRACKBOUND_FAULT_AT", "TRACKBOUND_FAULT_TRACE"):
+        full_env.pop(k, None)
+    if env:
+        full_env.update(env)
+    return subprocess.run([EXE, *args], capture_output=True, text=True, cwd=cwd, env=full_env,
+                          timeout=timeout)
+
+
+def fault_points(cwd, *args):
+    """The numbered fault points an uninterrupted run passes, as (number, what)."""
+    p = run(cwd, *args, env={"TRACKBOUND_FAULT_TRACE": "1"})
+    assert p.returncode == 0, p.stderr
+    points = []
+    for line in p.stderr.splitlines():
+        if line.startswith("fault point "):
+            number, what = line[len("fault point "):].split(": ", 1)
+            points.append((int(number), what))
+    return points
+
+
+def differences(reference, candidate):
+    """Every dataset, attribute and summary entry of the reference that the candidate lacks or
+    has otherwise (the per-sample wall times excepted). Empty when the files agree."""
+    out = []
+    with h5py.File(reference, "r") as a, h5py.File(candidate, "r") as b:
+        def visit(name, obj):
+            if name == "timing/wall_s":
+                return
+            if name not in b:
+                out.append(f"missing {name}")
+                return
+            other = b[name]
+            for k, v in obj.attrs.items():
+                w = other.attrs.get(k)
+                if w is None or not np.array_equal(np.asarray(v), np.asarray(w)):
+                    out.append(f"attribute {name}@{k}")
+            if isinstance(obj, h5py.Dataset):
+                x, y = obj[()], other[()]
+                if x.shape != y.shape or not np.array_equal(x, y, equal_nan=True):
+                    out.append(f"dataset {name}")
+        a.visititems(visit)
+        # The root's attributes (visititems skips the root).
+        for k, v in a.attrs.items():
+            if k in UNSTABLE_ATTRS:
+                continue
+            if k == "summary_json":
+                sa = {k2: v2 for k2, v2 in json.loads(v).items() if k2 not in UNSTABLE_SUMMARY}
+                sb = {k2: v2 for k2, v2 in json.loads(b.attrs[k]).items() if k2 not in UNSTABLE_SUMMARY}
+                if sa != sb:
+                    out.append("summary_json: " + ", ".join(k2 for k2 in sa if sa.get(k2) != sb.get(k2)))
+            elif k not in b.attrs or not np.array_equal(np.asarray(v), np.asarray(b.attrs[k])):
+                out.append(f"root attribute {k}")
+    return out
+
+
+def recover(cwd):
+    """What a user does after a crash: `--resume` until the study is complete. Returns the
+    exit codes and messages, to check that each step said something sensible."""
+    log = []
+    for _ in range(3):
+        final = os.path.exists(os.path.join(cwd, "out.h5"))
+        partial = os.path.exists(os.path.join(cwd, "out.h5.partial")) or os.path.exists(
+            os.path.join(cwd, "out.h5.partial.new"))
+        if final and not partial:
+            return log
+        if partial:
+            p = run(cwd, "run", STUDY, "--resume", "out.h5", *ARGS)
+        else:  # nothing was saved: the run is simply started again
+            p = run(cwd, "run", STUDY, "-o", "out.h5", *ARGS)
+        log.append((p.returncode, p.stderr.strip()[-300:]))
+    return log
+
+
+class Base(unittest.TestCase):
+    reference = None
+
+    @classmethod
+    def setUpClass(cls):
+        ref_dir = os.path.join(WORK, "reference")
+        if Base.reference is None:
+            shutil.rmtree(ref_dir, ignore_errors=True)
+            os.makedirs(ref_dir)
+            p = run(ref_dir, "run", STUDY, "-o", "out.h5", *ARGS)
+            assert p.returncode == 0, p.stderr
+            Base.reference = os.path.join(ref_dir, "out.h5")
+
+    def fresh_dir(self, name):
+        d = os.path.join(WORK, name)
+        shutil.rmtree(d, ignore_errors=True)
+        os.makedirs(d)
+        return d
+
+    def assert_recovered(self, d, what):
+        log = recover(d)
+        final = os.path.join(d, "out.h5")
+        self.assertTrue(os.path.exists(final), f"{what}: no out.h5 after resuming; {log}")
+        for code, message in log:
+            self.assertIn(code, (0, 2), f"{what}: resume ended with {code}: {message}")
+        diff = differences(self.reference, final)
+        self.assertEqual(diff, [], f"{what}: the resumed file differs from the uninterrupted run")
+        left = sorted(set(os.listdir(d)) - {"out.h5"})
+        self.assertEqual(left, [], f"{what}: files left behind")
+
+
+class KillAtEveryPoint(Base):
+    def test_sigkill_at_every_fault_point_then_resume(self):
+        d = self.fresh_dir("count")
+        points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
+        n = len(points)
+        self.assertGreater(n, 500)
+        stride = int(os.environ.get("TRACKBOUND_FAULT_STRIDE", "4"))
+        offset = int(time.time()) % stride if stride > 1 else 0
+        chosen = [k for k, _ in points if (k - 1) % stride == offset]
+        # The end of the run, where a lost summary write lost every row, is always tried in full.
+        chosen = sorted(set(chosen) | {k for k, what in points if k > n - 40})
+
+        def attempt(k):
+            d = self.fresh_dir(f"kill_{k}")
+            p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})
+            if p.returncode != -signal.SIGKILL:
+                return f"point {k}: not killed (exit {p.returncode})"
+            log = recover(d)
+            final = os.path.join(d, "out.h5")
+            if not os.path.exists(final):
+                return f"point {k} ({points[k - 1][1]}): no results after resuming: {log}"
+            bad = [c for c, _ in log if c not in (0, 2)]
+            diff = differences(self.reference, final)
+            left = sorted(set(os.listdir(d)) - {"out.h5"})
+            shutil.rmtree(d, ignore_errors=True)
+            if bad or diff or left:
+                return f"point {k} ({points[k - 1][1]}): exits {log}, differences {diff[:5]}, left {left}"
+            return None
+
+        with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
+            failures = [f for f in pool.map(attempt, chosen) if f]
+        print(f"\nSIGKILL at {len(chosen)} of {n} fault points (stride {stride}, offset {offset}): "
+              f"{len(chosen) - len(failures)} recovered", file=sys.stderr)
+        self.assertEqual(failures, [])
+
+
+class KillDuringResume(Base):
+    def test_a_killed_resume_resumes(self):
+        # A run killed in the middle of sampling, then its resume killed at its own points.
+        base = self.fresh_dir("resume_base")
+        points = fault_points(base, "run", STUDY, "-o", "out.h5", *ARGS)
+        mid = [k for k, what in points if what == "write rows"][120]
+        shutil.rmtree(base)
+        os.makedirs(base)
+        p = run(base, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(mid)})
+        self.assertEqual(p.returncode, -signal.SIGKILL)
+        probe = self.fresh_dir("resume_probe")
+        shutil.copy(os.path.join(base, "out.h5.partial"), probe)
+        resume_points = fault_points(probe, "run", STUDY, "--resume", "out.h5", *ARGS)
+        stride = max(1, len(resume_points) // 60)
+        failures = []
+        for k in [k for k, _ in resume_points][::stride]:
+            d = self.fresh_dir(f"resume_{k}")
+            shutil.copy(os.path.join(base, "out.h5.partial"), d)
+            p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})
+            if p.returncode != -signal.SIGKILL:
+                failures.append(f"resume point {k}: not killed ({p.returncode})")
+                continue
+            try:
+                self.assert_recovered(d, f"resume killed at point {k}")
+            except AssertionError as e:
+                failures.append(str(e)[:300])
+            shutil.rmtree(d, ignore_errors=True)
+        self.assertEqual(failures, [])
+
+
+class FullDisk(Base):
+    def test_a_write_failing_like_a_full_disk_then_resume(self):
+        d = self.fresh_dir("enospc_count")
+        points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
+        writes = [k for k, what in points if what not in ("read rows", "read dataset", "open file")]
+        failures = []
+        for k in writes[:: max(1, len(writes) // 40)] + writes[-10:]:
+            d = self.fresh_dir(f"enospc_{k}")
+            p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": f"{k}:enospc"})
+            if p.returncode != 1 or "No space left on device" not in p.stderr:
+                failures.append(f"point {k}: exit {p.returncode}, {p.stderr[-200:]}")
+                continue
+            if os.path.exists(os.path.join(d, "out.h5.partial")) and "--resume" not in p.stderr:
+                failures.append(f"point {k}: the message does not say how to resume: {p.stderr[-200:]}")
+            try:
+                self.assert_recovered(d, f"disk full at point {k}")
+            except AssertionError as e:
+                failures.append(str(e)[:300])
+            shutil.rmtree(d, ignore_errors=True)
+        self.assertEqual(failures, [])
+
+
+class SignalsDuringTheFinalWrite(Base):
+    def test_sigint_and_sigterm_in_the_final_write_finish_it(self):
+        d = self.fresh_dir("signal_count")
+        points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
+        creates = [k for k, what in points if what == "create file"]
+        self.assertEqual(len(creates), 2)  # the partial, then the final file
+        final_write = [k for k, _ in points if k >= creates[1]]
+        failures = []
+        for sig in ("sigint", "sigterm"):
+            for k in final_write[::25] + final_write[-3:]:
+                d = self.fresh_dir(f"{sig}_{k}")
+                p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": f"{k}:{sig}"})
+                if p.returncode != 0:
+                    failures.append(f"{sig} at {k}: exit {p.returncode} {p.stderr[-200:]}")
+                    continue
+                try:
+                    self.assert_recovered(d, f"{sig} at point {k}")
+                except AssertionError as e:
+                    failures.append(str(e)[:300])
+                shutil.rmtree(d, ignore_errors=True)
+        self.assertEqual(failures, [])
+
+    def test_sigterm_while_sampling_stops_cleanly_and_resumes(self):
+        d = self.fresh_dir("sigterm_sampling")
+        points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
+        k = [k for k, what in points if what == "write rows"][60]
+        shutil.rmtree(d)
+        os.makedirs(d)
+        p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": f"{k}:sigterm"})
+        self.assertEqual(p.returncode, 128 + signal.SIGTERM, p.stderr)
+        self.assertIn("resume with", p.stderr)
+        with h5py.File(os.path.join(d, "out.h5.partial"), "r") as f:  # closed cleanly: a plain open works
+            self.assertEqual(f.attrs["complete"], 0)
+        self.assert_recovered(d, "SIGTERM while sampling")
+
+
+class Damaged(Base):
+    """A damaged partial or results file: every reading command exits 2 within 5 s, saying so."""
+
+    def commands(self, path):
+        return [["run", STUDY, "--resume", path, *ARGS], ["summary", path], ["summary", "--json", path],
+                ["replay", path, "--sample", "3", "-o", "replay_out.h5", "--force"], ["plot", path]]
+
+    def check_all(self, d, path, what):
+        damaged = os.path.join(d, "damaged.copy")
+        shutil.copy(os.path.join(d, path), damaged)
+        for cmd in self.commands(path):
+            shutil.copy(damaged, os.path.join(d, path))  # a resume that succeeded consumed it
+            start = time.monotonic()
+            p = run(d, *cmd, timeout=30)
+            took = time.monotonic() - start
+            self.assertLess(took, 5.0, f"{what}: {cmd[0]} took {took:.1f} s")
+            self.assertNotIn("Traceback", p.stderr)
+            # The damage may miss everything a command reads; what it reads is checksummed
+            # (metadata by HDF5, every dataset chunk by Fletcher-32), so success must then be right.
+            if cmd[0] == "run" and p.returncode == 0:
+                self.assertEqual(differences(self.reference, os.path.join(d, "out.h5")), [], what)
+                continue
+            if cmd[0] == "replay" and p.returncode == 0:
+                self.assertRegex(p.stdout, "identical to the stored row|not computed yet", what)
+                continue
+            if cmd[0] == "plot" and p.returncode == 0:
+                continue
+            self.assertEqual(p.returncode, 2, f"{what}: {' '.join(cmd)} exited {p.returncode}: {p.stderr[-300:]}")
+            self.assertRegex(p.stderr, r"damaged or incomplete results file|did not finish", f"{what}: {' '.join(cmd)}")
+
+    def killed_partial(self, d):
+        points = fault_points(d, "run", STUDY, "-o", "probe.h5", *ARGS)
+        k = [k for k, what in points if what == "write rows"][120]
+        p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})
+        self.assertEqual(p.returncode, -signal.SIGKILL)
+        return os.path.join(d, "out.h5.partial")
+
+    def test_truncated_partial(self):
+        for size in (1024, 4096, 100000):
+            d = self.fresh_dir(f"truncated_{size}")
+            partial = self.killed_partial(d)
+            with open(partial, "r+b") as f:
+                f.truncate(size)
+            self.check_all(d, "out.h5.partial", f"partial truncated to {size} bytes")
+
+    def test_header_damaged(self):
+        for offset in (0, 8, 40, 200, 1000, 3000):
+            d = self.fresh_dir(f"header_{offset}")
+            partial = self.killed_partial(d)
+            with open(partial, "r+b") as f:
+                f.seek(offset)
+                f.write(b"\xde\xad\xbe\xef" * 16)
+            self.check_all(d, "out.h5.partial", f"bytes damaged at {offset}")
+
+    def test_damaged_complete_file(self):
+        d = self.fresh_dir("damaged_final")
+        shutil.copy(self.reference, os.path.join(d, "final.h5"))
+        with open(os.path.join(d, "final.h5"), "r+b") as f:
+            f.truncate(2048)
+        for cmd in (["summary", "final.h5"], ["replay", "final.h5", "--sample", "1", "-o", "r.h5"], ["plot", "final.h5"]):
+            start = time.monotonic()
+            p = run(d, *cmd, timeout=30)
+            self.assertLess(time.monotonic() - start, 5.0)
+            self.assertEqual(p.returncode, 2, f"{cmd}: {p.stderr}")
+            self.assertIn("damaged or incomplete results file", p.stderr)
+
+
+class Defects(Base):
+    """One test per defect of the adversarial review that is not a crash point (D2-D19)."""
+
+    def study_with(self, d, old, new, name="x.toml"):
+        with open(STUDY) as f:
+            text = f.read()
+        self.assertIn(old, text)
+        path = os.path.join(d, name)
+        with open(path, "w") as f:
+            f.write(text.replace(old, new, 1))
+        return path
+
+    def assert_refused(self, d, study, needle):
+        p = run(d, "run", study, "-o", "out.h5", *ARGS)
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertIn(needle, p.stderr)
+        self.assertEqual(sorted(os.listdir(d)), sorted(x for x in os.listdir(d) if x.endswith(".toml")),
+                         "a refused study wrote something")
+
+    def test_d2_killed_before_any_row_is_saved_starts_over(self):
+        d = self.fresh_dir("d2")
+        p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": "5"})
+        self.assertEqual(p.returncode, -signal.SIGKILL)
+        self.assertFalse(os.path.exists(os.path.join(d, "out.h5.partial")))
+        p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS[1:])
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertIn("interrupted before any finished row was saved; starting over", p.stderr)
+        self.assertEqual(differences(self.reference, os.path.join(d, "out.h5")), [])
+        # And a fresh run (no --resume) is not blocked by what the kill left.
+        d = self.fresh_dir("d2_fresh")
+        run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": "5"})
+        self.assertEqual(run(d, "run", STUDY, "-o", "out.h5", *ARGS).returncode, 0)
+
+    def test_d3_a_failed_resume_leaves_its_source_intact(self):
+        d = self.fresh_dir("d3")
+        points = fault_points(d, "run", STUDY, "-o", "probe.h5", *ARGS)
+        k = [k for k, what in points if what == "write rows"][120]
+        run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})
+        partial = os.path.join(d, "out.h5.partial")
+        with open(partial, "rb") as f:
+            before = f.read()
+        resume_points = fault_points(self.fresh_dir("d3_probe"), "run", STUDY, "--resume", os.path.join(d, "out.h5"),
+                                     "-o", "elsewhere.h5", *ARGS)
+        copy = [k for k, what in resume_points if what == "write rows"][10]
+        p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": f"{copy}:enospc"})
+        self.assertEqual(p.returncode, 1, p.stderr)
+        with open(partial, "rb") as f:
+            self.assertEqual(f.read(), before, "the failed resume changed its source")
+        self.assertEqual(sorted(os.listdir(d)), ["out.h5.partial", "probe.h5"])
+        self.assert_recovered_from(d)
+
+    def assert_recovered_from(self, d):
+        p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertEqual(differences(self.reference, os.path.join(d, "out.h5")), [])
+
+    def test_d7_two_writers_never_share_a_file(self):
+        d = self.fresh_dir("d7")
+        import fcntl
+        with open(os.path.join(d, "out.h5.lock"), "w") as held:
+            fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            for extra in ([], ["--force"]):
+                p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, *extra)
+                self.assertEqual(p.returncode, 2, p.stderr)
+                self.assertIn("another trackbound run is writing", p.stderr)
+        # A real second process, while the first is writing.
+        big = self.study_with(d, "samples = 200", "samples = 2000", "big.toml")
+        first = subprocess.Popen([EXE, "run", big, "-o", "out.h5", "--force", *ARGS], cwd=d,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 30
+        while not os.path.exists(os.path.join(d, "out.h5.partial")) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        second = run(d, "run", big, "-o", "out.h5", "--force", *ARGS)
+        self.assertEqual(first.wait(timeout=120), 0)
+        first.stderr.close()
+        self.assertEqual(second.returncode, 2, second.stderr)
+        self.assertIn("another trackbound run is writing", second.stderr)
+        self.assertEqual(run(d, "summary", "out.h5").returncode, 0)
+
+    def test_d8_replay_of_an_inconsistent_file_is_refused(self):
+        d = self.fresh_dir("d8")
+        for name, change in (("attr.h5", lambda f: f.attrs.modify("samples", 10**9)),
+                             ("short.h5", lambda f: (f["samples"].__delitem__("rms"),
+                                                     f["samples"].create_dataset("rms", data=np.zeros(5))))):
+            path = os.path.join(d, name)
+            shutil.copy(self.reference, path)
+            with h5py.File(path, "r+") as f:
+                change(f)
+            p = run(d, "replay", name, "--sample", "150", "-o", "r.h5", "--force")
+            self.assertEqual(p.returncode, 2, p.stderr)
+            self.assertIn("damaged or incomplete results file", p.stderr)
+
+    def test_d9_d14_d15_d16_d19_limits(self):
+        d = self.fresh_dir("limits")
+        cases = [
+            ("rtol = 1e-6", "rtol = 10", "rtol <= 1e-2"),
+            ("atol = 1e-9", "atol = 1", "atol <= 1e-2"),
+            ("output_dt = 0.05", "output_dt = 10", "output_dt <= horizon"),
+            ("horizon = 2", "horizon = 2\ntransient = 50", "transient < horizon"),
+            ("samples = 200", "samples = 1000000000000", "samples <= 100000000"),
+            ("samples = 200", "samples = 9223372036854775807", "samples <= 100000000"),
+            ('name = "quick"', 'name = "../../../etc/evil"', "study.name"),
+            ('name = "quick"', 'name = ""', "study.name"),
+            ('name = "quick"', 'name = "a\\u0000b"', "study.name"),
+            ('name = "quick"', 'name = ".hidden"', "study.name"),
+            ("horizon = 2", "horizon = 2\nmax_steps = 1000000000", "max_steps <= 1e8"),
+            ("[simulation]", '[disturbance]\nkind = "noise"\nrms = 0.1\nbandwidth = 1e12\ncomponents = 4096\n[simulation]',
+             "bandwidth <= 1e4"),
+            ("[simulation]", '[disturbance]\nkind = "noise"\nrms = 0.1\nbandwidth = 1e4\ncomponents = 4096\n[simulation]',
+             "components * bandwidth (rad/s) * horizon (s) <= 1e7"),
+        ]
+        for old, new, needle in cases:
+            with self.subTest(new=new):
+                sub = self.fresh_dir("limits_case")
+                self.assert_refused(sub, self.study_with(sub, old, new), needle)
+
+    def test_d19_a_work_budget_ends_a_run_deterministically(self):
+        d = self.fresh_dir("d19")
+        study = self.study_with(d, "horizon = 2", "horizon = 2\nmax_rhs_evals = 300")
+        p = run(d, "run", study, "-o", "out.h5", "--json", *ARGS)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        j = json.loads(p.stdout)
+        self.assertEqual(j["classes"]["numerical_failure"], 200)
+        with h5py.File(os.path.join(d, "out.h5"), "r") as f:
+            # 300 evaluations, and the solver also counts the call that was refused.
+            self.assertLessEqual(f["samples/rhs_evals"][:].max(), 301)
+            self.assertLessEqual(f["samples/rerun_rhs_evals"][:].max(), 301)
+        with open(study) as f:
+            self.assertIn("max_rhs_evals = 300", f.read())
+
+    def test_d10_replay_of_a_row_not_computed_yet(self):
+        d = self.fresh_dir("d10")
+        points = fault_points(d, "run", STUDY, "-o", "probe.h5", *ARGS)
+        k = [k for k, what in points if what == "write rows"][120]
+        run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})
+        p = run(d, "replay", "out.h5.partial", "--sample", "199", "-o", "r.h5", "--force")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertIn("not computed yet", p.stdout)
+        self.assertNotIn("DIFFERS", p.stdout)
+        p = run(d, "replay", "out.h5.partial", "--sample", "3", "-o", "r.h5", "--force")
+        self.assertIn("identical to the stored row", p.stdout)
+
+    def test_d11_garbage_summary_is_a_damaged_file(self):
+        d = self.fresh_dir("d11")
+        for garbage in ("{not json", '{"study": 3}', "[]"):
+            shutil.copy(self.reference, os.path.join(d, "g.h5"))
+            with h5py.File(os.path.join(d, "g.h5"), "r+") as f:
+                f.attrs["summary_json"] = garbage
+            for cmd in (["summary", "g.h5"], ["summary", "--json", "g.h5"]):
+                p = run(d, *cmd)
+                self.assertEqual(p.returncode, 2, f"{garbage}: {p.stderr}")
+                self.assertIn("damaged or incomplete results file", p.stderr)
+
+    def test_d12_plot_that_cannot_write_says_so(self):
+        d = self.fresh_dir("d12")
+        shutil.copy(self.reference, os.path.join(d, "out.h5"))
+        # Root ignores directory permissions, so the figure's path is taken by a directory.
+        os.makedirs(os.path.join(d, "out_envelope.png"))
+        p = run(d, "plot", "out.h5")
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertNotIn("Traceback", p.stderr)
+        self.assertIn("out_envelope.png", p.stderr)
+
+    def test_d13_resume_elsewhere_never_touches_the_source(self):
+        d = self.fresh_dir("d13")
+        points = fault_points(d, "run", STUDY, "-o", "probe.h5", *ARGS)
+        k = [k for k, what in points if what == "write rows"][120]
+        run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})
+        os.remove(os.path.join(d, "probe.h5"))
+        partial = os.path.join(d, "out.h5.partial")
+        with open(partial, "rb") as f:
+            before = (os.stat(partial).st_mtime_ns, f.read())
+        listing = sorted(os.listdir(d))
+        other = self.fresh_dir("d13_elsewhere")
+        p = run(other, "run", STUDY, "--resume", partial, "-o", "moved.h5", *ARGS)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertEqual(differences(self.reference, os.path.join(other, "moved.h5")), [])
+        with open(partial, "rb") as f:
+            self.assertEqual((os.stat(partial).st_mtime_ns, f.read()), before)
+        self.assertEqual(sorted(os.listdir(d)), listing)
+
+
+if __name__ == "__main__":
+    EXE = os.path.abspath(sys.argv[1])
+    WORK = os.path.abspath(sys.argv[2])
+    os.makedirs(WORK, exist_ok=True)
+    here = os.path.dirname(os.path.abspath(__file__))
+    with open(os.path.join(here, "..", "..", "studies", "quick.toml")) as f:
+        text = f.read()
+    text = text.replace("samples = 40", "samples = 200").replace("horizon = 5", "horizon = 2")
+    STUDY = os.path.join(WORK, "faults.toml")
+    with open(STUDY, "w") as f:
+        f.write(text)
+    unittest.main(argv=[sys.argv[0], "-v"])
