@@ -29,6 +29,13 @@ std::string StudyHash(const std::string& text) {
 }
 
 namespace {
+// The characters of a study name (it names results/NAME.h5).
+bool SafeNameChar(char c) {
+  return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-' || c == '.';
+}
+}  // namespace
+
+namespace {
 
 
 // Adds q as a parameter (uncertain) or applies it to the base config (fixed).
@@ -180,7 +187,14 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
                          "disturbance", "simulation", "tune", "falsify"});
   StudySpec spec;
   spec.source_text = text;
+  // The default name comes from the file name, made safe the way an explicit one must be.
   spec.name = std::filesystem::path(source_name).stem().string();
+  for (char& c : spec.name) {
+    if (!SafeNameChar(c)) c = '_';
+  }
+  while (!spec.name.empty() && (spec.name.front() == '.' || spec.name.front() == '-')) spec.name.erase(0, 1);
+  if (spec.name.size() > kMaxNameLength) spec.name.resize(kMaxNameLength);
+  if (spec.name.empty()) spec.name = "study";
 
   // [study]
   const toml::table* st = r.Table(root, "study");
@@ -191,10 +205,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     spec.name = r.String(*v, "study.name");
     // The name becomes results/NAME.h5 when no -o is given: one path component, nothing that a
     // shell or a file system could read otherwise.
-    const auto safe = [](char c) {
-      return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' || c == '-' ||
-             c == '.';
-    };
+    const auto safe = SafeNameChar;
     const bool ok = !spec.name.empty() && spec.name.size() <= kMaxNameLength && spec.name.front() != '.' &&
                     spec.name.front() != '-' && std::all_of(spec.name.begin(), spec.name.end(), safe);
     if (!ok) {

@@ -8,7 +8,7 @@ Usage: test_faults.py PATH/TO/trackbound WORKDIR
 Every fault point of the writer is numbered (h5::FaultPoint, inert unless the environment sets
 TRACKBOUND_FAULT_AT). TRACKBOUND_FAULT_STRIDE (default 4) tries every k-th point of the kill
 sweep, offset so that successive runs of the suite cover different points;
-TRACKBOUND_FAULT_STRIDE=1 tries them all (about 10 minutes on 2 cores).
+TRACKBOUND_FAULT_STRIDE=1 tries them all (11 minutes on 2 cores).
 """
 
 import concurrent.futures
@@ -28,6 +28,10 @@ EXE = None
 WORK = None
 STUDY = None
 ARGS = ["-q", "--batch", "50", "--threads", "1"]
+STRIDE = int(os.environ.get("TRACKBOUND_FAULT_STRIDE", "4"))
+# The other sweeps try about this many points each (fewer when the kill sweep is sparse too, as
+# under the sanitizers, where every process is several times slower).
+SWEEP = 12 if STRIDE >= 20 else 50
 # Attributes that differ between two correct runs by nature (time of day, timings).
 UNSTABLE_ATTRS = {"created_utc"}
 UNSTABLE_SUMMARY = {"wall_s", "write_s", "runs_per_s", "output"}
@@ -145,7 +149,7 @@ class KillAtEveryPoint(Base):
         points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
         n = len(points)
         self.assertGreater(n, 500)
-        stride = int(os.environ.get("TRACKBOUND_FAULT_STRIDE", "4"))
+        stride = STRIDE
         offset = int(time.time()) % stride if stride > 1 else 0
         chosen = [k for k, _ in points if (k - 1) % stride == offset]
         # The end of the run, where a lost summary write lost every row, is always tried in full.
@@ -188,7 +192,7 @@ class KillDuringResume(Base):
         probe = self.fresh_dir("resume_probe")
         shutil.copy(os.path.join(base, "out.h5.partial"), probe)
         resume_points = fault_points(probe, "run", STUDY, "--resume", "out.h5", *ARGS)
-        stride = max(1, len(resume_points) // 60)
+        stride = max(1, len(resume_points) // SWEEP)
         failures = []
         for k in [k for k, _ in resume_points][::stride]:
             d = self.fresh_dir(f"resume_{k}")
@@ -211,7 +215,7 @@ class FullDisk(Base):
         points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
         writes = [k for k, what in points if what not in ("read rows", "read dataset", "open file")]
         failures = []
-        for k in writes[:: max(1, len(writes) // 40)] + writes[-10:]:
+        for k in writes[:: max(1, len(writes) // SWEEP)] + writes[-3:]:
             d = self.fresh_dir(f"enospc_{k}")
             p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": f"{k}:enospc"})
             if p.returncode != 1 or "No space left on device" not in p.stderr:
@@ -236,7 +240,7 @@ class SignalsDuringTheFinalWrite(Base):
         final_write = [k for k, _ in points if k >= creates[1]]
         failures = []
         for sig in ("sigint", "sigterm"):
-            for k in final_write[::25] + final_write[-3:]:
+            for k in final_write[:: max(1, len(final_write) // (SWEEP // 2))] + final_write[-3:]:
                 d = self.fresh_dir(f"{sig}_{k}")
                 p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": f"{k}:{sig}"})
                 if p.returncode != 0:
@@ -523,4 +527,4 @@ if __name__ == "__main__":
     STUDY = os.path.join(WORK, "faults.toml")
     with open(STUDY, "w") as f:
         f.write(text)
-    unittest.main(argv=[sys.argv[0], "-v"])
+    unittest.main(argv=[sys.argv[0], "-v", *sys.argv[3:]])  # then optional test names

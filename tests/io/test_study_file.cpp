@@ -347,3 +347,16 @@ TEST_CASE("[simulation] reads every integrator key, newton_coefficient included"
   CHECK(s.simulation.integrator.max_steps == 1234);
   CHECK(s.simulation.integrator.newton_coefficient == 0.1);
 }
+
+TEST_CASE("A study's name is one safe path component", "[study_file]") {
+  const std::string body = "samples = 2\nseed = 1\n[plant]\nexample = 2\n";
+  // From the file name when not given, made safe.
+  CHECK(io::ParseStudy("[study]\n" + body, "dir/my study!.toml").name == "my_study_");
+  CHECK(io::ParseStudy("[study]\n" + body, "dir/..toml").name == "study");
+  CHECK(io::ParseStudy("[study]\nname = \"ok-1.2_x\"\n" + body, "a.toml").name == "ok-1.2_x");
+  for (const char* bad : {"\"../../../etc/evil\"", "\"\"", "\"a\\u0000b\"", "\".hidden\"", "\"-x\"",
+                          "\"a/b\"", "\"sp ace\""}) {
+    REQUIRE_THROWS_WITH(io::ParseStudy(std::string("[study]\nname = ") + bad + "\n" + body, "n.toml"),
+                        Contains("n.toml:2: study.name") && Contains("Violated constraint"));
+  }
+}
