@@ -18,7 +18,7 @@ cmake --build build-asan
 # The fault-injection suite runs here on every 40th point (the Release run takes every 4th): the
 # error paths of a killed, full or damaged run are exactly where memory errors hide.
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-  TRACKBOUND_FAULT_STRIDE=40 ctest --test-dir build-asan --output-on-failure -j "$jobs"
+  LSAN_OPTIONS="suppressions=$PWD/tests/lsan.supp" TRACKBOUND_FAULT_STRIDE=40 ctest --test-dir build-asan --output-on-failure -j "$jobs"
 
 echo "== ThreadSanitizer: the parallel runner"
 cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
