@@ -92,9 +92,11 @@ int FollowStudy(const StudySpec& spec, const RunArgs& args, int threads) {
   sa.sa_handler = OnSigint;
   sigemptyset(&sa.sa_mask);
   sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);  // mpirun forwards both to every rank: all stop at one batch
   NullSink sink;
   const StudyOutcome outcome = RunStudy(spec, options, sink);
-  return outcome.interrupted ? kExitInterrupted : kExitOk;
+  if (!outcome.interrupted) return kExitOk;
+  return g_signal.load() == SIGTERM ? 128 + SIGTERM : kExitInterrupted;
 }
 }  // namespace
 

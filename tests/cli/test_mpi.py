@@ -89,6 +89,32 @@ class MpiTest(unittest.TestCase):
         self.assertFalse(os.path.exists(out + ".partial"))
         assert_same_samples(self, self.single, out)
 
+    def test_sigterm_under_mpi_stops_every_rank_and_resumes(self):
+        # SIGTERM (what SLURM sends at the time limit) reaches rank 0, the writer, at its 120th
+        # row write (the fault hook, src/io/h5.hpp): every rank stops after that batch, the
+        # partial is closed cleanly, and a resume completes the study exactly.
+        out = os.path.join(WORK, "terminated.h5")
+        for leftover in (out, out + ".partial"):
+            if os.path.exists(leftover):
+                os.remove(leftover)
+        env = dict(os.environ, TRACKBOUND_FAULT_TRACE="1")
+        trace = subprocess.run([EXE, "run", self.study, "-o", os.path.join(WORK, "trace.h5"), "--force", "-q",
+                                "--threads", "1", "--batch", "16"], cwd=WORK, capture_output=True, text=True, env=env)
+        self.assertEqual(trace.returncode, 0, trace.stderr)
+        writes = [int(line.split()[2].rstrip(":")) for line in trace.stderr.splitlines()
+                  if line.startswith("fault point") and line.endswith("write rows")]
+        env = dict(os.environ, TRACKBOUND_FAULT_AT=f"{writes[120]}:sigterm")
+        p = subprocess.run([MPIRUN, "--allow-run-as-root", "--oversubscribe", "-np", "2", EXE, "run", self.study,
+                            "-o", out, "-q", "--threads", "1", "--batch", "16"], capture_output=True, text=True,
+                           cwd=WORK, env=env)
+        self.assertIn("interrupted (SIGTERM)", p.stderr)
+        self.assertNotEqual(p.returncode, 0)
+        with h5py.File(out + ".partial", "r") as f:  # closed cleanly: a plain open works
+            self.assertEqual(f.attrs["complete"], 0)
+        p = mpirun(2, "run", self.study, "--resume", out, "-q", "--threads", "1", "--batch", "16")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        assert_same_samples(self, self.single, out)
+
     def test_tune_is_the_same_on_two_ranks(self):
         with open(os.path.join(STUDIES, "quick.toml")) as f:
             text = f.read()
