@@ -53,6 +53,15 @@ void Compare(const ClosedLoop& loop, const RunSummary& R, const SimulationOption
   }
 }
 
+// The run every error is measured against: rtol 1e-12 on the 0.01 s grid.
+RunSummary ReferenceRun(const ClosedLoop& loop, const TheoremBound& bound) {
+  SimulationOptions ref;
+  ref.output_dt = 0.01;
+  ref.integrator.rtol = 1e-12;
+  ref.integrator.atol = 1e-15;
+  return Simulate(loop, bound, ref);
+}
+
 int Box(int count) {
   std::mt19937_64 rng(20261214);
   const auto U = [&](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng); };
@@ -72,11 +81,7 @@ int Box(int count) {
     c.reference.terms[0].omega = U(1.84, 2.76);
     const ClosedLoop loop(c);
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
-    SimulationOptions ref;
-    ref.output_dt = 0.01;
-    ref.integrator.rtol = 1e-12;
-    ref.integrator.atol = 1e-15;
-    const RunSummary R = Simulate(loop, bound, ref);
+    const RunSummary R = ReferenceRun(loop, bound);
     SimulationOptions o;
     o.output_dt = 0.01;
     Trace trace;
@@ -110,11 +115,7 @@ int main(int argc, char** argv) {
   for (int example : {1, 2}) {
     const ClosedLoop loop(ExampleByNumber(example));
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
-    SimulationOptions ref;
-    ref.output_dt = 0.01;
-    ref.integrator.rtol = 1e-12;
-    ref.integrator.atol = 1e-15;
-    const RunSummary R = Simulate(loop, bound, ref);
+    const RunSummary R = ReferenceRun(loop, bound);
     for (double scale : {10.0, 1.0, 0.01}) {
       SimulationOptions o;
       o.output_dt = 0.01;
