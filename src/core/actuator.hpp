@@ -5,6 +5,8 @@
 #include <cmath>
 #include <string>
 
+#include "core/dual.hpp"
+
 namespace trackbound {
 
 // (2): du/dt = α |dv/dt| (c v − u) + B1 dv/dt, with c > B1 and α > 0.
@@ -22,6 +24,12 @@ struct BacklashHysteresis {
   // The closed loop integrates w, not u (docs/theory.md, "Lemma 1's band").
   double DeviationRate(double v_dot, double w) const {
     return -alpha * std::abs(v_dot) * w + (B1 - c) * v_dot;
+  }
+  // The same in forward mode (ClosedLoop::Jacobian); |v̇| takes the branch v̇ ≥ 0 at 0.
+  template <class T>
+  T DeviationRate(const T& v_dot, const T& w) const {
+    using std::abs;
+    return -alpha * abs(v_dot) * w + (B1 - c) * v_dot;  // (2)
   }
   // Lemma 1's band: while v rises w relaxes toward −(c − B1)/α, while it falls toward
   // +(c − B1)/α, so |w(t)| ≤ max(|w(0)|, (c − B1)/α) for α > 0 and c > B1 (docs/theory.md).
@@ -46,6 +54,13 @@ struct DeadZone {
     if (v >= b_r) return m * (v - b_r);
     if (v <= b_l) return m * (v - b_l);
     return 0.0;
+  }
+  // The same in forward mode: slope m where v ≥ b_r or v ≤ b_l, 0 strictly inside.
+  template <class T>
+  T Apply(const T& v) const {
+    if (Value(v) >= b_r) return m * (v - b_r);  // (3)
+    if (Value(v) <= b_l) return m * (v - b_l);  // (3)
+    return T(0.0);
   }
   // Lemma 2, (7): d2 = u − m v; |d2| ≤ |m| max(b_r, −b_l).
   double D2(double v) const { return Apply(v) - m * v; }

@@ -193,6 +193,104 @@ void ClosedLoop::Rhs(double t, const double* z, double* dz, TimeTerms* cache) co
   dz[n] = controller_.ThetaHatRate(s, f, t, tt.growth);  // (22)
 }
 
+// Rhs in forward mode: slot j of DualN<K> is ∂/∂z_j, branch for branch as Rhs.
+template <int K>
+void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* cache) const {
+  if (!(cache->t == t)) FillTimeTerms(t, cache);
+  const TimeTerms& tt = *cache;
+  const int n = order();
+  const Plant& plant = config_.plant;
+  const Actuator& act = config_.actuator;
+  const double* xd = tt.x_d;
+  using DK = DualN<K>;
+  const auto variable = [](double value, int j) {  // z_j, or a shift of it
+    DK x(value);
+    x.d[j] = 1.0;
+    return x;
+  };
+  const auto store = [&](int row, const DK& F) {
+    for (int j = 0; j < K; ++j) J[row * K + j] = F.d[j];
+  };
+  // (1) solved for x^{(n)}, with the disturbance of these time terms.
+  const auto highest = [&](const DK& u, const DK* Y) {
+    DK acc = plant.b * u + tt.d;
+    for (std::size_t k = 0; k < plant.a.size(); ++k) acc -= plant.a[k] * Y[k];
+    return acc;
+  };
+  for (int i = 0; i < K * K; ++i) J[i] = 0.0;
+  for (int i = 0; i + 1 < n; ++i) J[i * K + i + 1] = 1.0;  // (13): ė_i = e_{i+1}
+
+  if (act.kind == ActuatorKind::kBacklashHysteresis) {
+    // (2) needs ∂v̇/∂z, i.e. second derivatives of v: Rhs's pass with three slots of v̇
+    // (DualN<3>) whose value and slots carry ∂/∂z (DualN<K>), forward over forward. The slot-0
+    // seeds ė_i = e_{i+1} depend on z; slots 1 and 2 are multiplied by ė_{n−1} and θ̂̇, whose ∂/∂z
+    // come from the same pass.
+    using D3 = DualN<3, DK>;
+    D3 e3[kMaxOrder], X3[kMaxOrder], Y3[kMaxRegressors], s3, f3;
+    for (int i = 0; i < n; ++i) {
+      e3[i] = D3(variable(z[i], i));
+      X3[i] = D3(variable(z[i] + xd[i], i));
+      if (i + 1 < n) {
+        e3[i].d[0] = variable(z[i + 1], i + 1);
+        X3[i].d[0] = variable(z[i + 1] + xd[i + 1], i + 1);
+      } else {
+        e3[i].d[1] = DK(1.0);
+        X3[i].d[0] = DK(xd[n]);
+        X3[i].d[1] = DK(1.0);
+      }
+    }
+    D3 theta3(variable(z[n], n));
+    theta3.d[2] = DK(1.0);
+    const double minus_two_sigma2 = -2.0 * config_.controller.sigma2;
+    D3 t3(t), log_eps3(tt.log_eps), eps3(tt.eps);
+    t3.d[0] = DK(1.0);
+    log_eps3.d[0] = DK(minus_two_sigma2);
+    eps3.d[0] = DK(minus_two_sigma2 * tt.eps);
+    const D3 v3 = Control(e3, X3, theta3, t3, log_eps3, eps3, Y3, &s3, &f3);  // (21)
+    const int r = static_cast<int>(plant.regressors.size());
+    DK Y[kMaxRegressors];
+    for (int i = 0; i < r; ++i) Y[i] = Y3[i].v;
+    const DK w = variable(z[n + 1], n + 1);
+    const DK u = act.hysteresis.c * v3.v + w;  // (4): u = c v + d1, with d1 = w the state
+    const DK e_rate = highest(u, Y) - xd[n];  // (13)
+    const DK theta_rate = controller_.ThetaHatRate(s3.v, f3.v, t, tt.growth);  // (22)
+    const DK v_dot = v3.d[0] + v3.d[1] * e_rate + v3.d[2] * theta_rate;
+    store(n - 1, e_rate);
+    store(n, theta_rate);
+    store(n + 1, act.hysteresis.DeviationRate(v_dot, w));  // (2) for w = u − c v
+    return;
+  }
+
+  DK e[kMaxOrder], X[kMaxOrder], Y[kMaxRegressors], s, f;
+  for (int i = 0; i < n; ++i) {
+    e[i] = variable(z[i], i);
+    X[i] = variable(z[i] + xd[i], i);
+  }
+  const DK v = Control(e, X, variable(z[n], n), DK(t), DK(tt.log_eps), DK(tt.eps), Y, &s, &f);  // (21)
+  const DK u = act.kind == ActuatorKind::kDeadZone ? act.dead_zone.Apply(v) : v;  // (3)
+  store(n - 1, highest(u, Y) - xd[n]);  // (13)
+  store(n, controller_.ThetaHatRate(s, f, t, tt.growth));  // (22)
+}
+
+void ClosedLoop::Jacobian(double t, const double* z, double* J, TimeTerms* cache) const {
+  static_assert(kMaxOrder + 2 == 10, "one case per state size below");
+  switch (state_size()) {
+    case 2: return SizedJacobian<2>(t, z, J, cache);
+    case 3: return SizedJacobian<3>(t, z, J, cache);
+    case 4: return SizedJacobian<4>(t, z, J, cache);
+    case 5: return SizedJacobian<5>(t, z, J, cache);
+    case 6: return SizedJacobian<6>(t, z, J, cache);
+    case 7: return SizedJacobian<7>(t, z, J, cache);
+    case 8: return SizedJacobian<8>(t, z, J, cache);
+    case 9: return SizedJacobian<9>(t, z, J, cache);
+    case 10: return SizedJacobian<10>(t, z, J, cache);
+    default:  // unreachable: Validate bounds n by kMaxOrder
+      for (int i = 0; i < state_size() * state_size(); ++i) {
+        J[i] = std::numeric_limits<double>::quiet_NaN();
+      }
+  }
+}
+
 LoopSignals ClosedLoop::Evaluate(double t, const double* z) const {
   const int n = order();
   LoopSignals sig;

@@ -110,6 +110,10 @@ class ClosedLoop {
   // The same with the time terms of t, refilled in *cache when it holds another time.
   void Rhs(double t, const double* z, double* dz, TimeTerms* cache) const;
   void FillTimeTerms(double t, TimeTerms* terms) const;
+  // ∂(dz/dt)/∂z at (t, z), exact (forward-mode dual numbers), row-major
+  // state_size() × state_size(): J[i * state_size() + j] = ∂F_i/∂z_j. Never throws.
+  // At a kink it is the derivative of the branch Rhs takes there.
+  void Jacobian(double t, const double* z, double* J, TimeTerms* cache) const;
   LoopSignals Evaluate(double t, const double* z) const;
   // z_dot: dz/dt at (t, z), from Rhs or from an integrator's dense output.
   CheckPoint Check(double t, const double* z, const double* z_dot) const;
@@ -126,6 +130,10 @@ class ClosedLoop {
   template <class T>
   T Control(const T* e, const T* X, const T& theta_hat, const T& t, const T& log_eps, const T& eps, T* Y,
             T* s, T* f) const;
+
+  // Jacobian with K = state_size() derivative slots.
+  template <int K>
+  void SizedJacobian(double t, const double* z, double* J, TimeTerms* cache) const;
 
   ClosedLoopConfig config_;
   Controller controller_;

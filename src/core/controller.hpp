@@ -2,6 +2,7 @@
 // The adaptive controller: Lyapunov equation (15), f (17), control law (21), adaptive law (22).
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -114,6 +115,24 @@ class Controller {
     double exponent = 2.0 * params_.sigma1 * t + std::log(base);
     if (exponent > kMaxExponent) exponent = kMaxExponent;
     return std::exp(exponent);
+  }
+  // The same in forward mode (ClosedLoop::Jacobian), branch for branch. At s = 0 the rate is 0
+  // and the derivative is that of the branch s ≥ 0, γ e^{2σ1 t} f ds (s df vanishes), with
+  // e^{2σ1 t} γ f clipped as below; where the exponent is clipped the rate is constant.
+  template <class T>
+  T ThetaHatRate(const T& s, const T& f, double t, double growth) const {
+    using std::abs, std::exp, std::log;
+    if (Value(s) == 0.0) {
+      const double gf = params_.gamma * Value(f);
+      const double scale = growth > 0.0 ? gf * growth
+          : std::exp(std::min(2.0 * params_.sigma1 * t + std::log(gf), kMaxExponent));
+      return s * scale;  // (22) on s ≥ 0
+    }
+    const T base = abs(s) * params_.gamma * f;
+    if (growth > 0.0 && Value(base) < 1e40) return base * growth;  // (22)
+    const T exponent = 2.0 * params_.sigma1 * t + log(base);
+    if (Value(exponent) > kMaxExponent) return T(std::exp(kMaxExponent));
+    return exp(exponent);  // (22)
   }
 
   // The boundary layer ε(t) = l e^{−2σ2 t} of (21), 0 where it underflows.

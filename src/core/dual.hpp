@@ -6,6 +6,7 @@
 // 1, evaluate (21) in Dual arithmetic, and read the derivative. No finite differences.
 
 #include <cmath>
+#include <type_traits>
 
 namespace trackbound {
 
@@ -62,106 +63,127 @@ namespace trackbound {
 // where one seed (dė_{n−1}) depends on v itself; v̇ is linear in the seeds, so one pass with a
 // slot per unknown seed gives v and every term of v̇, and each transcendental is evaluated once
 // (ClosedLoop::Rhs).
-template <int N>
+// S is the scalar of the value and the slots: DualN<3, DualN<K>> carries ∂/∂z of v and of every
+// slot of v̇ (forward over forward), for the Jacobian of (2) (ClosedLoop::Jacobian). For
+// S = double every operation is the one DualN<N> always computed.
+template <int N, class S = double>
 struct DualN {
-  double v = 0.0;
-  double d[N] = {};
+  S v = S(0.0);
+  S d[N] = {};
 
   constexpr DualN() = default;
   constexpr DualN(double value) : v(value) {}  // NOLINT: constants promote implicitly
+  constexpr DualN(const S& value)  // NOLINT: so do inner values
+    requires(!std::is_same_v<S, double>)
+      : v(value) {}
 };
 
-template <int N>
-inline double Value(const DualN<N>& x) { return x.v; }
+// The double at the bottom of any nesting: branch tests read it.
+template <int N, class S>
+inline double Value(const DualN<N, S>& x) { return Value(x.v); }
 
-template <int N>
-inline DualN<N> Scaled(const DualN<N>& a, double value, double factor) {
-  DualN<N> r(value);
+template <int N, class S, class F>
+inline DualN<N, S> Scaled(const DualN<N, S>& a, const std::type_identity_t<S>& value, const F& factor) {
+  DualN<N, S> r(value);
   for (int k = 0; k < N; ++k) r.d[k] = factor * a.d[k];
   return r;
 }
-template <int N>
-inline DualN<N> operator+(const DualN<N>& a, const DualN<N>& b) {
-  DualN<N> r(a.v + b.v);
+template <int N, class S>
+inline DualN<N, S> operator+(const DualN<N, S>& a, const DualN<N, S>& b) {
+  DualN<N, S> r(a.v + b.v);
   for (int k = 0; k < N; ++k) r.d[k] = a.d[k] + b.d[k];
   return r;
 }
-template <int N>
-inline DualN<N> operator-(const DualN<N>& a, const DualN<N>& b) {
-  DualN<N> r(a.v - b.v);
+template <int N, class S>
+inline DualN<N, S> operator-(const DualN<N, S>& a, const DualN<N, S>& b) {
+  DualN<N, S> r(a.v - b.v);
   for (int k = 0; k < N; ++k) r.d[k] = a.d[k] - b.d[k];
   return r;
 }
-template <int N>
-inline DualN<N> operator-(const DualN<N>& a) { return Scaled(a, -a.v, -1.0); }
-template <int N>
-inline DualN<N> operator*(const DualN<N>& a, const DualN<N>& b) {
-  DualN<N> r(a.v * b.v);
+template <int N, class S>
+inline DualN<N, S> operator-(const DualN<N, S>& a) { return Scaled(a, -a.v, -1.0); }
+template <int N, class S>
+inline DualN<N, S> operator*(const DualN<N, S>& a, const DualN<N, S>& b) {
+  DualN<N, S> r(a.v * b.v);
   for (int k = 0; k < N; ++k) r.d[k] = a.d[k] * b.v + a.v * b.d[k];
   return r;
 }
-template <int N>
-inline DualN<N> operator/(const DualN<N>& a, const DualN<N>& b) {
-  const double q = a.v / b.v;
-  DualN<N> r(q);
+template <int N, class S>
+inline DualN<N, S> operator/(const DualN<N, S>& a, const DualN<N, S>& b) {
+  const S q = a.v / b.v;
+  DualN<N, S> r(q);
   for (int k = 0; k < N; ++k) r.d[k] = (a.d[k] - q * b.d[k]) / b.v;
   return r;
 }
 // With a constant on either side (template deduction does not convert the double).
-template <int N>
-inline DualN<N> operator+(const DualN<N>& a, double b) { return Scaled(a, a.v + b, 1.0); }
-template <int N>
-inline DualN<N> operator+(double a, const DualN<N>& b) { return Scaled(b, a + b.v, 1.0); }
-template <int N>
-inline DualN<N> operator-(const DualN<N>& a, double b) { return Scaled(a, a.v - b, 1.0); }
-template <int N>
-inline DualN<N> operator-(double a, const DualN<N>& b) { return Scaled(b, a - b.v, -1.0); }
-template <int N>
-inline DualN<N> operator*(const DualN<N>& a, double b) { return Scaled(a, a.v * b, b); }
-template <int N>
-inline DualN<N> operator*(double a, const DualN<N>& b) { return Scaled(b, a * b.v, a); }
-template <int N>
-inline DualN<N> operator/(const DualN<N>& a, double b) { return Scaled(a, a.v / b, 1.0 / b); }
-template <int N>
-inline DualN<N> operator/(double a, const DualN<N>& b) {
-  const double q = a / b.v;
+template <int N, class S>
+inline DualN<N, S> operator+(const DualN<N, S>& a, double b) { return Scaled(a, a.v + b, 1.0); }
+template <int N, class S>
+inline DualN<N, S> operator+(double a, const DualN<N, S>& b) { return Scaled(b, a + b.v, 1.0); }
+template <int N, class S>
+inline DualN<N, S> operator-(const DualN<N, S>& a, double b) { return Scaled(a, a.v - b, 1.0); }
+template <int N, class S>
+inline DualN<N, S> operator-(double a, const DualN<N, S>& b) { return Scaled(b, a - b.v, -1.0); }
+template <int N, class S>
+inline DualN<N, S> operator*(const DualN<N, S>& a, double b) { return Scaled(a, a.v * b, b); }
+template <int N, class S>
+inline DualN<N, S> operator*(double a, const DualN<N, S>& b) { return Scaled(b, a * b.v, a); }
+template <int N, class S>
+inline DualN<N, S> operator/(const DualN<N, S>& a, double b) { return Scaled(a, a.v / b, 1.0 / b); }
+template <int N, class S>
+inline DualN<N, S> operator/(double a, const DualN<N, S>& b) {
+  const S q = a / b.v;
   return Scaled(b, q, -q / b.v);
 }
-template <int N>
-inline DualN<N>& operator+=(DualN<N>& a, const DualN<N>& b) { return a = a + b; }
-template <int N>
-inline DualN<N>& operator-=(DualN<N>& a, const DualN<N>& b) { return a = a - b; }
-template <int N>
-inline DualN<N>& operator*=(DualN<N>& a, const DualN<N>& b) { return a = a * b; }
+template <int N, class S>
+inline DualN<N, S>& operator+=(DualN<N, S>& a, const DualN<N, S>& b) { return a = a + b; }
+template <int N, class S>
+inline DualN<N, S>& operator-=(DualN<N, S>& a, const DualN<N, S>& b) { return a = a - b; }
+template <int N, class S>
+inline DualN<N, S>& operator*=(DualN<N, S>& a, const DualN<N, S>& b) { return a = a * b; }
 
-template <int N>
-inline DualN<N> sqrt(const DualN<N>& a) {
-  const double r = std::sqrt(a.v);
-  return Scaled(a, r, r > 0.0 ? 0.5 / r : 0.0);
+// Unqualified calls on a.v: std:: for S = double, these overloads (ADL) for a nested S.
+template <int N, class S>
+inline DualN<N, S> sqrt(const DualN<N, S>& a) {
+  using std::sqrt;
+  const S r = sqrt(a.v);
+  return Scaled(a, r, Value(r) > 0.0 ? 0.5 / r : S(0.0));
 }
-template <int N>
-inline DualN<N> exp(const DualN<N>& a) {
-  const double e = std::exp(a.v);
+template <int N, class S>
+inline DualN<N, S> exp(const DualN<N, S>& a) {
+  using std::exp;
+  const S e = exp(a.v);
   return Scaled(a, e, e);
 }
-template <int N>
-inline DualN<N> log(const DualN<N>& a) { return Scaled(a, std::log(a.v), 1.0 / a.v); }
-template <int N>
-inline DualN<N> sin(const DualN<N>& a) { return Scaled(a, std::sin(a.v), std::cos(a.v)); }
-template <int N>
-inline DualN<N> cos(const DualN<N>& a) { return Scaled(a, std::cos(a.v), -std::sin(a.v)); }
-template <int N>
-inline DualN<N> tanh(const DualN<N>& a) {
-  const double th = std::tanh(a.v);
+template <int N, class S>
+inline DualN<N, S> log(const DualN<N, S>& a) {
+  using std::log;
+  return Scaled(a, log(a.v), 1.0 / a.v);
+}
+template <int N, class S>
+inline DualN<N, S> sin(const DualN<N, S>& a) {
+  using std::sin, std::cos;
+  return Scaled(a, sin(a.v), cos(a.v));
+}
+template <int N, class S>
+inline DualN<N, S> cos(const DualN<N, S>& a) {
+  using std::sin, std::cos;
+  return Scaled(a, cos(a.v), -sin(a.v));
+}
+template <int N, class S>
+inline DualN<N, S> tanh(const DualN<N, S>& a) {
+  using std::tanh;
+  const S th = tanh(a.v);
   return Scaled(a, th, 1.0 - th * th);
 }
 // As Dual's abs: the derivative of the branch a ≥ 0 at a = 0.
-template <int N>
-inline DualN<N> abs(const DualN<N>& a) { return a.v < 0.0 ? -a : a; }
-template <int N>
-inline DualN<N> pow(const DualN<N>& a, int p) {
-  const double pm1 = std::pow(a.v, p - 1);
-  return Scaled(a, pm1 * a.v, p * pm1);
+template <int N, class S>
+inline DualN<N, S> abs(const DualN<N, S>& a) { return Value(a) < 0.0 ? -a : a; }
+template <int N, class S>
+inline DualN<N, S> pow(const DualN<N, S>& a, int p) {
+  using std::pow;
+  const S pm1 = pow(a.v, p - 1);
+  return Scaled(a, pm1 * a.v, static_cast<double>(p) * pm1);
 }
 
 }  // namespace trackbound
