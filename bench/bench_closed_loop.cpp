@@ -1,6 +1,6 @@
 // Cost of one closed loop of each paper example with each integrator: RHS evaluations, steps and
 // wall time (median over repetitions, one thread), at 10x looser, the default and 100x tighter
-// tolerances, with the relative error of theta_hat(20 s) against a BDF run at 1000x tighter.
+// tolerances, with the relative error of theta_hat(20 s) against a CVODE run at 1000x tighter.
 //
 //   build/bench_closed_loop [--quick]
 //
@@ -56,8 +56,9 @@ int main(int argc, char** argv) {
     reference_options.output_dt = 20.0;
     reference_options.integrator.rtol *= 1e-3;
     reference_options.integrator.atol *= 1e-3;
+    reference_options.integrator.method = Method::kCvode;  // independent of the method measured
     const double reference = Simulate(loop, bound, reference_options).theta_hat_final;
-    for (Method method : {Method::kBdf, Method::kDopri5}) {
+    for (Method method : {Method::kNdf, Method::kCvode, Method::kDopri5}) {
       for (double scale : {10.0, 1.0, 0.01}) {
         for (double output_dt : {0.01, 20.0}) {
           SimulationOptions options;
@@ -66,7 +67,7 @@ int main(int argc, char** argv) {
           options.integrator.rtol *= scale;
           options.integrator.atol *= scale;
           options.integrator.max_steps = 20'000'000;
-          const bool slow = method != Method::kBdf;
+          const bool slow = method == Method::kDopri5;
           if (slow && (quick || output_dt < 1.0 || scale > 1.0)) {
             continue;
           }

@@ -134,7 +134,7 @@ int RunSimulate(const SimulateArgs& args) {
   if (!from_study || args.max_step_set) options.integrator.max_step = args.integrator.max_step;
   if (!from_study || args.method_set) {
     const std::optional<Method> method = ParseMethod(args.method);
-    if (!method) return BadInput("simulate", "--method = " + args.method + ": bdf or dopri5");
+    if (!method) return BadInput("simulate", "--method = " + args.method + ": ndf, cvode or dopri5");
     options.integrator.method = *method;
   }
   try {

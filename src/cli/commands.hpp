@@ -34,7 +34,7 @@ struct SimulateArgs {
   int example = 1;
   double horizon = 20.0;
   double output_dt = 0.01;
-  std::string method = "bdf";
+  std::string method = "ndf";
   IntegratorOptions integrator;
   std::string output;  // default results/example<N>.h5
   bool json = false;

@@ -59,8 +59,8 @@ int Main(int argc, char** argv) {
   CLI::Option* o_dt = simulate->add_option("--output-dt", sim.output_dt, "spacing of the output grid in seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  CLI::Option* o_method = simulate->add_option("--method", sim.method, "integrator: bdf (CVODE, stiff) or dopri5 (ARKODE, explicit)")
-      ->check(CLI::IsMember({"bdf", "dopri5"}))
+  CLI::Option* o_method = simulate->add_option("--method", sim.method, "integrator: ndf (trackbound's stiff NDF), cvode (SUNDIALS CVODE BDF; also 'bdf') or dopri5 (ARKODE, explicit)")
+      ->check(CLI::IsMember({"ndf", "cvode", "bdf", "dopri5"}))
       ->capture_default_str();
   CLI::Option* o_rtol = simulate->add_option("--rtol", sim.integrator.rtol, "relative tolerance")->capture_default_str();
   CLI::Option* o_atol = simulate->add_option("--atol", sim.integrator.atol, "absolute tolerance")->capture_default_str();

@@ -150,6 +150,7 @@ nlohmann::json RunJson(const SampleResult& r, const TheoremBound& bound) {
   j["rho"] = bound.rho;
   j["jacobian_evals"] = r.summary.stats.jacobian_evals;
   j["error_test_failures"] = r.summary.stats.error_test_failures;
+  j["nonlinear_failures"] = r.summary.stats.nonlinear_failures;
   j["wall_s"] = r.summary.stats.wall_s;
   return j;
 }

@@ -519,7 +519,8 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [simulation]
   if (const toml::table* sm = r.Table(root, "simulation")) {
     r.CheckKeys(*sm, "simulation.", {"horizon", "output_dt", "transient", "method", "rtol", "atol",
-                                     "max_steps", "max_rhs_evals", "max_step", "newton_coefficient"});
+                                     "max_steps", "max_rhs_evals", "max_step", "newton_coefficient",
+                                     "max_order"});
     SimulationOptions& o = spec.simulation;
     if (const toml::node* v = sm->get("horizon")) o.horizon = r.Number(*v, "simulation.horizon");
     if (const toml::node* v = sm->get("output_dt")) o.output_dt = r.Number(*v, "simulation.output_dt");
@@ -530,6 +531,11 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     if (const toml::node* v = sm->get("newton_coefficient")) {
       o.integrator.newton_coefficient = r.Number(*v, "simulation.newton_coefficient");
     }
+    if (const toml::node* v = sm->get("max_order")) {
+      const std::int64_t order = r.Integer(*v, "simulation.max_order");
+      if (order < 1 || order > 5) r.Fail(v, "simulation.max_order", std::to_string(order) + ": not in 1..5");
+      o.integrator.max_order = static_cast<int>(order);
+    }
     if (const toml::node* v = sm->get("max_steps")) o.integrator.max_steps = r.Integer(*v, "simulation.max_steps");
     if (const toml::node* v = sm->get("max_rhs_evals")) {
       o.integrator.max_rhs_evals = r.Integer(*v, "simulation.max_rhs_evals");
@@ -537,7 +543,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     if (const toml::node* v = sm->get("method")) {
       const std::string m = r.String(*v, "simulation.method");
       const std::optional<Method> method = ParseMethod(m);
-      if (!method) r.Fail(v, "simulation.method", "'" + m + "' is not one of bdf, dopri5");
+      if (!method) r.Fail(v, "simulation.method", "'" + m + "' is not one of ndf, cvode (or bdf), dopri5");
       o.integrator.method = *method;
     }
     try {

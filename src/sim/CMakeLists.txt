@@ -1,7 +1,8 @@
-# Integrator adapters over SUNDIALS (CVODE BDF, ARKODE ERK) and Simulate().
+# The NDF integrator, adapters over SUNDIALS (CVODE BDF, ARKODE ERK) and Simulate().
 add_library(trackbound_sim
   hysteresis_demo.cpp
   integrator.cpp
+  ndf.cpp
   simulate.cpp
   trajectory.cpp)
 target_link_libraries(trackbound_sim

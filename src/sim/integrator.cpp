@@ -16,12 +16,14 @@
 #include <vector>
 
 #include "core/validate.hpp"
+#include "sim/ndf.hpp"
 
 namespace trackbound {
 
 std::string ToString(Method m) {
   switch (m) {
-    case Method::kBdf: return "bdf";
+    case Method::kNdf: return "ndf";
+    case Method::kCvode: return "cvode";
     case Method::kDopri5: return "dopri5";
   }
   return "?";
@@ -30,7 +32,8 @@ std::string ToString(Method m) {
 std::string SundialsVersion() { return SUNDIALS_VERSION; }
 
 std::optional<Method> ParseMethod(std::string_view name) {
-  if (name == "bdf") return Method::kBdf;
+  if (name == "ndf") return Method::kNdf;
+  if (name == "cvode" || name == "bdf") return Method::kCvode;
   if (name == "dopri5") return Method::kDopri5;
   return std::nullopt;
 }
@@ -61,6 +64,9 @@ void IntegratorOptions::Validate() const {
   }
   if (max_error_test_failures < 1) {
     ThrowViolation("integrator.max_error_test_failures", max_error_test_failures, ">= 1");
+  }
+  if (max_order < 1 || max_order > 5) {
+    ThrowViolation("integrator.max_order", max_order, "1 <= max_order <= 5");
   }
   if (!(newton_coefficient > 0.0 && newton_coefficient <= 1.0)) {
     ThrowViolation("integrator.newton_coefficient", newton_coefficient, "0 < newton_coefficient <= 1");
@@ -185,6 +191,7 @@ class CvodeStepper : public Stepper {
     CVodeSetMaxHnilWarns(mem_, -1);
     CVodeSetMaxErrTestFails(mem_, o.max_error_test_failures);
     CVodeSetNonlinConvCoef(mem_, o.newton_coefficient);
+    CVodeSetMaxOrd(mem_, o.max_order);
     out_.reset(N_VNew_Serial(n, ctx));
   }
   ~CvodeStepper() override { CVodeFree(&mem_); }
@@ -316,6 +323,12 @@ IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd&
       return result;
     }
   }
+  if (options.method == Method::kNdf) {
+    result = IntegrateNdf(system, z0, t0, t_end, options, observer);
+    result.stats.wall_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  }
   SUNContext raw_ctx = nullptr;
   SUNContext_Create(nullptr, &raw_ctx);
   std::unique_ptr<std::remove_pointer_t<SUNContext>, ContextDeleter> ctx(raw_ctx);
@@ -330,7 +343,8 @@ IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd&
   data.last_dz.assign(static_cast<std::size_t>(n), 0.0);
   std::unique_ptr<Stepper> stepper;
   switch (options.method) {
-    case Method::kBdf:
+    case Method::kNdf:  // handled above
+    case Method::kCvode:
       stepper = std::make_unique<CvodeStepper>(ctx.get(), y.get(), t0, &data, options);
       break;
     case Method::kDopri5:

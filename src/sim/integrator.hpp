@@ -1,5 +1,7 @@
 #pragma once
-// Integrator adapters over SUNDIALS: CVODE's variable-order BDF (stiff) and ARKODE's explicit
+// The integrators behind one interface: trackbound's own variable-order NDF for small fixed-size
+// stiff systems (src/sim/ndf.hpp, the default), and adapters over SUNDIALS: CVODE's variable-order
+// BDF (the independent check every confirmation rerun uses) and ARKODE's explicit
 // Dormand–Prince 5(4). A run returns a status, never throws.
 
 #include <Eigen/Dense>
@@ -12,15 +14,18 @@
 namespace trackbound {
 
 enum class Method {
-  kBdf,     // CVODE, BDF orders 1–5, Newton with a dense difference-quotient Jacobian
+  kNdf,     // trackbound's NDF/BDF orders 1–5 on a fixed-size state (Shampine & Reichelt 1997)
+  kCvode,   // CVODE, BDF orders 1–5, Newton with a dense difference-quotient Jacobian
   kDopri5,  // ARKODE ERKStep, Dormand–Prince 5(4), adaptive explicit
 };
-std::string ToString(Method m);
+std::string ToString(Method m);  // "ndf", "cvode", "dopri5"
 std::string SundialsVersion();  // e.g. "6.4.1"
-std::optional<Method> ParseMethod(std::string_view name);  // "bdf", "dopri5"
+// "ndf", "cvode", "dopri5"; "bdf" (the name CVODE had before trackbound had its own method) is
+// read as "cvode", so older study and results files keep their meaning.
+std::optional<Method> ParseMethod(std::string_view name);
 
 struct IntegratorOptions {
-  Method method = Method::kBdf;
+  Method method = Method::kNdf;
   // Defaults chosen by measurement (docs/performance.md). The loop is integrated in the error
   // coordinates e (ClosedLoop), so atol bounds the error of e itself. At these values θ̂(20 s) of
   // Example 1 is within 1.4e-5 and of Example 2 within 3.7e-7 of a reference at rtol 1e-12
@@ -32,7 +37,9 @@ struct IntegratorOptions {
   // test's (CVodeSetNonlinConvCoef). CVODE's 0.1 let the corrector stop before the hysteresis
   // deviation w had converged: w then drifted through Lemma 1's band by up to 0.9% in the
   // Example 1 study; with 1e-3 by at most 4.4e-5 of it, at the same cost (docs/performance.md).
-  double newton_coefficient = 1e-3;  // (0, 1]; BDF only
+  double newton_coefficient = 1e-3;  // (0, 1]; CVODE only
+  // Highest order of the multistep methods, 1–5 (NDF and CVODE; ignored by dopri5).
+  int max_order = 5;
   long max_steps = 2'000'000; // total step budget over the whole run, ≥ 1
   // Right-hand-side evaluations allowed over the whole run (Jacobian difference quotients
   // included), ≥ 1: with max_steps, a deterministic bound on a run's work, so no single run of
@@ -84,6 +91,10 @@ class OdeSystem {
   virtual ~OdeSystem() = default;
   virtual int size() const = 0;
   virtual void Rhs(double t, const double* z, double* dz) const = 0;
+  // ∂F/∂z at (t, z) into J (size() × size(), row-major: J[i * size() + j] = ∂F_i/∂z_j). Returns
+  // false if the system has no Jacobian of its own: the NDF method then takes difference
+  // quotients of Rhs (as CVODE always does).
+  virtual bool Jacobian(double /*t*/, const double* /*z*/, double* /*J*/) const { return false; }
 };
 
 struct IntegrationResult {

@@ -26,7 +26,7 @@ void SimulationOptions::Validate() const {
 
 SimulationOptions ConfirmationOptions(const SimulationOptions& options) {
   SimulationOptions tight = options;
-  tight.integrator.method = Method::kBdf;
+  tight.integrator.method = Method::kCvode;
   // 100x tighter, but not below what double precision can deliver (IntegratorOptions::Validate).
   tight.integrator.rtol = std::max(options.integrator.rtol / 100.0, 1e-14);
   tight.integrator.atol = std::max(options.integrator.atol / 100.0, 1e-300);

@@ -91,6 +91,9 @@ TEST_CASE("A falsifying point is confirmed only if it falsifies at 100x tighter 
   std::string text = kQuick;
   text.replace(text.find("rtol = 1e-6"), 11, "rtol = 1e-3");
   text.replace(text.find("atol = 1e-9"), 11, "atol = 1e-5");
+  // CVODE, whose loose run lands above the tight one here (the figure below): the property under
+  // test is the falsifier's, and it needs a first run that errs upward.
+  text += "method = \"cvode\"\n";
   const StudySpec s = io::ParseStudy(text, "q.toml");
   FalsifySpec spec;
   spec.measure = Measure::kENormFinal;

@@ -132,7 +132,7 @@ TEST_CASE("A long run stays finite and says when (21) becomes a switching law", 
   ClosedLoopConfig c = Example2();
   const ClosedLoop loop(c);
   SimulationOptions s;
-  s.horizon = 200.0;  // ε = 100 e^{−0.2 t} falls below the resolution of s near t ≈ 190 s
+  s.horizon = 200.0;  // ε = 100 e^{−0.2 t} falls below the resolution of s within the horizon
   s.output_dt = 0.5;
   s.integrator.max_steps = 200000;
   const RunSummary r = Simulate(loop, MakeTheoremBound(loop, CertifiedD0(loop)), s);
@@ -141,7 +141,14 @@ TEST_CASE("A long run stays finite and says when (21) becomes a switching law", 
   CHECK(std::isfinite(r.e_norm_final));
   if (r.status.t_reached > 195.0) {
     REQUIRE(std::isfinite(r.t_switching));
-    CHECK(r.t_switching > 150.0);
-    CHECK(r.t_switching < 200.0);
+    // Once e is far below atol/rtol the resolution of s is ‖PB‖ sqrt(n) atol, so ε = l e^{−2σ2 t}
+    // crosses it at t* = log(l / (‖PB‖ sqrt(n) atol)) / (2σ2) (≈ 116 s): at the first output
+    // time after t*, or earlier by the rtol |e| part of the allowance (negligible there: |e| is
+    // below 1e-6 after 100 s, 1e-12 of the allowance).
+    const double t_star = std::log(c.controller.l / (loop.controller().PB().norm() *
+                                                     std::sqrt(2.0) * s.integrator.atol)) /
+                          (2.0 * c.controller.sigma2);
+    CHECK(r.t_switching >= t_star - 1.0);
+    CHECK(r.t_switching <= t_star + s.output_dt);
   }
 }

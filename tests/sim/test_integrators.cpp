@@ -80,7 +80,7 @@ Final Run(const OdeSystem& sys, const Eigen::VectorXd& z0, double t_end, Integra
 }  // namespace
 
 TEST_CASE("Every integrator solves the reference systems", "[integrators]") {
-  const Method method = GENERATE(Method::kBdf, Method::kDopri5);
+  const Method method = GENERATE(Method::kCvode, Method::kDopri5);
   INFO("method " << ToString(method));
   IntegratorOptions o;
   o.method = method;
@@ -163,7 +163,7 @@ TEST_CASE("Integrator options are validated", "[integrators]") {
   o = {};
   o.max_step = -1.0;
   REQUIRE_THROWS_WITH(o.Validate(), Contains("integrator.max_step"));
-  CHECK(ParseMethod("bdf") == Method::kBdf);
+  CHECK(ParseMethod("bdf") == Method::kCvode);
   CHECK(ParseMethod("dopri5") == Method::kDopri5);
   CHECK_FALSE(ParseMethod("sdirk").has_value());
   CHECK_FALSE(ParseMethod("rk4").has_value());

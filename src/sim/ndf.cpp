@@ -1,0 +1,487 @@
+#include "sim/ndf.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace trackbound {
+namespace {
+
+constexpr int kMaxNdfOrder = 5;
+// Newton iterations per attempt (Shampine & Reichelt; ode15s and SciPy use the same).
+constexpr int kNewtonMaxIterations = 4;
+// Bounds of one step-size change after an error-test failure and after a successful step.
+constexpr double kMinFactor = 0.2;
+constexpr double kMaxFactor = 10.0;
+// After this many error-test failures within one step the order drops to 1 (CVODE's MXNEF1):
+// near a kink of the right-hand side the higher-order differences are meaningless.
+constexpr int kFailuresToOrderOne = 3;
+
+// The NDF coefficients κ_k (Klopfenstein–Shampine; κ_5 = 0: the order-5 NDF is the BDF, whose
+// stability it would otherwise lose), γ_k = Σ_{i≤k} 1/i, α_k = (1 − κ_k) γ_k and the error
+// constants κ_k γ_k + 1/(k + 1).
+struct Coefficients {
+  double gamma[kMaxNdfOrder + 1];
+  double alpha[kMaxNdfOrder + 1];
+  double error_const[kMaxNdfOrder + 1];
+  Coefficients() {
+    const double kappa[kMaxNdfOrder + 1] = {0.0, -0.1850, -1.0 / 9.0, -0.0823, -0.0415, 0.0};
+    gamma[0] = 0.0;
+    for (int k = 1; k <= kMaxNdfOrder; ++k) gamma[k] = gamma[k - 1] + 1.0 / k;
+    for (int k = 0; k <= kMaxNdfOrder; ++k) {
+      alpha[k] = (1.0 - kappa[k]) * gamma[k];
+      error_const[k] = kappa[k] * gamma[k] + 1.0 / (k + 1);
+    }
+  }
+};
+const Coefficients& Coef() {
+  static const Coefficients c;
+  return c;
+}
+
+// R(k, ρ) of Shampine & Reichelt: the (k+1)×(k+1) matrix that re-interpolates backward
+// differences from spacing h to ρ h (R[i][j] = Π_{m=1}^{i} (m − 1 − ρ j)/m, R[0][j] = 1).
+void ComputeR(int order, double factor, double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1]) {
+  for (int j = 0; j <= order; ++j) R[0][j] = 1.0;
+  for (int i = 1; i <= order; ++i) {
+    R[i][0] = 0.0;
+    for (int j = 1; j <= order; ++j) R[i][j] = R[i - 1][j] * (i - 1 - factor * j) / i;
+  }
+}
+
+enum class StepOutcome { kAccepted, kUnderflow, kErrorFailures, kNonFinite, kOverBudget };
+
+template <int N>
+class Ndf final : public DenseOutput {
+ public:
+  using Vec = Eigen::Matrix<double, N, 1>;
+  using Mat = Eigen::Matrix<double, N, N>;
+
+  Ndf(const OdeSystem& system, const IntegratorOptions& o, double t_end)
+      : system_(system),
+        n_(system.size()),
+        o_(o),
+        lu_(n_),
+        jac_buffer_(static_cast<std::size_t>(n_) * static_cast<std::size_t>(n_)) {
+    for (auto& v : D_) v = Vec::Zero(n_);
+    for (auto& v : dense_D_) v = Vec::Zero(n_);
+    for (Vec* v : {&y_, &y_pred_, &y_new_, &d_, &dy_, &f_, &psi_, &scale_, &work_}) {
+      *v = Vec::Zero(n_);
+    }
+    J_ = Mat::Zero(n_, n_);
+    h_min_ = IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_end));
+    // The Newton iteration stops when the estimated remaining correction is below this fraction
+    // of the error tolerance (IntegratorOptions::newton_coefficient), but never asks for less
+    // than round-off can give.
+    newton_tol_ = std::max(10.0 * std::numeric_limits<double>::epsilon() / o.rtol,
+                           o.newton_coefficient);
+  }
+
+  // False if F(t0, z0) is not finite (or the budget is gone).
+  bool Start(double t0, const Eigen::VectorXd& z0, double t_end) {
+    t_ = t0;
+    for (int i = 0; i < n_; ++i) y_[i] = z0[i];
+    if (!Eval(t0, y_, f_)) return false;
+    double h = o_.initial_step > 0.0 ? o_.initial_step : InitialStep(t0, t_end);
+    if (o_.max_step > 0.0) h = std::min(h, o_.max_step);
+    h = std::min(h, t_end - t0);
+    h_abs_ = std::max(h, h_min_);
+    D_[0] = y_;
+    D_[1] = f_ * h_abs_;
+    order_ = 1;
+    if (!Jacobian(t0, y_)) return false;
+    return true;
+  }
+
+  StepOutcome Step(double t_end) {
+    const Coefficients& c = Coef();
+    const double min_step =
+        std::max(h_min_, 10.0 * (std::nextafter(t_, std::numeric_limits<double>::infinity()) - t_));
+    double h_abs = h_abs_;
+    if (o_.max_step > 0.0 && h_abs > o_.max_step) {
+      Rescale(order_, o_.max_step / h_abs);
+      h_abs = o_.max_step;
+      n_equal_steps_ = 0;
+    } else if (h_abs < min_step) {
+      Rescale(order_, min_step / h_abs);
+      h_abs = min_step;
+      n_equal_steps_ = 0;
+    }
+    int failures = 0;  // error-test failures in this step
+    jacobian_current_ = false;  // an older Jacobian may be renewed once per step
+    for (;;) {
+      // Never past t_end, and no sliver of a step left before it.
+      double t_new = t_ + h_abs;
+      if (t_new >= t_end || t_end - t_new < min_step) {
+        t_new = t_end;
+        const double h_to_end = t_end - t_;
+        Rescale(order_, h_to_end / h_abs);
+        h_abs = h_to_end;
+        n_equal_steps_ = 0;
+      }
+      // h_abs, not t_new − t_ (ulps apart), so that steps of equal size share one factorization.
+      const double h = h_abs;
+      y_pred_ = D_[0];
+      for (int j = 1; j <= order_; ++j) y_pred_ += D_[j];
+      Scale(y_pred_);
+      psi_.setZero();
+      for (int j = 1; j <= order_; ++j) psi_ += c.gamma[j] * D_[j];
+      psi_ /= c.alpha[order_];
+      const double cc = h / c.alpha[order_];
+
+      nonfinite_ = false;
+      int iterations = 0;
+      bool converged = false;
+      for (;;) {
+        if (!(lu_c_ == cc)) Factor(cc);
+        converged = Newton(t_new, cc, &iterations);
+        if (converged || jacobian_current_ || over_budget_) break;
+        // The Jacobian is old: renew it where the step predicts the solution, and retry.
+        if (!Jacobian(t_new, y_pred_)) break;
+      }
+      if (over_budget_) return StepOutcome::kOverBudget;
+      if (!converged) {
+        ++nonlinear_failures_;
+        if (h_abs <= min_step) return nonfinite_ ? StepOutcome::kNonFinite : StepOutcome::kUnderflow;
+        const double h_next = std::max(0.5 * h_abs, min_step);
+        // The loops' Jacobians change fast with the state (near the boundary layer of (21) the
+        // e-column of the hysteresis row is ~1e9 and nearly cancels): a Jacobian taken at the
+        // predictor of the failed, larger step is not good for the smaller one. Renewing it per
+        // attempt instead of per step cut Example 1's convergence failures from 11 914 to 232.
+        jacobian_current_ = false;
+        Rescale(order_, h_next / h_abs);
+        h_abs = h_next;
+        n_equal_steps_ = 0;
+        continue;
+      }
+      const double safety =
+          0.9 * (2 * kNewtonMaxIterations + 1) / (2 * kNewtonMaxIterations + iterations);
+      Scale(y_new_);
+      const double error_norm = Norm(c.error_const[order_] * d_);
+      if (error_norm > 1.0) {
+        ++error_test_failures_;
+        ++failures;
+        if (failures >= o_.max_error_test_failures) return StepOutcome::kErrorFailures;
+        if (h_abs <= min_step) return StepOutcome::kUnderflow;
+        double factor = std::max(kMinFactor, safety * std::pow(error_norm, -1.0 / (order_ + 1)));
+        if (failures >= kFailuresToOrderOne && order_ > 1) order_ = 1;
+        const double h_next = std::max(factor * h_abs, min_step);
+        Rescale(order_, h_next / h_abs);
+        h_abs = h_next;
+        n_equal_steps_ = 0;
+        continue;
+      }
+
+      // Accepted. The differences of the new interpolant (∇^{k+1} y_{n+1} = d): D_{k+2} ← d −
+      // D_{k+1}, D_{k+1} ← d, then D_j += D_{j+1} downward.
+      ++steps_;
+      ++n_equal_steps_;
+      t_ = t_new;
+      y_ = y_new_;
+      h_abs_ = h_abs;
+      D_[order_ + 2] = d_ - D_[order_ + 1];
+      D_[order_ + 1] = d_;
+      for (int i = order_; i >= 0; --i) D_[i] += D_[i + 1];
+      D_[0] = y_;  // the accepted solution itself, not its sum of differences (ulps apart)
+      // The dense output of this step: the interpolant through t_new, t_new − h, …
+      for (int j = 0; j <= order_; ++j) dense_D_[j] = D_[j];
+      dense_order_ = order_;
+      dense_h_ = h_abs;
+      dense_t_ = t_new;
+
+      if (n_equal_steps_ < order_ + 1) return StepOutcome::kAccepted;
+      // Order and step selection: the order among k − 1, k, k + 1 whose error estimate allows
+      // the largest step.
+      const double inf = std::numeric_limits<double>::infinity();
+      const double error_m = order_ > 1 ? Norm(c.error_const[order_ - 1] * D_[order_]) : inf;
+      const double error_p =
+          order_ < o_.max_order ? Norm(c.error_const[order_ + 1] * D_[order_ + 2]) : inf;
+      const double errors[3] = {error_m, error_norm, error_p};
+      int best = 0;
+      double best_factor = -1.0;
+      for (int m = 0; m < 3; ++m) {
+        const double f = errors[m] == 0.0 ? inf : std::pow(errors[m], -1.0 / (order_ + m));
+        if (f > best_factor) {
+          best_factor = f;
+          best = m;
+        }
+      }
+      order_ += best - 1;
+      const double factor = std::min(kMaxFactor, safety * best_factor);
+      Rescale(order_, factor);
+      h_abs_ *= factor;
+      n_equal_steps_ = 0;
+      return StepOutcome::kAccepted;
+    }
+  }
+
+  double t() const { return t_; }
+  const Vec& y() const { return y_; }
+
+  void At(double t, int k, double* out) const override {
+    if (k == 0 && t == dense_t_) {
+      for (int i = 0; i < n_; ++i) out[i] = y_[i];
+      return;
+    }
+    // Newton's backward-difference form: y(t) = Σ_j ∇^j y_{n+1} Π_{m<j} (t − t_{n+1} + m h)/((m+1) h).
+    double p = 1.0, dp = 0.0;
+    for (int i = 0; i < n_; ++i) out[i] = k == 0 ? dense_D_[0][i] : 0.0;
+    for (int j = 1; j <= dense_order_; ++j) {
+      const double denom = j * dense_h_;
+      const double x = (t - (dense_t_ - (j - 1) * dense_h_)) / denom;
+      dp = dp * x + p / denom;
+      p *= x;
+      const double w = k == 0 ? p : dp;
+      for (int i = 0; i < n_; ++i) out[i] += w * dense_D_[j][i];
+    }
+  }
+  // Always false: the observer then takes dz/dt at t_right from the interpolant (At(t, 1)), the
+  // same polynomial its values inside the step come from. The NDF's interpolant does not
+  // collocate F at t_right (unlike the BDF's), so mixing F there with the polynomial inside
+  // would let a located maximum depend on how the output grid cuts the step.
+  bool LastDerivative(double, double*) const override { return false; }
+
+  void Stats(SimStats* s) const {
+    s->rhs_evals = rhs_evals_;
+    s->steps = steps_;
+    s->jacobian_evals = jacobian_evals_;
+    s->error_test_failures = error_test_failures_;
+    s->nonlinear_failures = nonlinear_failures_;
+  }
+  bool over_budget() const { return over_budget_; }
+
+ private:
+  // F(t, y) into f; false if the budget is used up or F is not finite.
+  bool Eval(double t, const Vec& y, Vec& f) {
+    if (++rhs_evals_ > o_.max_rhs_evals) {
+      over_budget_ = true;
+      return false;
+    }
+    if (!y.allFinite()) {
+      nonfinite_ = true;
+      return false;
+    }
+    system_.Rhs(t, y.data(), f.data());
+    if (!f.allFinite()) {
+      nonfinite_ = true;
+      return false;
+    }
+    return true;
+  }
+
+  // ∂F/∂z at (t, y): the system's own (exact) Jacobian, else forward difference quotients.
+  bool Jacobian(double t, const Vec& y) {
+    ++jacobian_evals_;
+    jacobian_current_ = true;
+    lu_c_ = std::numeric_limits<double>::quiet_NaN();  // refactor with the new J
+    if (system_.Jacobian(t, y.data(), jac_buffer_.data())) {
+      for (int i = 0; i < n_; ++i) {
+        for (int j = 0; j < n_; ++j) J_(i, j) = jac_buffer_[static_cast<std::size_t>(i * n_ + j)];
+      }
+      return J_.allFinite();
+    }
+    if (!Eval(t, y, f_)) return false;
+    const double sqrt_eps = std::sqrt(std::numeric_limits<double>::epsilon());
+    for (int j = 0; j < n_; ++j) {
+      work_ = y;
+      const double delta = sqrt_eps * std::max(std::abs(y[j]), o_.atol / o_.rtol);
+      work_[j] += delta;
+      const double step = work_[j] - y[j];  // the increment actually represented
+      if (!Eval(t, work_, dy_)) return false;
+      J_.col(j) = (dy_ - f_) / step;
+    }
+    return true;
+  }
+
+  void Factor(double cc) {
+    lu_.compute(Mat::Identity(n_, n_) - cc * J_);
+    lu_c_ = cc;
+    have_rate_ = false;  // the contraction rate belongs to the factorization
+  }
+
+  // The corrector (Shampine & Reichelt): solve c F(t_new, y) − ψ − d = 0, d = y − y⁰, by modified
+  // Newton with the factored I − c J. The iteration has converged when the estimated remaining
+  // correction ρ/(1 − ρ) ‖Δy‖ is below newton_tol_ in the error norm, ρ the contraction rate:
+  // observed from the second iteration on, and carried over from the last steps solved with the
+  // same factorization, so that a step whose predictor is already good takes one iteration
+  // (ode15s's rule). It has failed when ρ > 0.9 or after kNewtonMaxIterations.
+  bool Newton(double t_new, double cc, int* iterations) {
+    y_new_ = y_pred_;
+    d_.setZero();
+    double dy_norm_old = -1.0;
+    for (int k = 0; k < kNewtonMaxIterations; ++k) {
+      *iterations = k + 1;
+      if (!Eval(t_new, y_new_, f_)) return false;
+      work_ = cc * f_ - psi_ - d_;
+      dy_ = lu_.solve(work_);
+      const double dy_norm = Norm(dy_);
+      if (!std::isfinite(dy_norm)) return false;
+      y_new_ += dy_;
+      d_ += dy_;
+      if (dy_norm == 0.0) return true;
+      if (dy_norm_old >= 0.0) {
+        rate_ = have_rate_ ? std::max(0.9 * rate_, dy_norm / dy_norm_old) : dy_norm / dy_norm_old;
+        have_rate_ = true;
+        if (rate_ > 0.9) return false;  // diverging or too slow
+      }
+      if (have_rate_ && rate_ / (1.0 - rate_) * dy_norm < newton_tol_) return true;
+      dy_norm_old = dy_norm;
+    }
+    return false;
+  }
+
+  void Scale(const Vec& y) { scale_ = (o_.rtol * y.array().abs() + o_.atol).matrix(); }
+  // Weighted RMS norm with the weights of the last Scale().
+  double Norm(const Vec& x) const {
+    return std::sqrt((x.array() / scale_.array()).square().sum() / n_);
+  }
+
+  // D_0..D_k ← (R(k, ρ) U)ᵀ D_0..D_k: the differences of the same interpolant on spacing ρ h.
+  void Rescale(int order, double factor) {
+    double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1], U[kMaxNdfOrder + 1][kMaxNdfOrder + 1];
+    ComputeR(order, factor, R);
+    ComputeR(order, 1.0, U);
+    std::array<Vec, kMaxNdfOrder + 1> old;
+    for (int j = 0; j <= order; ++j) old[static_cast<std::size_t>(j)] = D_[j];
+    for (int i = 0; i <= order; ++i) {
+      D_[i].setZero();
+      for (int j = 0; j <= order; ++j) {
+        double ru = 0.0;  // (R U)[j][i]
+        for (int m = 0; m <= order; ++m) ru += R[j][m] * U[m][i];
+        D_[i] += ru * old[static_cast<std::size_t>(j)];
+      }
+    }
+    lu_c_ = std::numeric_limits<double>::quiet_NaN();
+  }
+
+  // Hairer, Nørsett & Wanner's starting step (as SciPy's select_initial_step, order 1).
+  double InitialStep(double t0, double t_end) {
+    Scale(y_);
+    const double d0 = Norm(y_), d1 = Norm(f_);
+    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    h0 = std::min(h0, t_end - t0);
+    work_ = y_ + h0 * f_;
+    if (!Eval(t0 + h0, work_, dy_)) return std::max(h0 * 1e-3, h_min_);
+    const double d2 = Norm(dy_ - f_) / h0;
+    const double h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? std::max(1e-6, h0 * 1e-3)
+                                                   : std::sqrt(0.01 / std::max(d1, d2));
+    return std::min(100.0 * h0, h1);
+  }
+
+  const OdeSystem& system_;
+  const int n_;
+  const IntegratorOptions& o_;
+  double t_ = 0.0, h_abs_ = 0.0, h_min_ = 0.0, newton_tol_ = 1e-3;
+  int order_ = 1, n_equal_steps_ = 0;
+  std::array<Vec, kMaxNdfOrder + 3> D_;
+  Vec y_, y_pred_, y_new_, d_, dy_, f_, psi_, scale_, work_;
+  Mat J_;
+  Eigen::PartialPivLU<Mat> lu_;
+  double lu_c_ = std::numeric_limits<double>::quiet_NaN();  // the c that lu_ factors I − c J for
+  double rate_ = 1.0;       // Newton's contraction rate with the current factorization
+  bool have_rate_ = false;
+  bool jacobian_current_ = false;  // J_ was computed for this step (no older J to retry with)
+  std::vector<double> jac_buffer_;  // row-major, for OdeSystem::Jacobian
+  // The dense output of the last accepted step.
+  std::array<Vec, kMaxNdfOrder + 1> dense_D_;
+  int dense_order_ = 0;
+  double dense_h_ = 0.0, dense_t_ = std::numeric_limits<double>::quiet_NaN();
+  bool nonfinite_ = false, over_budget_ = false;
+  long rhs_evals_ = 0, steps_ = 0, jacobian_evals_ = 0, error_test_failures_ = 0,
+       nonlinear_failures_ = 0;
+};
+
+std::string Where(double t) { return " at t = " + std::to_string(t); }
+
+template <int N>
+IntegrationResult Run(const OdeSystem& system, const Eigen::VectorXd& z0, double t0,
+                      double t_end, const IntegratorOptions& options, StepObserver& observer) {
+  IntegrationResult result;
+  result.status.t_reached = t0;
+  Ndf<N> ndf(system, options, t_end);
+  const auto budget_message = [&](double t) {
+    return "work budget max_rhs_evals = " + std::to_string(options.max_rhs_evals) + " used up" +
+           Where(t);
+  };
+  if (!ndf.Start(t0, z0, t_end)) {
+    if (ndf.over_budget()) {
+      result.status.code = SimStatusCode::kMaxStepsExceeded;
+      result.status.message = budget_message(t0);
+    } else {
+      result.status.code = SimStatusCode::kNonFiniteState;
+      result.status.message = "right-hand side or its Jacobian not finite at the initial state";
+    }
+    ndf.Stats(&result.stats);
+    return result;
+  }
+  observer.OnStart(t0, ndf.y().data());
+  double t_left = t0;
+  for (long steps = 0;; ++steps) {
+    if (steps >= options.max_steps) {
+      result.status.code = SimStatusCode::kMaxStepsExceeded;
+      result.status.message =
+          "step budget max_steps = " + std::to_string(options.max_steps) + " used up" + Where(t_left);
+      break;
+    }
+    const StepOutcome outcome = ndf.Step(t_end);
+    if (outcome == StepOutcome::kAccepted) {
+      observer.OnStep(t_left, ndf.t(), ndf.y().data(), ndf);
+      t_left = ndf.t();
+      result.status.t_reached = t_left;
+      if (t_left >= t_end) break;
+      continue;
+    }
+    switch (outcome) {
+      case StepOutcome::kOverBudget:
+        result.status.code = SimStatusCode::kMaxStepsExceeded;
+        result.status.message = budget_message(t_left);
+        break;
+      case StepOutcome::kNonFinite:
+        result.status.code = SimStatusCode::kNonFiniteState;
+        result.status.message = "state or right-hand side not finite near" + Where(t_left) +
+                                " with the step at its minimum";
+        break;
+      case StepOutcome::kErrorFailures:
+        result.status.code = SimStatusCode::kStepSizeUnderflow;
+        result.status.message = "error test failed " +
+                                std::to_string(options.max_error_test_failures) +
+                                " times in one step" + Where(t_left);
+        break;
+      default:
+        result.status.code = SimStatusCode::kStepSizeUnderflow;
+        result.status.message = "step size underflow" + Where(t_left) +
+                                ": the step failed at its minimum";
+        break;
+    }
+    break;
+  }
+  ndf.Stats(&result.stats);
+  return result;
+}
+
+}  // namespace
+
+IntegrationResult IntegrateNdf(const OdeSystem& system, const Eigen::VectorXd& z0, double t0,
+                               double t_end, const IntegratorOptions& options,
+                               StepObserver& observer) {
+  // Fixed sizes for every state the closed loops have (kMaxOrder + 2 = 10); a dynamic size
+  // beyond, with the same algorithm.
+  switch (system.size()) {
+    case 1: return Run<1>(system, z0, t0, t_end, options, observer);
+    case 2: return Run<2>(system, z0, t0, t_end, options, observer);
+    case 3: return Run<3>(system, z0, t0, t_end, options, observer);
+    case 4: return Run<4>(system, z0, t0, t_end, options, observer);
+    case 5: return Run<5>(system, z0, t0, t_end, options, observer);
+    case 6: return Run<6>(system, z0, t0, t_end, options, observer);
+    case 7: return Run<7>(system, z0, t0, t_end, options, observer);
+    case 8: return Run<8>(system, z0, t0, t_end, options, observer);
+    case 9: return Run<9>(system, z0, t0, t_end, options, observer);
+    case 10: return Run<10>(system, z0, t0, t_end, options, observer);
+    default: return Run<Eigen::Dynamic>(system, z0, t0, t_end, options, observer);
+  }
+}
+
+}  // namespace trackbound
