@@ -110,9 +110,11 @@ class DenseOutput {
   // out (size() entries) receives the k-th time derivative of the solution at t, k = 0 or 1,
   // t in [t_left, t_right]. At t_right with k = 0 it is the accepted solution itself.
   virtual void At(double t, int k, double* out) const = 0;
-  // If the solver's last right-hand-side evaluation was at time t, copies it to out and returns
-  // true. At t_right that is CVODE's final Newton iterate (within the Newton tolerance of the
-  // accepted solution) or the explicit method's last stage; cheaper than At(t, 1, out).
+  // If the solver offers its last right-hand-side evaluation at time t, copies it to out and
+  // returns true: at t_right that is CVODE's final Newton iterate (one correction from the
+  // accepted solution) or the explicit method's last stage; cheaper than At(t, 1, out). The NDF
+  // method always returns false: its interpolant does not collocate F at t_right, and the
+  // derivative the checks pair with the interpolant's values must be the interpolant's own.
   virtual bool LastDerivative(double t, double* out) const = 0;
 };
 
