@@ -9,3 +9,7 @@ set_target_properties(bench_study PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BI
 add_executable(bench_accuracy bench_accuracy.cpp)
 target_link_libraries(bench_accuracy PRIVATE trackbound_sim trackbound_warnings)
 set_target_properties(bench_accuracy PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+add_executable(bench_crosscheck bench_crosscheck.cpp)
+target_link_libraries(bench_crosscheck PRIVATE trackbound_io trackbound_warnings)
+target_compile_definitions(bench_crosscheck PRIVATE TRACKBOUND_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+set_target_properties(bench_crosscheck PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
