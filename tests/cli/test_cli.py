@@ -99,7 +99,14 @@ class SimulateTest(unittest.TestCase):
                                          "--no-output")
                 _, rk = simulate_json("--example", example, "--method", "dopri5", "--no-output",
                                       "--max-steps", "50000000")
-                for other in (tight, rk):
+                # The default is the NDF; CVODE is selectable (also by its old name, bdf).
+                self.assertEqual(j["method"], "ndf")
+                _, cv = simulate_json("--example", example, "--method", "cvode", "--no-output")
+                _, bdf = simulate_json("--example", example, "--method", "bdf", "--no-output")
+                self.assertEqual(cv["method"], "cvode")
+                self.assertEqual(bdf["method"], "cvode")
+                self.assertEqual(bdf["theta_hat_final"], cv["theta_hat_final"])
+                for other in (tight, rk, cv):
                     self.assertEqual(other["status"], "reached_end")
                     rel = abs(other["theta_hat_final"] / j["theta_hat_final"] - 1.0)
                     self.assertLess(rel, 1e-4)

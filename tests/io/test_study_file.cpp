@@ -348,6 +348,22 @@ TEST_CASE("[simulation] reads every integrator key, newton_coefficient included"
   CHECK(s.simulation.integrator.newton_coefficient == 0.1);
 }
 
+TEST_CASE("[simulation] method and max_order: ndf by default, cvode (or bdf) and dopri5", "[study_file]") {
+  const StudySpec defaults = Parse(kMinimal);
+  CHECK(defaults.simulation.integrator.method == Method::kNdf);
+  CHECK(defaults.simulation.integrator.max_order == 5);
+  CHECK(Parse(With("[simulation]\nmethod = \"cvode\"\n")).simulation.integrator.method == Method::kCvode);
+  // The name CVODE had before the NDF: older study files keep their meaning.
+  CHECK(Parse(With("[simulation]\nmethod = \"bdf\"\n")).simulation.integrator.method == Method::kCvode);
+  CHECK(Parse(With("[simulation]\nmethod = \"dopri5\"\n")).simulation.integrator.method == Method::kDopri5);
+  CHECK(Parse(With("[simulation]\nmax_order = 2\n")).simulation.integrator.max_order == 2);
+  Rejects(With("[simulation]\nmethod = \"rk4\"\n"), "simulation.method", "not one of ndf, cvode");
+  Rejects(With("[simulation]\nmax_order = 0\n"), "simulation.max_order", "not in 1..5");
+  Rejects(With("[simulation]\nmax_order = 6\n"), "simulation.max_order", "not in 1..5");
+  // Not wrapped into range by a narrowing conversion.
+  Rejects(With("[simulation]\nmax_order = 4294967299\n"), "simulation.max_order", "not in 1..5");
+}
+
 TEST_CASE("A study's name is one safe path component", "[study_file]") {
   const std::string body = "samples = 2\nseed = 1\n[plant]\nexample = 2\n";
   // From the file name when not given, made safe.

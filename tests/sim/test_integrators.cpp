@@ -163,7 +163,19 @@ TEST_CASE("Integrator options are validated", "[integrators]") {
   o = {};
   o.max_step = -1.0;
   REQUIRE_THROWS_WITH(o.Validate(), Contains("integrator.max_step"));
-  CHECK(ParseMethod("bdf") == Method::kCvode);
+  CHECK(ParseMethod("ndf") == Method::kNdf);
+  CHECK(ParseMethod("cvode") == Method::kCvode);
+  CHECK(ParseMethod("bdf") == Method::kCvode);  // CVODE's name before the NDF
+  CHECK(ToString(Method::kNdf) == "ndf");
+  CHECK(ToString(Method::kCvode) == "cvode");
+  CHECK(IntegratorOptions{}.method == Method::kNdf);
+  // A confirmation rerun is CVODE's, whatever the first run used: an independent implementation.
+  SimulationOptions first;
+  first.integrator.method = Method::kNdf;
+  const SimulationOptions tight = ConfirmationOptions(first);
+  CHECK(tight.integrator.method == Method::kCvode);
+  CHECK(tight.integrator.rtol == first.integrator.rtol / 100.0);
+  CHECK(tight.integrator.atol == first.integrator.atol / 100.0);
   CHECK(ParseMethod("dopri5") == Method::kDopri5);
   CHECK_FALSE(ParseMethod("sdirk").has_value());
   CHECK_FALSE(ParseMethod("rk4").has_value());
