@@ -37,7 +37,8 @@ struct IntegratorOptions {
   // test's (CVodeSetNonlinConvCoef). CVODE's 0.1 let the corrector stop before the hysteresis
   // deviation w had converged: w then drifted through Lemma 1's band by up to 0.9% in the
   // Example 1 study; with 1e-3 by at most 4.4e-5 of it, at the same cost (docs/performance.md).
-  double newton_coefficient = 1e-3;  // (0, 1]; CVODE only
+  // The NDF stops its Newton iteration when the estimated remaining correction is below it.
+  double newton_coefficient = 1e-3;  // (0, 1]; ndf and cvode
   // Highest order of the multistep methods, 1–5 (NDF and CVODE; ignored by dopri5).
   int max_order = 5;
   long max_steps = 2'000'000; // total step budget over the whole run, ≥ 1
