@@ -111,7 +111,7 @@ class Ndf final : public DenseOutput {
       n_equal_steps_ = 0;
     }
     int failures = 0;  // error-test failures in this step
-    jacobian_current_ = false;  // an older Jacobian may be renewed once per step
+    jacobian_current_ = false;  // an older Jacobian may be renewed (again after each failed attempt)
     for (;;) {
       // Never past t_end, and no sliver of a step left before it.
       double t_new = t_ + h_abs;
