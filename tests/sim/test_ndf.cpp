@@ -262,6 +262,18 @@ Run Solve(const OdeSystem& sys, const Vec& z0, double t0, double t_end, const In
   return r;
 }
 
+// SimStats against what the system counted: every right-hand side is counted, and the NDF uses
+// OdeSystem::Jacobian whenever the system gives one (one call per Jacobian evaluation); CVODE
+// always takes difference quotients (sim/integrator.hpp).
+void CheckEvaluationCounts(const CountedSystem& sys, const Run& r, Method method, bool jac) {
+  CHECK(r.stats().rhs_evals == sys.rhs_calls);
+  if (method == Method::kCvode || !jac) {
+    CHECK(sys.jacobian_calls == 0);
+  } else {
+    CHECK(sys.jacobian_calls == r.stats().jacobian_evals);
+  }
+}
+
 IntegratorOptions Options(Method m, double rtol, double atol) {
   IntegratorOptions o;
   o.method = m;
@@ -420,13 +432,7 @@ TEST_CASE("NDF: Robertson to t = 40 against the published values", "[ndf]") {
   // Stiff: explicit methods need ~1e6 steps to t = 40 (h ≲ 1e-3 in the stiff phase — see Hairer &
   // Wanner II, Table IV.1.1); BDF/NDF at rtol 1e-7 need a few hundred.
   CHECK(r.stats().steps <= 1000);
-  CHECK(r.stats().rhs_evals == sys.rhs_calls);  // OdeSystem::Jacobian: the NDF uses it whenever it is given (every Jacobian evaluation is one
-  // call); CVODE always takes difference quotients (sim/integrator.hpp).
-  if (method == Method::kCvode || !jac) {
-    CHECK(sys.jacobian_calls == 0);
-  } else {
-    CHECK(sys.jacobian_calls == r.stats().jacobian_evals);
-  }
+  CheckEvaluationCounts(sys, r, method, jac);
 }
 
 TEST_CASE("NDF: Robertson to t = 1e5 conserves y1 + y2 + y3", "[ndf]") {
@@ -482,13 +488,7 @@ TEST_CASE("NDF: Van der Pol mu = 1000 to t = 3000", "[ndf]") {
   // method needs h ≲ 1e-3: some 3e6 steps. Stiff methods at rtol 1e-6 need a few thousand (mostly
   // in the four fast jumps).
   CHECK(r.stats().steps <= 5000);
-  CHECK(r.stats().rhs_evals == sys.rhs_calls);  // OdeSystem::Jacobian: the NDF uses it whenever it is given (every Jacobian evaluation is one
-  // call); CVODE always takes difference quotients (sim/integrator.hpp).
-  if (method == Method::kCvode || !jac) {
-    CHECK(sys.jacobian_calls == 0);
-  } else {
-    CHECK(sys.jacobian_calls == r.stats().jacobian_evals);
-  }
+  CheckEvaluationCounts(sys, r, method, jac);
 }
 
 TEST_CASE("NDF: Prothero-Robinson, lambda = -1e6", "[ndf]") {
@@ -511,13 +511,7 @@ TEST_CASE("NDF: Prothero-Robinson, lambda = -1e6", "[ndf]") {
   // Stiffness handled: steps are set by sin t alone (order 5 at rtol 1e-6: h ~ 0.1, plus the
   // start-up), a couple of hundred on [0, 10]. An explicit method needs h < 2/|λ| = 2e-6: 5e6.
   CHECK(r.stats().steps <= 300);
-  CHECK(r.stats().rhs_evals == sys.rhs_calls);  // OdeSystem::Jacobian: the NDF uses it whenever it is given (every Jacobian evaluation is one
-  // call); CVODE always takes difference quotients (sim/integrator.hpp).
-  if (method == Method::kCvode || !jac) {
-    CHECK(sys.jacobian_calls == 0);
-  } else {
-    CHECK(sys.jacobian_calls == r.stats().jacobian_evals);
-  }
+  CheckEvaluationCounts(sys, r, method, jac);
 }
 
 TEST_CASE("NDF: an exact Jacobian gives the difference-quotient solution within tolerance",
