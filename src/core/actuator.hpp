@@ -22,10 +22,8 @@ struct BacklashHysteresis {
   // (2) for the deviation w = u − c v of Lemma 1 (d1 of (4)): substituting u = c v + w,
   //   dw/dt = −α |dv/dt| w + (B1 − c) dv/dt.
   // The closed loop integrates w, not u (docs/theory.md, "Lemma 1's band").
-  double DeviationRate(double v_dot, double w) const {
-    return -alpha * std::abs(v_dot) * w + (B1 - c) * v_dot;
-  }
-  // The same in forward mode (ClosedLoop::Jacobian); |v̇| takes the branch v̇ ≥ 0 at 0.
+  // T = double for the right-hand side, a dual number for ClosedLoop::Jacobian (|v̇| takes the
+  // branch v̇ ≥ 0 at 0).
   template <class T>
   T DeviationRate(const T& v_dot, const T& w) const {
     using std::abs;
@@ -50,12 +48,8 @@ struct DeadZone {
   double b_r = 0.5;   // right break point, ≥ 0
   double b_l = -0.6;  // left break point, ≤ 0
 
-  double Apply(double v) const {
-    if (v >= b_r) return m * (v - b_r);
-    if (v <= b_l) return m * (v - b_l);
-    return 0.0;
-  }
-  // The same in forward mode: slope m where v ≥ b_r or v ≤ b_l, 0 strictly inside.
+  // T = double, or a dual number (ClosedLoop::Jacobian): slope m where v ≥ b_r or v ≤ b_l, 0
+  // strictly inside.
   template <class T>
   T Apply(const T& v) const {
     if (Value(v) >= b_r) return m * (v - b_r);  // (3)

@@ -107,18 +107,9 @@ class Controller {
     return ThetaHatRate(s, f, t, exponent < 600.0 ? std::exp(exponent) : 0.0);
   }
   // The same with e^{2σ1 t} given (0 where 2σ1 t ≥ 600: then the logarithmic form is used).
-  double ThetaHatRate(double s, double f, double t, double growth) const {
-    if (s == 0.0) return 0.0;
-    const double base = std::abs(s) * params_.gamma * f;
-    // Far from overflow (e^600 · 1e40 < e^700) the product needs no logarithm.
-    if (growth > 0.0 && base < 1e40) return base * growth;
-    double exponent = 2.0 * params_.sigma1 * t + std::log(base);
-    if (exponent > kMaxExponent) exponent = kMaxExponent;
-    return std::exp(exponent);
-  }
-  // The same in forward mode (ClosedLoop::Jacobian), branch for branch. At s = 0 the rate is 0
-  // and the derivative is that of the branch s ≥ 0, γ e^{2σ1 t} f ds (s df vanishes), with
-  // e^{2σ1 t} γ f clipped as below; where the exponent is clipped the rate is constant.
+  // T = double for the right-hand side, a dual number for ClosedLoop::Jacobian: at s = 0 the
+  // rate is 0 and its derivative that of the branch s ≥ 0, γ e^{2σ1 t} f ds (s df vanishes),
+  // with e^{2σ1 t} γ f clipped as below; where the exponent is clipped the rate is constant.
   template <class T>
   T ThetaHatRate(const T& s, const T& f, double t, double growth) const {
     using std::abs, std::exp, std::log;
@@ -129,6 +120,7 @@ class Controller {
       return s * scale;  // (22) on s ≥ 0
     }
     const T base = abs(s) * params_.gamma * f;
+    // Far from overflow (e^600 · 1e40 < e^700) the product needs no logarithm.
     if (growth > 0.0 && Value(base) < 1e40) return base * growth;  // (22)
     const T exponent = 2.0 * params_.sigma1 * t + log(base);
     if (Value(exponent) > kMaxExponent) return T(std::exp(kMaxExponent));

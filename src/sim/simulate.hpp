@@ -95,18 +95,14 @@ class ClosedLoopSystem : public OdeSystem {
   void Rhs(double t, const double* z, double* dz) const override { loop_.Rhs(t, z, dz, &terms_); }
   // Exact, by dual numbers (ClosedLoop::Jacobian); the NDF method uses it.
   bool Jacobian(double t, const double* z, double* J) const override {
-    if (!exact_jacobian_) return false;
     loop_.Jacobian(t, z, J, &terms_);
     return true;
   }
-  // Difference quotients instead (for measuring what the exact Jacobian buys).
-  void UseDifferenceQuotients() { exact_jacobian_ = false; }
   TimeTerms* terms() const { return &terms_; }
 
  private:
   const ClosedLoop& loop_;
   mutable TimeTerms terms_;
-  bool exact_jacobian_ = true;
 };
 
 }  // namespace trackbound
