@@ -361,7 +361,6 @@ CheckPoint ClosedLoop::Check(double t, const double* z, const double* z_dot, Tim
   for (int i = 0; i < n; ++i) e2 += e[i] * e[i];
   p.e_norm = sqrt(e2);
   p.e = Eigen::Map<const StateVector>(z, n);
-  p.X_d = Eigen::Map<const StateVector>(xd, n);
   p.theta_hat = z[n];
   const Actuator& act = config_.actuator;
   switch (act.kind) {

@@ -69,7 +69,7 @@ struct LoopSignals {
 // (src/sim/trajectory.hpp).
 struct CheckPoint {
   double t = 0.0;
-  StateVector e, X_d;          // e (the state) and X_d, for the resolution floor of ‖e‖
+  StateVector e;               // e (the state), for the resolution floor of ‖e‖
   Dual e_norm;                 // ‖e‖
   Dual v;                      // (21)
   Dual a;                      // θ̂ f, the scale of (21) and of (36)

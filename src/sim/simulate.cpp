@@ -93,8 +93,10 @@ double RunSummary::e_norm_max_after_transient() const {
 
 namespace {
 
-// Sees every accepted step: the trajectory checks on each piece of it between output times (and
-// t = transient), and the signals at the output times for the traces and the grid metrics.
+// Sees every accepted step. The quantities of ‖e‖ are cut at each output time and at
+// t = transient inside it (they need only the dense output); the loop itself, (21) in dual
+// numbers, is evaluated once per step, at its end (src/sim/trajectory.hpp). The output times get
+// the grid metrics, and the full signals only when a trace is kept.
 class SimulationObserver : public StepObserver {
  public:
   SimulationObserver(const ClosedLoop& loop, const TheoremBound& bound,
@@ -110,43 +112,53 @@ class SimulationObserver : public StepObserver {
   void OnStart(double t0, const double* z0) override {
     loop_.Rhs(t0, z0, z_dot_.data());  // exact dz/dt at the start
     const CheckPoint p0 = loop_.Check(t0, z0, z_dot_.data());
-    Output(0, z0, p0);
+    Output(0, z0, ToErrorPoint(p0));
     checker_.Start(p0);
+    prev_v_ = p0.v;
+    prev_t_step_ = t0;
     next_ = 1;
   }
 
   void OnStep(double t_left, double t_right, const double* z, const DenseOutput& dense) override {
-    const auto at = [&](double t) {
+    const auto error_at = [&](double t) {
+      dense.At(t, 0, z_.data());
+      dense.At(t, 1, z_dot_.data());
+      return MakeErrorPoint(t, z_.data(), z_dot_.data(), n_);
+    };
+    const auto check_at = [&](double t) {
       dense.At(t, 0, z_.data());
       dense.At(t, 1, z_dot_.data());
       return loop_.Check(t, z_.data(), z_dot_.data(), terms_);
     };
-    // The pieces end at each output time inside the step, at t = transient, and at t_right.
+    // The ‖e‖ pieces end at each output time inside the step and at t = transient.
     double cut = t_left;
     std::size_t g = next_;
     for (;;) {
       double b = t_right;
       if (g < grid_.size() && grid_[g] < b) b = grid_[g];
       if (options_.transient > cut && options_.transient < b) b = options_.transient;
-      CheckPoint pb;
-      const double* zb = z;
-      if (b == t_right) {
-        // dz/dt only guides the search for interior maxima: the solver's own last evaluation at
-        // t_right serves, within the Newton tolerance of the accepted solution.
-        if (!dense.LastDerivative(t_right, z_dot_.data())) dense.At(t_right, 1, z_dot_.data());
-        pb = loop_.Check(t_right, z, z_dot_.data(), terms_);
-      } else {
-        pb = at(b);
-        zb = z_.data();
-      }
-      // An output time: its signals before the search below moves z_ elsewhere.
-      if (g < grid_.size() && grid_[g] == b) Output(g++, zb, pb);
-      checker_.Segment(pb, at);
-      cut = b;
       if (b == t_right) break;
+      const ErrorPoint pb = error_at(b);
+      // An output time: its signals before the search below moves z_ elsewhere.
+      if (g < grid_.size() && grid_[g] == b) Output(g++, z_.data(), pb);
+      checker_.Cut(pb, error_at);
+      cut = b;
     }
+    // The step's end. dz/dt only guides the search for interior maxima: the solver's own last
+    // evaluation at t_right serves where it has one, within the Newton tolerance.
+    if (!dense.LastDerivative(t_right, z_dot_.data())) dense.At(t_right, 1, z_dot_.data());
+    const CheckPoint pb = loop_.Check(t_right, z, z_dot_.data(), terms_);
+    if (g < grid_.size() && grid_[g] == t_right) Output(g++, z, ToErrorPoint(pb));
     next_ = g;
-    checker_.AcceptedStep();
+    checker_.Step(pb, error_at, check_at);
+    // ∫ v² dt over the step: the trapezoid with its end-slope correction (exact for cubics),
+    // from v and dv/dt at both ends.
+    const double h = t_right - prev_t_step_;
+    const double slopes = prev_v_.v * prev_v_.d - pb.v.v * pb.v.d;
+    int_v2 += 0.5 * h * (prev_v_.v * prev_v_.v + pb.v.v * pb.v.v) +
+              (std::isfinite(slopes) ? h * h / 6.0 * slopes : 0.0);
+    prev_v_ = pb.v;
+    prev_t_step_ = t_right;
   }
 
   double last_output_time() const { return prev_t_; }
@@ -155,41 +167,32 @@ class SimulationObserver : public StepObserver {
   double int_te = 0.0, int_e2 = 0.0, int_v2 = 0.0;
 
  private:
-  // The signals at output time i. The check point already holds what the grid metrics need;
-  // the traces need every signal, so only then is the loop evaluated in full.
-  void Output(std::size_t i, const double* z, const CheckPoint& p) {
+  // The metrics at output time i from ‖e‖; the traces need every signal, so only then is the
+  // loop evaluated in full.
+  void Output(std::size_t i, const double* z, const ErrorPoint& p) {
     const double t = grid_[i];
-    LoopSignals sig;
-    if (trace_ != nullptr) {
-      sig = loop_.Evaluate(t, z);
-    } else {
-      sig.e = p.e;
-      sig.e_norm = p.e_norm.v;
-      sig.v = p.v.v;
-      sig.epsilon = loop_.controller().BoundaryLayer(t);
-    }
+    const double e_norm = p.e_norm.v;
     if (!ts_.empty()) {
       const double dt = t - prev_t_;
-      int_te += 0.5 * dt * (prev_t_ * prev_e_ + t * sig.e_norm);
-      int_e2 += 0.5 * dt * (prev_e_ * prev_e_ + sig.e_norm * sig.e_norm);
-      int_v2 += 0.5 * dt * (prev_v_ * prev_v_ + sig.v * sig.v);
+      int_te += 0.5 * dt * (prev_t_ * prev_e_ + t * e_norm);
+      int_e2 += 0.5 * dt * (prev_e_ * prev_e_ + e_norm * e_norm);
     }
-    prev_v_ = sig.v;
     prev_t_ = t;
-    prev_e_ = sig.e_norm;
+    prev_e_ = e_norm;
     ts_.push_back(t);
-    es_.push_back(sig.e_norm);
-    sum_.grid_e_norm[i] = sig.e_norm;
+    es_.push_back(e_norm);
+    sum_.grid_e_norm[i] = e_norm;
     if (std::isnan(sum_.t_switching)) {
       // The integrator resolves s = PB·e only to ‖PB‖ times its per-step allowance of e.
       double allowance = 0.0;
       for (int k = 0; k < n_; ++k) {
-        const double a = options_.integrator.rtol * std::abs(sig.e[k]) + options_.integrator.atol;
+        const double a = options_.integrator.rtol * std::abs(p.e[k]) + options_.integrator.atol;
         allowance += a * a;
       }
-      if (sig.epsilon < pb_norm_ * std::sqrt(allowance)) sum_.t_switching = t;
+      if (loop_.controller().BoundaryLayer(t) < pb_norm_ * std::sqrt(allowance)) sum_.t_switching = t;
     }
     if (trace_ != nullptr) {
+      const LoopSignals sig = loop_.Evaluate(t, z);
       Trace& tr = *trace_;
       tr.t.push_back(t);
       for (int k = 0; k < n_; ++k) {
@@ -224,7 +227,9 @@ class SimulationObserver : public StepObserver {
   std::vector<double> z_, z_dot_;
   std::size_t next_ = 1;
   std::vector<double> ts_, es_;
-  double prev_t_ = 0.0, prev_e_ = 0.0, prev_v_ = 0.0;
+  double prev_t_ = 0.0, prev_e_ = 0.0;  // the last output time and its ‖e‖
+  Dual prev_v_;                          // v and dv/dt at the last step end
+  double prev_t_step_ = 0.0;
 };
 
 }  // namespace

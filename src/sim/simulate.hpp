@@ -34,8 +34,8 @@ struct Trace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // What one simulation showed. The sups, the invariants and the floor are taken over the whole
-// trajectory (src/sim/trajectory.hpp); the integrals, the decay fit and the envelope use the
-// output grid. Nothing here depends on which d0 the bound (34) is judged with: that is
+// trajectory (src/sim/trajectory.hpp), and so is v2_integral; itae, rms, the decay fit and the
+// envelope use the output grid. Nothing here depends on which d0 the bound (34) is judged with: that is
 // study/verdict.hpp's job.
 struct RunSummary {
   SimStatus status;
@@ -45,7 +45,9 @@ struct RunSummary {
   TrajectoryRecord trajectory;
   double itae = 0.0;            // ∫ t ‖e‖ dt (trapezoid on the output grid)
   double rms = 0.0;             // sqrt(∫ ‖e‖² dt / t) up to the last output time reached
-  double v2_integral = 0.0;     // ∫ v² dt, control effort (trapezoid on the output grid)
+  // ∫ v² dt up to t_reached, control effort: over the accepted steps, the trapezoid with its
+  // end-slope correction h²/12 (f'(a) − f'(b)) (exact for cubics), from v and dv/dt at the ends.
+  double v2_integral = 0.0;
   // Empirical decay rate of ‖e‖: minus the least-squares slope of log max_{τ≥t} ‖e(τ)‖ over
   // output times t ≥ transient (compare with σ1). NaN with fewer than 3 such points.
   double decay_rate = kNaN;

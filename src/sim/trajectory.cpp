@@ -34,14 +34,32 @@ std::string ToString(InvariantBreak b) {
   return "?";
 }
 
-double ErrorFloor(const CheckPoint& p, double rtol, double atol) {
+ErrorPoint MakeErrorPoint(double t, const double* z, const double* z_dot, int n) {
+  ErrorPoint p;
+  p.t = t;
+  p.e = Eigen::Map<const StateVector>(z, n);
+  Dual e2(0.0);
+  for (int i = 0; i < n; ++i) e2 += Dual(z[i], z_dot[i]) * Dual(z[i], z_dot[i]);
+  p.e_norm = sqrt(e2);
+  return p;
+}
+
+ErrorPoint ToErrorPoint(const CheckPoint& p) {
+  ErrorPoint x;
+  x.t = p.t;
+  x.e = p.e;
+  x.e_norm = p.e_norm;
+  return x;
+}
+
+double ErrorFloor(const StateVector& e, double e_norm, double rtol, double atol) {
   double sum = 0.0;
-  for (int i = 0; i < p.e.size(); ++i) {
-    const double allowance = rtol * std::abs(p.e[i]) + atol;
+  for (int i = 0; i < e.size(); ++i) {
+    const double allowance = rtol * std::abs(e[i]) + atol;
     sum += allowance * allowance;
   }
   // The rounding of ‖e‖ itself (a few units in its last place) is far below any rtol ≥ 1e-14.
-  return kFloorFactor * std::sqrt(sum) + 8.0 * kUnitRoundoff * p.e_norm.v;
+  return kFloorFactor * std::sqrt(sum) + 8.0 * kUnitRoundoff * e_norm;
 }
 
 TrajectoryChecker::TrajectoryChecker(TrajectorySettings settings) : s_(std::move(settings)) {
@@ -57,18 +75,24 @@ bool TrajectoryChecker::Active(int q, double t) const {
   return (q != kEScaledAfter && q != kENormAfter) || t >= s_.transient;
 }
 
-TrajectoryChecker::Point TrajectoryChecker::Prepare(const CheckPoint& p) const {
-  Point x;
+TrajectoryChecker::ErrorValues TrajectoryChecker::PrepareError(const ErrorPoint& p) const {
+  ErrorValues x;
   x.p = p;
   const double growth = std::exp(s_.sigma1 * p.t);
   x.q[kEScaled] = Dual(p.e_norm.v * growth, (p.e_norm.d + s_.sigma1 * p.e_norm.v) * growth);
   x.q[kEScaledAfter] = x.q[kEScaled];
   x.q[kENormAfter] = p.e_norm;
-  x.q[kVAbs] = abs(p.v);
-  x.q[kUAbs] = abs(p.u);
-  x.q[kD0] = abs(p.D) + abs(p.x_d_n);
+  return x;
+}
+
+TrajectoryChecker::ControlValues TrajectoryChecker::PrepareControl(const CheckPoint& p) {
+  ControlValues x;
+  x.t = p.t;
+  x.q[kVAbs - kErrorCount] = abs(p.v);
+  x.q[kUAbs - kErrorCount] = abs(p.u);
+  x.q[kD0 - kErrorCount] = abs(p.D) + abs(p.x_d_n);
   const Dual cap = p.a + kKappa * p.a * p.a;  // (36)
-  x.q[kVRatio] = cap.v > 0.0 ? abs(p.v) / cap : Dual(0.0);
+  x.q[kVRatio - kErrorCount] = cap.v > 0.0 ? abs(p.v) / cap : Dual(0.0);
   return x;
 }
 
@@ -84,83 +108,110 @@ Sup& TrajectoryChecker::SupOf(int q) {
   }
 }
 
-// Every point evaluated (ends, split points and refinement points alike) is a point of the
-// trajectory, so each raises every sup it can.
-void TrajectoryChecker::Count(const Point& x) {
-  const CheckPoint& p = x.p;
+void TrajectoryChecker::Raise(int q, double t, double value) {
+  Sup& sup = SupOf(q);
+  if (std::isnan(sup.t) || value > sup.value) {
+    sup.value = value;
+    sup.t = t;
+  }
+}
+
+// Every point evaluated (ends, cuts and refinement points alike) is a point of the trajectory, so
+// each raises every sup of its kind it can.
+void TrajectoryChecker::CountError(const ErrorValues& x) {
+  const ErrorPoint& p = x.p;
   ++record_.points;
-  for (int q = 0; q < kCount; ++q) {
-    if (!Active(q, p.t)) continue;
-    const double v = x.q[q].v;
-    Sup& sup = SupOf(q);
-    if (std::isnan(sup.t) || v > sup.value) {
-      sup.value = v;
-      sup.t = p.t;
-    }
+  for (int q = 0; q < kErrorCount; ++q) {
+    if (Active(q, p.t)) Raise(q, p.t, x.q[q].v);
   }
   // The windows of (34) and the floor.
-  const double floor_here = ErrorFloor(p, s_.rtol, s_.atol);
-  if (!record_.window_max.empty()) {
-    const double scaled = x.q[kEScaled].v;
-    const double growth = p.e_norm.v > 0.0 ? scaled / p.e_norm.v : std::exp(s_.sigma1 * p.t);
-    const double floor = floor_here * growth;
-    const std::vector<double>& w = s_.windows;
-    while (window_ + 1 < record_.window_max.size() && p.t > w[window_ + 1]) ++window_;
-    while (window_ > 0 && p.t < w[window_]) --window_;
-    // A point on a window boundary belongs to both windows.
-    for (std::size_t k = window_; k <= window_ + 1 && k < record_.window_max.size(); ++k) {
-      if (k != window_ && !(p.t >= w[k])) break;
-      if (scaled > record_.window_max[k]) {
-        record_.window_max[k] = scaled;
-        record_.window_max_floor[k] = floor;
-      }
-      record_.window_upper[k] = std::max(record_.window_upper[k], scaled + floor);
+  if (record_.window_max.empty()) return;
+  const double scaled = x.q[kEScaled].v;
+  const double growth = p.e_norm.v > 0.0 ? scaled / p.e_norm.v : std::exp(s_.sigma1 * p.t);
+  const double floor = ErrorFloor(p.e, p.e_norm.v, s_.rtol, s_.atol) * growth;
+  const std::vector<double>& w = s_.windows;
+  while (window_ + 1 < record_.window_max.size() && p.t > w[window_ + 1]) ++window_;
+  while (window_ > 0 && p.t < w[window_]) --window_;
+  const auto raise_window = [&](std::size_t k) {
+    if (scaled > record_.window_max[k]) {
+      record_.window_max[k] = scaled;
+      record_.window_max_floor[k] = floor;
     }
-    if (window_ > 0 && p.t == w[window_]) {
-      const std::size_t k = window_ - 1;
-      if (scaled > record_.window_max[k]) {
-        record_.window_max[k] = scaled;
-        record_.window_max_floor[k] = floor;
-      }
-      record_.window_upper[k] = std::max(record_.window_upper[k], scaled + floor);
-    }
+    record_.window_upper[k] = std::max(record_.window_upper[k], scaled + floor);
+  };
+  // A point on a window boundary belongs to both windows.
+  for (std::size_t k = window_; k <= window_ + 1 && k < record_.window_max.size(); ++k) {
+    if (k != window_ && !(p.t >= w[k])) break;
+    raise_window(k);
   }
-  record_.t_last = p.t;
-  record_.e_norm_last = p.e_norm.v;
-  record_.theta_hat_last = p.theta_hat;
-  record_.floor_final = floor_here;
+  if (window_ > 0 && p.t == w[window_]) raise_window(window_ - 1);
+}
+
+void TrajectoryChecker::CountControl(const ControlValues& x) {
+  ++record_.points;
+  for (int q = kErrorCount; q < kCount; ++q) Raise(q, x.t, x.q[q - kErrorCount].v);
 }
 
 void TrajectoryChecker::Start(const CheckPoint& p0) {
   record_.theta_hat_min = record_.theta_hat_max = p0.theta_hat;
-  last_ = Prepare(p0);
-  Count(last_);
-  AcceptedStep();
+  last_error_ = PrepareError(ToErrorPoint(p0));
+  CountError(last_error_);
+  last_control_ = PrepareControl(p0);
+  CountControl(last_control_);
+  Invariants(p0);
 }
 
-void TrajectoryChecker::Segment(const CheckPoint& b, const std::function<CheckPoint(double)>& at) {
-  const Point a = last_;
-  last_ = Prepare(b);
-  Count(last_);
-  if (!(b.t > a.p.t)) return;
-  for (int q = 0; q < kCount; ++q) {
-    if (Active(q, a.p.t)) Refine(q, a, last_, at);
+void TrajectoryChecker::ErrorPiece(const ErrorValues& b, const ErrorAt& at) {
+  const ErrorValues a = last_error_;
+  last_error_ = b;
+  CountError(b);
+  if (!(b.p.t > a.p.t)) return;
+  const auto eval = [&](int q) {
+    return [this, q, &at](double t) {
+      const ErrorValues x = PrepareError(at(t));
+      ++record_.refinements;
+      CountError(x);
+      return x.q[q];
+    };
+  };
+  for (int q = 0; q < kErrorCount; ++q) {
+    if (Active(q, a.p.t)) Refine(q, a.p.t, a.q[q], b.p.t, b.q[q], eval(q));
   }
 }
 
-// Interior maximum of q on [a, b]: either dq/dt goes from + to −, or the cubic Hermite model
-// through (q, dq/dt) at both ends peaks inside above both ends (two sign changes in one step).
-void TrajectoryChecker::Refine(int q, const Point& a, const Point& b,
-                               const std::function<CheckPoint(double)>& at) {
-  const Dual qa = a.q[q], qb = b.q[q];
+void TrajectoryChecker::Cut(const ErrorPoint& b, const ErrorAt& at) { ErrorPiece(PrepareError(b), at); }
+
+void TrajectoryChecker::Step(const CheckPoint& b, const ErrorAt& at, const CheckAt& check) {
+  ErrorPiece(PrepareError(ToErrorPoint(b)), at);
+  const ControlValues a = last_control_;
+  last_control_ = PrepareControl(b);
+  CountControl(last_control_);
+  if (b.t > a.t) {
+    for (int q = kErrorCount; q < kCount; ++q) {
+      const int i = q - kErrorCount;
+      Refine(q, a.t, a.q[i], b.t, last_control_.q[i], [this, i, &check](double t) {
+        const ControlValues x = PrepareControl(check(t));
+        ++record_.refinements;
+        CountControl(x);
+        return x.q[i];
+      });
+    }
+  }
+  Invariants(b);
+}
+
+// Interior maximum of q on [ta, tb]: either dq/dt goes from + to −, or the cubic Hermite model
+// through (q, dq/dt) at both ends peaks inside above both ends (two sign changes in one piece).
+template <class Eval>
+void TrajectoryChecker::Refine(int q, double ta, Dual qa, double tb, Dual qb, const Eval& eval) {
   if (!std::isfinite(qa.d) || !std::isfinite(qb.d)) return;
   // Hermite cubic on s ∈ [0, 1]: H(s) = h00 qa + h10 h qa' + h01 qb + h11 h qb'.
-  const double h = b.p.t - a.p.t;
+  const double h = tb - ta;
   const double m0 = h * qa.d, m1 = h * qb.d;
   // H(s) minus the chord is s(1 − s)[(1 − s)(m0 − Δ) − s(m1 − Δ)], Δ = qb − qa, so H stays below
   // max(qa, qb) + max(|m0 − Δ|, |m1 − Δ|) / 4. A piece whose cubic cannot raise the sup so far by
-  // more than kValueRelative·kSkipFactor is passed over: the maxima it could hold are within that
-  // of the sup already counted (the error stated in docs/theory.md).
+  // more than kSkipRelative is passed over: the maxima it could hold are within that of the sup
+  // already counted (the error stated in docs/theory.md).
   const double delta = qb.v - qa.v;
   const double end_max = std::max(qa.v, qb.v);
   const double sup = SupOf(q).value;
@@ -169,7 +220,7 @@ void TrajectoryChecker::Refine(int q, const Point& a, const Point& b,
     return;
   }
   if (qa.d > 0.0 && qb.d < 0.0) {
-    Bracket(q, a.p.t, qa.d, b.p.t, qb.d, at);
+    Bracket(ta, qa.d, tb, qb.d, eval);
     return;
   }
   // H'(s) = A s² + B s + C.
@@ -196,29 +247,23 @@ void TrajectoryChecker::Refine(int q, const Point& a, const Point& b,
     const double H = (2 * s3 - 3 * s2 + 1) * qa.v + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * qb.v +
                      (s3 - s2) * m1;
     if (!(H > end_max)) continue;
-    const double tc = a.p.t + s * h;
-    const Point pc = Prepare(at(tc));
-    ++record_.refinements;
-    Count(pc);
-    const Dual qc = pc.q[q];
-    if (qa.d > 0.0 && qc.d < 0.0) Bracket(q, a.p.t, qa.d, tc, qc.d, at);
-    if (qc.d > 0.0 && qb.d < 0.0) Bracket(q, tc, qc.d, b.p.t, qb.d, at);
+    const double tc = ta + s * h;
+    const Dual qc = eval(tc);
+    if (qa.d > 0.0 && qc.d < 0.0) Bracket(ta, qa.d, tc, qc.d, eval);
+    if (qc.d > 0.0 && qb.d < 0.0) Bracket(tc, qc.d, tb, qb.d, eval);
   }
 }
 
 // Illinois (modified regula falsi) on dq/dt over [lo, hi] with dq/dt(lo) > 0 > dq/dt(hi).
-void TrajectoryChecker::Bracket(int q, double lo, double d_lo, double hi, double d_hi,
-                                const std::function<CheckPoint(double)>& at) {
+template <class Eval>
+void TrajectoryChecker::Bracket(double lo, double d_lo, double hi, double d_hi, const Eval& eval) {
   const double width0 = hi - lo;
   int side = 0;  // which end was kept last: −1 lo, +1 hi
   double last = -kInf;
   for (int it = 0; it < kMaxBracketIterations && hi - lo > kBracketRelative * width0; ++it) {
     double t = (lo * d_hi - hi * d_lo) / (d_hi - d_lo);
     if (!(t > lo && t < hi)) t = 0.5 * (lo + hi);
-    const Point p = Prepare(at(t));
-    ++record_.refinements;
-    Count(p);
-    const Dual v = p.q[q];
+    const Dual v = eval(t);
     if (!std::isfinite(v.d)) break;
     const bool settled = std::abs(v.v - last) <= kValueRelative * std::abs(v.v);
     last = v.v;
@@ -246,8 +291,11 @@ void TrajectoryChecker::Break(InvariantBreak what, double t, const std::string& 
   record_.broken_message = message;
 }
 
-void TrajectoryChecker::AcceptedStep() {
-  const CheckPoint& p = last_.p;
+void TrajectoryChecker::Invariants(const CheckPoint& p) {
+  record_.t_last = p.t;
+  record_.e_norm_last = p.e_norm.v;
+  record_.theta_hat_last = p.theta_hat;
+  record_.floor_final = ErrorFloor(p.e, p.e_norm.v, s_.rtol, s_.atol);
   // Lemma 1 (hysteresis) or Lemma 2 (dead zone): |deviation| ≤ band.
   const double dev = std::abs(p.deviation);
   record_.deviation_max = std::max(record_.deviation_max, dev);

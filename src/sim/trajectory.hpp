@@ -1,11 +1,15 @@
 #pragma once
 // How the quantities a verdict rests on are taken over the whole trajectory, not over the output
 // grid (docs/theory.md, "Maxima over the trajectory"):
-//   - at every accepted integrator step, at every output time and at t = transient;
-//   - inside a step, where the solver's dense output shows an interior maximum: q and dq/dt are
-//     known at both ends (CheckPoint carries derivatives along the flow), so a maximum is located
-//     where dq/dt changes sign from + to −, or where the cubic Hermite model of q through both
-//     ends peaks inside the step, by a safeguarded secant iteration on dq/dt;
+//   - the quantities of ‖e‖ ((34) and the sups after the transient) at every accepted step, at
+//     every output time and at t = transient: they need only e and de/dt, which the dense output
+//     gives, so each costs an interpolation;
+//   - the quantities of the control (|v|, |u|, d0, the ratio of (36)) at every accepted step:
+//     they need (21) in dual numbers (ClosedLoop::Check), once per step, never at the output times;
+//   - for both, inside a piece, where the dense output shows an interior maximum: q and dq/dt are
+//     known at both ends, so a maximum is located where dq/dt changes sign from + to −, or where
+//     the cubic Hermite model of q through both ends peaks inside the piece, by a safeguarded
+//     secant iteration on dq/dt;
 // and the invariants a correct simulation cannot break are checked at every accepted step.
 //
 // Numeric core: no I/O. Used by Simulate() (src/sim/simulate.cpp).
@@ -78,56 +82,84 @@ struct TrajectoryRecord {
   InvariantBreak broken = InvariantBreak::kNone;  // the first one broken
   double t_broken = std::numeric_limits<double>::quiet_NaN();
   std::string broken_message;
-  // Resolution floor of ‖e‖ at the last point, and per window k of the output grid: the largest
+  // Resolution floor of ‖e‖ at the last accepted step, and per window k of the output grid: the largest
   // ‖e‖e^{σ1 t} (window_max), the floor scaled likewise at that point (window_max_floor) and the
   // largest ‖e‖e^{σ1 t} + floor e^{σ1 t} (window_upper). −inf where nothing was seen.
   double floor_final = 0.0;
   std::vector<double> window_max, window_max_floor, window_upper;
-  // The last point seen.
+  // The last accepted step (or t0).
   double t_last = 0.0, e_norm_last = std::numeric_limits<double>::quiet_NaN();
   double theta_hat_last = std::numeric_limits<double>::quiet_NaN();
-  long points = 0;       // check points evaluated
-  long refinements = 0;  // of them, inside a step to locate an interior maximum
+  long points = 0;       // points evaluated: ‖e‖ at steps and output times, (21) at steps, and
+  long refinements = 0;  // of them, those inside a piece to locate an interior maximum
 };
 
-// The floor of ‖e‖ at one point: kFloorFactor ‖(rtol |e_i| + atol)_i‖.
-double ErrorFloor(const CheckPoint& p, double rtol, double atol);
+// ‖e‖ at one instant with its rate along the flow: all the quantities of (34) need.
+struct ErrorPoint {
+  double t = 0.0;
+  StateVector e;  // the state's first n entries
+  Dual e_norm;    // ‖e‖ and d‖e‖/dt
+};
+// From e and de/dt (the first n entries of z and dz/dt).
+ErrorPoint MakeErrorPoint(double t, const double* z, const double* z_dot, int n);
+ErrorPoint ToErrorPoint(const CheckPoint& p);
 
-// Fed by Simulate() with the points of one run, in time order.
+// The floor of ‖e‖ at one point: kFloorFactor ‖(rtol |e_i| + atol)_i‖.
+double ErrorFloor(const StateVector& e, double e_norm, double rtol, double atol);
+
+// Fed by Simulate() with the points of one run, in time order. For each accepted step, Cut at
+// every output time and at t = transient inside it, then Step at its end.
 class TrajectoryChecker {
  public:
+  using ErrorAt = std::function<ErrorPoint(double)>;
+  using CheckAt = std::function<CheckPoint(double)>;
+
   explicit TrajectoryChecker(TrajectorySettings settings);
 
-  // The first point, t0 (dz/dt exact).
+  // The first point, t0 (dz/dt exact); its invariants are checked.
   void Start(const CheckPoint& p0);
-  // The piece [last point, b.t] of one step, inside one output window; `at` evaluates the loop
-  // at any time in it from the dense output. b is counted; interior maxima are located.
-  void Segment(const CheckPoint& b, const std::function<CheckPoint(double)>& at);
-  // The last point was an accepted step: check the invariants there.
-  void AcceptedStep();
+  // A point b inside the current step (b.t after the last point): the ‖e‖ quantities' piece
+  // [last point, b.t] is searched for interior maxima with `at`, the dense output.
+  void Cut(const ErrorPoint& b, const ErrorAt& at);
+  // The end b of an accepted step: the ‖e‖ quantities' last piece, and the control quantities
+  // over the whole step (from the last Start or Step) with `check`; then the invariants at b.
+  void Step(const CheckPoint& b, const ErrorAt& at, const CheckAt& check);
 
   const TrajectoryRecord& record() const { return record_; }
 
  private:
+  // The quantities of ‖e‖, then those of the control.
   enum Quantity { kEScaled, kEScaledAfter, kENormAfter, kVAbs, kUAbs, kD0, kVRatio, kCount };
-  // A point with its quantities (value and time derivative), evaluated once.
-  struct Point {
-    CheckPoint p;
-    Dual q[kCount];
+  static constexpr int kErrorCount = kVAbs;  // kEScaled .. kENormAfter
+  struct ErrorValues {
+    ErrorPoint p;
+    Dual q[kErrorCount];
+  };
+  struct ControlValues {
+    double t = 0.0;
+    Dual q[kCount - kErrorCount];  // indexed by Quantity − kErrorCount
   };
   bool Active(int q, double t) const;
-  Point Prepare(const CheckPoint& p) const;
+  ErrorValues PrepareError(const ErrorPoint& p) const;
+  static ControlValues PrepareControl(const CheckPoint& p);
   Sup& SupOf(int q);
-  void Count(const Point& p);
-  void Refine(int q, const Point& a, const Point& b, const std::function<CheckPoint(double)>& at);
-  void Bracket(int q, double lo, double d_lo, double hi, double d_hi,
-               const std::function<CheckPoint(double)>& at);
+  void Raise(int q, double t, double value);
+  void CountError(const ErrorValues& x);
+  void CountControl(const ControlValues& x);
+  // Interior maximum of q on [ta, tb] from its ends; `eval` evaluates (and counts) q at any t.
+  template <class Eval>
+  void Refine(int q, double ta, Dual qa, double tb, Dual qb, const Eval& eval);
+  template <class Eval>
+  void Bracket(double lo, double d_lo, double hi, double d_hi, const Eval& eval);
+  void ErrorPiece(const ErrorValues& b, const ErrorAt& at);
+  void Invariants(const CheckPoint& p);
   void Break(InvariantBreak what, double t, const std::string& message);
 
   TrajectorySettings s_;
   TrajectoryRecord record_;
-  Point last_;              // the last point counted by Start or Segment
-  std::size_t window_ = 0;  // cursor: the window of the last point
+  ErrorValues last_error_;      // the last point of the ‖e‖ quantities (Start, Cut or Step)
+  ControlValues last_control_;  // the last step end (Start or Step)
+  std::size_t window_ = 0;      // cursor: the window of the last point
 };
 
 }  // namespace trackbound

@@ -59,9 +59,33 @@ TEST_CASE("The sups do not depend on the output grid", "[examples]") {
   CHECK(c.trajectory.e_scaled.value == Approx(f.trajectory.e_scaled.value).epsilon(1e-9));
   CHECK(c.trajectory.e_scaled_after_transient.value ==
         Approx(f.trajectory.e_scaled_after_transient.value).epsilon(1e-9));
-  CHECK(c.trajectory.v_ratio.value == Approx(f.trajectory.v_ratio.value).epsilon(1e-9));
-  CHECK(c.trajectory.d0.value == Approx(f.trajectory.d0.value).epsilon(1e-9));
-  CHECK(c.trajectory.v_abs.value == Approx(f.trajectory.v_abs.value).epsilon(1e-9));
+  // The control's quantities are evaluated at the steps only, never at the output times: the
+  // same, bit for bit, whatever the grid (and so is the control effort over the steps).
+  CHECK(c.trajectory.v_ratio.value == f.trajectory.v_ratio.value);
+  CHECK(c.trajectory.d0.value == f.trajectory.d0.value);
+  CHECK(c.trajectory.v_abs.value == f.trajectory.v_abs.value);
+  CHECK(c.trajectory.u_abs.value == f.trajectory.u_abs.value);
+  CHECK(c.v2_integral == f.v2_integral);
+}
+
+TEST_CASE("The control effort over the steps agrees with a fine grid's trapezoid", "[examples]") {
+  // ∫ v² dt is taken over the accepted steps with the end-slope correction. A trace on a 1e-4 s
+  // grid gives the trapezoid rule's value to O(1e-8 |d²(v²)/dt²|), far below the tolerance:
+  // 1e-4 relative (measured 1.1e-6 on Example 1 and 4.6e-7 on Example 2; the 0.01 s output
+  // grid's trapezoid, used before, is coarser than the steps of either example).
+  const int example = GENERATE(1, 2);
+  const ClosedLoop loop(ExampleByNumber(example));
+  const TheoremBound b = MakeTheoremBound(loop, CertifiedD0(loop));
+  SimulationOptions fine;
+  fine.output_dt = 1e-4;
+  Trace trace;
+  const RunSummary s = Simulate(loop, b, fine, &trace);
+  REQUIRE(s.status.ok());
+  double trapezoid = 0.0;
+  for (std::size_t i = 1; i < trace.size(); ++i) {
+    trapezoid += 0.5 * (trace.t[i] - trace.t[i - 1]) * (trace.v[i] * trace.v[i] + trace.v[i - 1] * trace.v[i - 1]);
+  }
+  CHECK(s.v2_integral == Approx(trapezoid).epsilon(1e-4));
 }
 
 TEST_CASE("Lemma 1's band holds along Example 1 at the default tolerances", "[examples]") {

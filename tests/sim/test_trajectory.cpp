@@ -15,7 +15,6 @@ CheckPoint Point(double t, double theta_hat = 1.0, double deviation = 0.0) {
   CheckPoint p;
   p.t = t;
   p.e = StateVector::Constant(1, std::sin(t) + 2.0);
-  p.X_d = StateVector::Zero(1);
   p.e_norm = Dual(std::sin(t) + 2.0, std::cos(t));
   p.v = Dual(3.0 * std::sin(2.0 * t), 6.0 * std::cos(2.0 * t));
   p.a = Dual(1.0, 0.0);
@@ -37,13 +36,14 @@ TrajectorySettings Settings() {
   return s;
 }
 
+ErrorPoint ErrorAt(double t) { return ToErrorPoint(Point(t)); }
+CheckPoint CheckAt(double t) { return Point(t); }
+
+void Step(TrajectoryChecker& c, const CheckPoint& p) { c.Step(p, ErrorAt, CheckAt); }
+
 void Feed(TrajectoryChecker& c, double h, double t_end) {
   c.Start(Point(0.0));
-  const auto at = [](double t) { return Point(t); };
-  for (double t = h; t <= t_end + 1e-12; t += h) {
-    c.Segment(Point(t), at);
-    c.AcceptedStep();
-  }
+  for (double t = h; t <= t_end + 1e-12; t += h) Step(c, Point(t));
 }
 }  // namespace
 
@@ -66,7 +66,7 @@ TEST_CASE("A step holding a maximum and a minimum is searched too", "[trajectory
   // minimum lie inside. The Hermite model through both ends peaks inside, so it is found.
   TrajectoryChecker c(Settings());
   c.Start(Point(1.0));
-  c.Segment(Point(6.65), [](double t) { return Point(t); });
+  Step(c, Point(6.65));
   CHECK(c.record().e_scaled.value == Approx(3.0).epsilon(1e-12));
   CHECK(c.record().e_scaled.t == Approx(std::numbers::pi / 2).margin(1e-5));
 }
@@ -96,20 +96,17 @@ TEST_CASE("Invariants: Lemma 1's band and (22)'s monotone theta_hat", "[trajecto
   TrajectorySettings s = Settings();
   s.deviation_band = 2.0;
   s.hysteresis = true;
-  const auto at = [](double t) { return Point(t); };
   SECTION("within the band and its tolerance") {
     TrajectoryChecker c(s);
     c.Start(Point(0.0, 1.0, 1.9));
-    c.Segment(Point(0.1, 1.1, 2.0 * (1.0 + 50.0 * 1e-6)), at);  // half the tolerance over
-    c.AcceptedStep();
+    Step(c, Point(0.1, 1.1, 2.0 * (1.0 + 50.0 * 1e-6)));  // half the tolerance over
     CHECK(c.record().broken == InvariantBreak::kNone);
     CHECK(c.record().deviation_max > 2.0);
   }
   SECTION("beyond it") {
     TrajectoryChecker c(s);
     c.Start(Point(0.0, 1.0, 1.9));
-    c.Segment(Point(0.1, 1.1, 2.0 * (1.0 + 200.0 * 1e-6)), at);
-    c.AcceptedStep();
+    Step(c, Point(0.1, 1.1, 2.0 * (1.0 + 200.0 * 1e-6)));
     CHECK(c.record().broken == InvariantBreak::kHysteresisBand);
     CHECK(c.record().t_broken == 0.1);
     CHECK_THAT(c.record().broken_message, Catch::Matchers::Contains("Lemma 1"));
@@ -122,24 +119,20 @@ TEST_CASE("Invariants: Lemma 1's band and (22)'s monotone theta_hat", "[trajecto
     p.u = Dual(1e3 + p.deviation, 0.0);  // so that |m v| = |u - deviation| = 1e3
     TrajectoryChecker ok(d);
     ok.Start(Point(0.0, 1.0, 0.0));
-    ok.Segment(p, at);
-    ok.AcceptedStep();
+    Step(ok, p);
     CHECK(ok.record().broken == InvariantBreak::kNone);
     p.deviation = -0.6 * (1.0 + 1e-9);  // far beyond rounding
     p.u.v = 1e3 + p.deviation;
     TrajectoryChecker bad(d);
     bad.Start(Point(0.0, 1.0, 0.0));
-    bad.Segment(p, at);
-    bad.AcceptedStep();
+    Step(bad, p);
     CHECK(bad.record().broken == InvariantBreak::kDeadZoneBand);
   }
   SECTION("theta_hat may not decrease") {
     TrajectoryChecker c(s);
     c.Start(Point(0.0, 1.0));
-    c.Segment(Point(0.1, 2.0), at);
-    c.AcceptedStep();
-    c.Segment(Point(0.2, 1.99), at);
-    c.AcceptedStep();
+    Step(c, Point(0.1, 2.0));
+    Step(c, Point(0.2, 1.99));
     CHECK(c.record().broken == InvariantBreak::kThetaHatDecrease);
     CHECK(c.record().theta_hat_drop_max == Approx(0.01).epsilon(1e-9));
     CHECK(c.record().theta_hat_min == 1.0);
