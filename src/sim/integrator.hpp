@@ -111,6 +111,11 @@ class DenseOutput {
   // out (size() entries) receives the k-th time derivative of the solution at t, k = 0 or 1,
   // t in [t_left, t_right]. At t_right with k = 0 it is the accepted solution itself.
   virtual void At(double t, int k, double* out) const = 0;
+  // Both at once: z(t) into z and dz/dt(t) into z_dot (a method may share the work).
+  virtual void AtWithRate(double t, double* z, double* z_dot) const {
+    At(t, 0, z);
+    At(t, 1, z_dot);
+  }
   // If the solver offers its last right-hand-side evaluation at time t, copies it to out and
   // returns true: at t_right that is CVODE's final Newton iterate (one correction from the
   // accepted solution) or the explicit method's last stage; cheaper than At(t, 1, out). The NDF

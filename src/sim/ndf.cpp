@@ -226,16 +226,17 @@ class Ndf final : public DenseOutput {
       for (int i = 0; i < n_; ++i) out[i] = y_[i];
       return;
     }
-    // Newton's backward-difference form: y(t) = Σ_j ∇^j y_{n+1} Π_{m<j} (t − t_{n+1} + m h)/((m+1) h).
-    double p = 1.0, dp = 0.0;
-    for (int i = 0; i < n_; ++i) out[i] = k == 0 ? dense_D_[0][i] : 0.0;
-    for (int j = 1; j <= dense_order_; ++j) {
-      const double denom = j * dense_h_;
-      const double x = (t - (dense_t_ - (j - 1) * dense_h_)) / denom;
-      dp = dp * x + p / denom;
-      p *= x;
-      const double w = k == 0 ? p : dp;
-      for (int i = 0; i < n_; ++i) out[i] += w * dense_D_[j][i];
+    Vec z, z_dot;
+    Interpolate(t, z, z_dot);
+    const Vec& r = k == 0 ? z : z_dot;
+    for (int i = 0; i < n_; ++i) out[i] = r[i];
+  }
+  void AtWithRate(double t, double* z, double* z_dot) const override {
+    Vec a, b;
+    Interpolate(t, a, b);
+    for (int i = 0; i < n_; ++i) {
+      z[i] = t == dense_t_ ? y_[i] : a[i];
+      z_dot[i] = b[i];
     }
   }
   // Always false: the observer then takes dz/dt at t_right from the interpolant (At(t, 1)), the
@@ -254,6 +255,25 @@ class Ndf final : public DenseOutput {
   bool over_budget() const { return over_budget_; }
 
  private:
+  // The interpolant of the last accepted step and its derivative at t, in Newton's
+  // backward-difference form: y(t) = Σ_j ∇^j y_{n+1} Π_{m<j} (t − t_{n+1} + m h)/((m + 1) h).
+  void Interpolate(double t, Vec& z, Vec& z_dot) const {
+    z = dense_D_[0];
+    z_dot = Vec::Zero(n_);
+    const double inv_h = 1.0 / dense_h_;
+    const double x0 = (t - dense_t_) * inv_h;  // (t − t_{n+1}) / h
+    double p = 1.0, dp = 0.0;
+    for (int j = 1; j <= dense_order_; ++j) {
+      // x = (t − t_{n+1} + (j − 1) h) / (j h)
+      const double inv_j = 1.0 / j;
+      const double x = (x0 + (j - 1)) * inv_j;
+      dp = dp * x + p * inv_j * inv_h;
+      p *= x;
+      z += p * dense_D_[j];
+      z_dot += dp * dense_D_[j];
+    }
+  }
+
   // F(t, y) into f; false if the budget is used up or F is not finite.
   bool Eval(double t, const Vec& y, Vec& f) {
     if (++rhs_evals_ > o_.max_rhs_evals) {

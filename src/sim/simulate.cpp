@@ -121,13 +121,11 @@ class SimulationObserver : public StepObserver {
 
   void OnStep(double t_left, double t_right, const double* z, const DenseOutput& dense) override {
     const auto error_at = [&](double t) {
-      dense.At(t, 0, z_.data());
-      dense.At(t, 1, z_dot_.data());
+      dense.AtWithRate(t, z_.data(), z_dot_.data());
       return MakeErrorPoint(t, z_.data(), z_dot_.data(), n_);
     };
     const auto check_at = [&](double t) {
-      dense.At(t, 0, z_.data());
-      dense.At(t, 1, z_dot_.data());
+      dense.AtWithRate(t, z_.data(), z_dot_.data());
       return loop_.Check(t, z_.data(), z_dot_.data(), terms_);
     };
     // The ‖e‖ pieces end at each output time inside the step and at t = transient.

@@ -8,6 +8,7 @@ namespace trackbound {
 
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kUnitRoundoff = std::numeric_limits<double>::epsilon() / 2;
 // A located maximum is accepted once the secant bracket is this small relative to the step, or
 // the value can no longer change by more than this relative amount.
@@ -125,10 +126,14 @@ void TrajectoryChecker::CountError(const ErrorValues& x) {
     if (Active(q, p.t)) Raise(q, p.t, x.q[q].v);
   }
   // The windows of (34) and the floor.
-  if (record_.window_max.empty()) return;
+  if (record_.window_max.empty()) {
+    last_floor_ = kNaN;
+    return;
+  }
   const double scaled = x.q[kEScaled].v;
   const double growth = p.e_norm.v > 0.0 ? scaled / p.e_norm.v : std::exp(s_.sigma1 * p.t);
-  const double floor = ErrorFloor(p.e, p.e_norm.v, s_.rtol, s_.atol) * growth;
+  last_floor_ = ErrorFloor(p.e, p.e_norm.v, s_.rtol, s_.atol);
+  const double floor = last_floor_ * growth;
   const std::vector<double>& w = s_.windows;
   while (window_ + 1 < record_.window_max.size() && p.t > w[window_ + 1]) ++window_;
   while (window_ > 0 && p.t < w[window_]) --window_;
@@ -174,9 +179,11 @@ void TrajectoryChecker::ErrorPiece(const ErrorValues& b, const ErrorAt& at) {
       return x.q[q];
     };
   };
+  const double floor_b = last_floor_;
   for (int q = 0; q < kErrorCount; ++q) {
     if (Active(q, a.p.t)) Refine(q, a.p.t, a.q[q], b.p.t, b.q[q], eval(q));
   }
+  last_floor_ = floor_b;  // of b, not of the refinement points
 }
 
 void TrajectoryChecker::Cut(const ErrorPoint& b, const ErrorAt& at) { ErrorPiece(PrepareError(b), at); }
@@ -295,7 +302,8 @@ void TrajectoryChecker::Invariants(const CheckPoint& p) {
   record_.t_last = p.t;
   record_.e_norm_last = p.e_norm.v;
   record_.theta_hat_last = p.theta_hat;
-  record_.floor_final = ErrorFloor(p.e, p.e_norm.v, s_.rtol, s_.atol);
+  // The step end was the last point CountError saw: its floor is already known.
+  record_.floor_final = std::isnan(last_floor_) ? ErrorFloor(p.e, p.e_norm.v, s_.rtol, s_.atol) : last_floor_;
   // Lemma 1 (hysteresis) or Lemma 2 (dead zone): |deviation| ≤ band.
   const double dev = std::abs(p.deviation);
   record_.deviation_max = std::max(record_.deviation_max, dev);

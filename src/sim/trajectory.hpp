@@ -160,6 +160,7 @@ class TrajectoryChecker {
   ErrorValues last_error_;      // the last point of the ‖e‖ quantities (Start, Cut or Step)
   ControlValues last_control_;  // the last step end (Start or Step)
   std::size_t window_ = 0;      // cursor: the window of the last point
+  double last_floor_ = std::numeric_limits<double>::quiet_NaN();  // ErrorFloor of CountError's last point
 };
 
 }  // namespace trackbound

@@ -904,7 +904,7 @@ TEST_CASE("NDF: dense output against the closed form", "[ndf]") {
   double worst_value = 0.0, worst_derivative = 0.0;  // the excess over the end errors, in τ, τ/h
   double max_end_err = 0.0, max_ld = 0.0;
   long value_bad = 0, derivative_bad = 0, exact_end = 0, ld_true = 0, ld_false_left = 0;
-  long steps_seen = 0;
+  long steps_seen = 0, with_rate_same = 0, with_rate_points = 0;
   double prev_right = kNaN, err_left = 0.0;  // error at the step's left end (z0 is exact)
   bool increasing = true, contiguous = true;
   const Run r = Solve(
@@ -926,6 +926,14 @@ TEST_CASE("NDF: dense output against the closed form", "[ndf]") {
         exact_end += (out[0] == z[0] && out[1] == z[1]) ? 1 : 0;
         for (double theta : {0.0, 0.25, 0.5, 0.75, 1.0}) {
           const double t = tl + theta * h;
+          // AtWithRate gives what At(t, 0) and At(t, 1) give, bit for bit.
+          double both[2], rate[2], zero[2], one[2];
+          dense.AtWithRate(t, both, rate);
+          dense.At(t, 0, zero);
+          dense.At(t, 1, one);
+          ++with_rate_points;
+          with_rate_same += (both[0] == zero[0] && both[1] == zero[1] && rate[0] == one[0] &&
+                             rate[1] == one[1]) ? 1 : 0;
           for (int k = 0; k <= 1; ++k) {
             dense.At(t, k, out);
             const double e = std::max(std::abs(out[0] - exact(t, k, 0)),
@@ -965,6 +973,7 @@ TEST_CASE("NDF: dense output against the closed form", "[ndf]") {
   CHECK(steps_seen == r.stats().steps);
   // The dense output.
   CHECK(exact_end == steps_seen);
+  CHECK(with_rate_same == with_rate_points);
   CHECK(value_bad == 0);
   CHECK(derivative_bad == 0);
   // The global error itself: no damping, so it grows about linearly over the 1.6 periods;
