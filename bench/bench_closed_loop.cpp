@@ -3,13 +3,20 @@
 // tolerances, with the relative error of theta_hat(20 s) against a CVODE run at 1000x tighter.
 //
 //   build/bench_closed_loop [--quick]
+//   build/bench_closed_loop --breakdown [reps]
 //
 // --quick runs fewer repetitions and skips the slow explicit runs of Example 1.
+// --breakdown prints where one run's time goes, for ndf and cvode at the defaults: the
+// integration alone (IntegrateSteps with an observer that does nothing), with the checks at every
+// accepted step (output_dt = horizon), and with the 0.01 s output grid too. The three are
+// interleaved run by run, so that a slower moment of the machine affects all three alike; the
+// median and the best of `reps` runs (default 300 for Example 2, 60 for Example 1).
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <vector>
 
@@ -42,9 +49,66 @@ Row Measure(const ClosedLoop& loop, const TheoremBound& bound, const SimulationO
   return row;
 }
 
+class NullObserver : public StepObserver {
+ public:
+  void OnStart(double, const double*) override {}
+  void OnStep(double, double, const double*, const DenseOutput&) override {}
+};
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+double Best(const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); }
+
+int Breakdown(int reps_arg) {
+  std::printf("%-8s %-7s %-9s %16s %16s %16s %12s %12s\n", "example", "method", "statistic",
+              "integrate_ms", "step_checks_ms", "grid_0.01_ms", "checks_steps", "checks_all");
+  for (int example : {2, 1}) {
+    const ClosedLoop loop(ExampleByNumber(example));
+    const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+    const int reps = reps_arg > 0 ? reps_arg : (example == 2 ? 300 : 60);
+    for (Method method : {Method::kNdf, Method::kCvode}) {
+      SimulationOptions grid;
+      grid.integrator.method = method;
+      SimulationOptions steps = grid;
+      steps.output_dt = steps.horizon;
+      std::vector<double> t_int, t_steps, t_grid;
+      for (int r = 0; r < reps; ++r) {
+        const auto t0 = std::chrono::steady_clock::now();
+        {
+          const ClosedLoopSystem system(loop);
+          NullObserver nothing;
+          IntegrateSteps(system, loop.InitialState(), 0.0, grid.horizon, grid.integrator, nothing);
+        }
+        const auto t1 = std::chrono::steady_clock::now();
+        Simulate(loop, bound, steps);
+        const auto t2 = std::chrono::steady_clock::now();
+        Simulate(loop, bound, grid);
+        const auto t3 = std::chrono::steady_clock::now();
+        t_int.push_back(std::chrono::duration<double>(t1 - t0).count());
+        t_steps.push_back(std::chrono::duration<double>(t2 - t1).count());
+        t_grid.push_back(std::chrono::duration<double>(t3 - t2).count());
+      }
+      const auto row = [&](const char* name, double i, double st, double g) {
+        std::printf("%-8d %-7s %-9s %16.3f %16.3f %16.3f %11.0f%% %11.0f%%\n", example,
+                    ToString(method).c_str(), name, 1e3 * i, 1e3 * st, 1e3 * g,
+                    100.0 * (st - i) / st, 100.0 * (g - i) / g);
+      };
+      row("median", Median(t_int), Median(t_steps), Median(t_grid));
+      row("best", Best(t_int), Best(t_steps), Best(t_grid));
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc > 1 && std::strcmp(argv[1], "--breakdown") == 0) {
+    return Breakdown(argc > 2 ? std::atoi(argv[2]) : 0);
+  }
   const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
   std::printf("%-8s %-7s %-8s %-8s %-9s %10s %9s %10s %14s %9s %s\n", "example", "method", "rtol",
               "atol", "output_dt", "rhs_evals", "steps", "median_ms", "theta_hat(T)", "rel_err",

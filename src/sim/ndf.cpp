@@ -68,7 +68,7 @@ class Ndf final : public DenseOutput {
         jac_buffer_(static_cast<std::size_t>(n_) * static_cast<std::size_t>(n_)) {
     for (auto& v : D_) v = Vec::Zero(n_);
     for (auto& v : dense_D_) v = Vec::Zero(n_);
-    for (Vec* v : {&y_, &y_pred_, &y_new_, &d_, &dy_, &f_, &psi_, &scale_, &work_}) {
+    for (Vec* v : {&y_, &y_pred_, &y_new_, &d_, &dy_, &f_, &psi_, &inv_scale_, &work_}) {
       *v = Vec::Zero(n_);
     }
     J_ = Mat::Zero(n_, n_);
@@ -347,23 +347,35 @@ class Ndf final : public DenseOutput {
         have_rate_ = true;
         if (rate_ > 0.9) return false;  // diverging or too slow
       }
-      if (have_rate_ && rate_ / (1.0 - rate_) * dy_norm < newton_tol_) return true;
+      if (have_rate_ && rate_ * dy_norm < newton_tol_ * (1.0 - rate_)) return true;  // ρ ≤ 0.9
       dy_norm_old = dy_norm;
     }
     return false;
   }
 
-  void Scale(const Vec& y) { scale_ = (o_.rtol * y.array().abs() + o_.atol).matrix(); }
+  // The weights of the error norm, 1 / (rtol |y_i| + atol), kept as reciprocals: Norm is called
+  // at every Newton iteration, and a product is several times cheaper than a division.
+  void Scale(const Vec& y) { inv_scale_ = (o_.rtol * y.array().abs() + o_.atol).inverse().matrix(); }
   // Weighted RMS norm with the weights of the last Scale().
   double Norm(const Vec& x) const {
-    return std::sqrt((x.array() / scale_.array()).square().sum() / n_);
+    return std::sqrt((x.array() * inv_scale_.array()).square().sum() * inv_n_);
   }
 
   // D_0..D_k ← (R(k, ρ) U)ᵀ D_0..D_k: the differences of the same interpolant on spacing ρ h.
   void Rescale(int order, double factor) {
-    double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1], U[kMaxNdfOrder + 1][kMaxNdfOrder + 1];
+    // U = R(k, 1) does not depend on the step: its entries for order k are the leading block of
+    // those for the highest order, computed once.
+    static const auto U = [] {
+      std::array<std::array<double, kMaxNdfOrder + 1>, kMaxNdfOrder + 1> u{};
+      double r[kMaxNdfOrder + 1][kMaxNdfOrder + 1];
+      ComputeR(kMaxNdfOrder, 1.0, r);
+      for (int i = 0; i <= kMaxNdfOrder; ++i) {
+        for (int j = 0; j <= kMaxNdfOrder; ++j) u[i][j] = r[i][j];
+      }
+      return u;
+    }();
+    double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1];
     ComputeR(order, factor, R);
-    ComputeR(order, 1.0, U);
     std::array<Vec, kMaxNdfOrder + 1> old;
     for (int j = 0; j <= order; ++j) old[static_cast<std::size_t>(j)] = D_[j];
     for (int i = 0; i <= order; ++i) {
@@ -397,7 +409,8 @@ class Ndf final : public DenseOutput {
   double t_ = 0.0, h_abs_ = 0.0, h_min_ = 0.0, newton_tol_ = 1e-3;
   int order_ = 1, n_equal_steps_ = 0;
   std::array<Vec, kMaxNdfOrder + 3> D_;
-  Vec y_, y_pred_, y_new_, d_, dy_, f_, psi_, scale_, work_;
+  Vec y_, y_pred_, y_new_, d_, dy_, f_, psi_, inv_scale_, work_;
+  const double inv_n_ = 1.0 / n_;
   Mat J_;
   Eigen::PartialPivLU<Mat> lu_;
   double lu_c_ = std::numeric_limits<double>::quiet_NaN();  // the c that lu_ factors I − c J for

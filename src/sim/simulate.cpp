@@ -106,6 +106,8 @@ class SimulationObserver : public StepObserver {
         trace_(trace), n_(loop.order()), z_(static_cast<std::size_t>(loop.state_size())),
         z_dot_(static_cast<std::size_t>(loop.state_size())) {
     sum_.grid_e_norm.assign(grid.size(), kNaN);
+    ts_.reserve(grid.size());
+    es_.reserve(grid.size());
     pb_norm_ = loop.controller().PB().norm();
   }
 
@@ -120,11 +122,11 @@ class SimulationObserver : public StepObserver {
   }
 
   void OnStep(double t_left, double t_right, const double* z, const DenseOutput& dense) override {
-    const auto error_at = [&](double t) {
+    const TrajectoryChecker::ErrorAt error_at = [&](double t) {
       dense.AtWithRate(t, z_.data(), z_dot_.data());
       return MakeErrorPoint(t, z_.data(), z_dot_.data(), n_);
     };
-    const auto check_at = [&](double t) {
+    const TrajectoryChecker::CheckAt check_at = [&](double t) {
       dense.AtWithRate(t, z_.data(), z_dot_.data());
       return loop_.Check(t, z_.data(), z_dot_.data(), terms_);
     };
