@@ -5,6 +5,7 @@ add_library(trackbound_core
   controller.cpp
   bounds.cpp
   examples.cpp
+  expression.cpp
   plant.cpp)
 target_include_directories(trackbound_core PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(trackbound_core PUBLIC Eigen3::Eigen PRIVATE trackbound_warnings)
