@@ -18,6 +18,7 @@ std::string Regressor::Describe() const {
     case RegressorKind::kPower: return x(i) + "^" + std::to_string(power);
     case RegressorKind::kAbsTimes: return "|" + x(i) + "| " + x(j);
     case RegressorKind::kSine: return "sin(" + x(i) + ")";
+    case RegressorKind::kExpression: return expression ? expression->text() : "?";
   }
   return "?";
 }
@@ -32,6 +33,16 @@ void Plant::Validate() const {
     if (!std::isfinite(a[k])) ThrowViolation("plant.a[" + std::to_string(k) + "]", a[k], "finite");
     const Regressor& y = regressors[k];
     const std::string key = "plant.regressors[" + std::to_string(k) + "]";
+    if (y.kind == RegressorKind::kExpression) {
+      if (!y.expression) ThrowViolation(key, "(none)", "an expression");
+      for (const Expression::Instruction& in : y.expression->program()) {
+        if (in.op == Expression::Op::kState && in.index >= order) {
+          ThrowViolation(key, y.expression->text(), "uses x1..x" + std::to_string(order) + " only");
+        }
+        if (in.op == Expression::Op::kConstant) ThrowViolation(key, y.expression->text(), "no named constants");
+      }
+      continue;
+    }
     if (y.i < 0 || y.i >= order) ThrowViolation(key + ".i", y.i + 1, "1 <= i <= n");
     if ((y.kind == RegressorKind::kQuadraticSine || y.kind == RegressorKind::kAbsTimes) &&
         (y.j < 0 || y.j >= order)) {

@@ -4,10 +4,12 @@
 // Sign convention (docs/theory.md §1): the a_i enter (1) with a plus sign on the left, so a plant written
 // ẋ = a σ(x) + b u has a_1 = −a with Y_1 = σ(x).
 
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "core/dual.hpp"
+#include "core/expression.hpp"
 #include "core/reference.hpp"
 
 namespace trackbound {
@@ -21,6 +23,7 @@ enum class RegressorKind {
   kPower,          // x_i^p, integer p ≥ 1
   kAbsTimes,       // |x_i| x_j   (quadratic damping)
   kSine,           // sin(x_i)
+  kExpression,     // any expression of x1..xn and t (core/expression.hpp), as the study wrote it
 };
 
 struct Regressor {
@@ -30,6 +33,8 @@ struct Regressor {
   int power = 1;       // p (kPower)
   double gain = 1.0;   // kStateSinTime
   double omega = 0.0;  // kStateSinTime, rad/s
+  // kExpression: parsed once, shared by every copy of the plant (immutable).
+  std::shared_ptr<const Expression> expression;
 
   // Y(X, t). T is double or Dual (for dv/dt along the flow).
   template <class T>
@@ -50,6 +55,8 @@ struct Regressor {
         return abs(X[i]) * X[j];
       case RegressorKind::kSine:
         return sin(X[i]);
+      case RegressorKind::kExpression:
+        return expression->Evaluate(X, t, nullptr);
     }
     return T(0.0);
   }

@@ -80,9 +80,18 @@ std::string Join(const std::vector<std::string>& items) {
 }
 
 Regressor ParseRegressor(const Reader& r, const toml::node& n, const std::string& key, int order) {
+  if (n.is_string()) {
+    // An expression of x1..xn and t (docs/study-files.md, "Expressions").
+    ExpressionSymbols symbols;
+    symbols.states = order;
+    Regressor y;
+    y.kind = RegressorKind::kExpression;
+    y.expression = std::make_shared<const Expression>(r.ParseExpression(n, key, symbols));
+    return y;
+  }
   const toml::table* t = n.as_table();
   if (t == nullptr) {
-    r.Fail(&n, key, "each regressor is a table such as { kind = \"sigmoid\", i = 1 }");
+    r.Fail(&n, key, "each regressor is an expression such as \"sin(x1)\" or a table such as { kind = \"sigmoid\", i = 1 }");
   }
   r.CheckKeys(*t, key + ".", {"kind", "i", "j", "power", "gain", "omega"});
   std::vector<std::string> kind_names;

@@ -11,6 +11,7 @@
 #include <toml++/toml.h>
 #include <vector>
 
+#include "core/expression.hpp"
 #include "core/validate.hpp"
 #include "study/distribution.hpp"
 
@@ -28,6 +29,31 @@ class Reader {
     if (!key.empty() && msg.rfind(key + " = ", 0) != 0) os << key << ": ";  // no "k: k = ..."
     os << msg;
     throw InvalidInput(os.str());
+  }
+
+  // An expression (a TOML string) refused: file:line:column, the column of the offending
+  // character in the line (the string's opening quote plus the expression's own column; exact
+  // for strings without escapes).
+  [[noreturn]] void FailExpression(const toml::node* node, const std::string& key,
+                                   const ExpressionError& e) const {
+    std::ostringstream os;
+    os << file_;
+    if (node != nullptr && node->source().begin.line > 0) {
+      os << ":" << node->source().begin.line << ":" << node->source().begin.column + e.column();
+    }
+    os << ": " << key << ": " << e.reason();
+    throw InvalidInput(os.str());
+  }
+  // A TOML string parsed as an expression of the given symbols.
+  Expression ParseExpression(const toml::node& n, const std::string& key,
+                             const ExpressionSymbols& symbols) const {
+    const auto* s = n.as_string();
+    if (s == nullptr) Fail(&n, key, std::string("wrong type: expected an expression (a string), got ") + TypeName(n));
+    try {
+      return Expression::Parse(s->get(), symbols);
+    } catch (const ExpressionError& e) {
+      FailExpression(&n, key, e);
+    }
   }
 
   void CheckKeys(const toml::table& t, const std::string& prefix,

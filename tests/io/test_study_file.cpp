@@ -3,9 +3,11 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 
+#include "core/bounds.hpp"
 #include "core/examples.hpp"
 #include "core/validate.hpp"
 #include "io/study_file.hpp"
+#include "sim/simulate.hpp"
 
 using namespace trackbound;
 using Catch::Matchers::Contains;
@@ -156,6 +158,55 @@ TEST_CASE("A general plant written out in full is Example 2", "[study_file]") {
   CHECK(c.actuator.dead_zone.b_l == e.actuator.dead_zone.b_l);
   CHECK(c.controller.Q == e.controller.Q);
   CHECK(c.x0 == e.x0);
+}
+
+// Example 2 with its regressors written as expressions (lines 8-10 as in kGeneral).
+std::string Expressions() {
+  std::string text = General("  { kind = \"sigmoid\", i = 1 },\n", "  \"sigmoid(x1)\",\n");
+  const auto swap = [&](const std::string& from, const std::string& to) {
+    const std::size_t at = text.find(from);
+    REQUIRE(at != std::string::npos);
+    text.replace(at, from.size(), to);
+  };
+  swap("{ kind = \"quadratic_sine\", i = 1, j = 2 }", "\"(x2^2 + 2*x1)*sin(x2)\"");
+  swap("{ kind = \"state_sin_time\", i = 1, gain = 0.5, omega = 3 }", "\"0.5*x1*sin(3*t)\"");
+  return text;
+}
+
+TEST_CASE("Regressors written as expressions are Example 2", "[study_file][expression]") {
+  const ClosedLoopConfig c = Nominal(Expressions());
+  REQUIRE(c.plant.regressors.size() == 3);
+  CHECK(c.plant.regressors[0].kind == RegressorKind::kExpression);
+  CHECK(c.plant.regressors[1].Describe() == "(x2^2 + 2*x1)*sin(x2)");
+  // The same closed loop: θ̂(20) and every sup agree with the built-in regressors to 1e-12
+  // (the programs round as the built-in formulas do; measured: bit for bit).
+  const ClosedLoop a(c), b(Example2());
+  const SimulationOptions o;
+  const RunSummary ra = Simulate(a, MakeTheoremBound(a, CertifiedD0(a)), o);
+  const RunSummary rb = Simulate(b, MakeTheoremBound(b, CertifiedD0(b)), o);
+  REQUIRE(ra.status.ok());
+  CHECK(ra.theta_hat_final == Approx(rb.theta_hat_final).epsilon(1e-12));
+  CHECK(ra.trajectory.e_scaled.value == Approx(rb.trajectory.e_scaled.value).epsilon(1e-12));
+  CHECK(ra.trajectory.v_abs.value == Approx(rb.trajectory.v_abs.value).epsilon(1e-12));
+  CHECK(ra.trajectory.v_ratio.value == Approx(rb.trajectory.v_ratio.value).epsilon(1e-12));
+  CHECK(ra.trajectory.d0.value == Approx(rb.trajectory.d0.value).epsilon(1e-12));
+  CHECK(ra.stats.steps == rb.stats.steps);
+}
+
+TEST_CASE("A bad expression is refused at its file, line and column", "[study_file][expression]") {
+  // Line 8 is `  "sigmoid(x1)",`: the string's quote is at column 3, so the expression's column c
+  // is the line's column 3 + c.
+  const auto bad = [](const std::string& expression) {
+    return Parse(General("  { kind = \"sigmoid\", i = 1 },\n", "  \"" + expression + "\",\n"));
+  };
+  REQUIRE_THROWS_WITH(bad("sigmoid(x3)"),
+                      Contains("bad.toml:8:12: plant.regressors[0]: unknown symbol 'x3': the plant's states are x1..x2"));
+  REQUIRE_THROWS_WITH(bad("sin(x1"), Contains("bad.toml:8:10: plant.regressors[0]: missing ')'"));
+  REQUIRE_THROWS_WITH(bad("cos(x1, x2)"), Contains("bad.toml:8:4: plant.regressors[0]: cos takes 1 argument, got 2"));
+  REQUIRE_THROWS_WITH(bad("x1/(1 - 1)"), Contains("bad.toml:8:8: plant.regressors[0]: division by a constant zero"));
+  REQUIRE_THROWS_WITH(bad("x1 ** 2"), Contains("bad.toml:8:8: plant.regressors[0]: unexpected '*'"));
+  REQUIRE_THROWS_WITH(Parse(General("  { kind = \"sigmoid\", i = 1 },\n", "  42,\n")),
+                      Contains("bad.toml:8: plant.regressors[0]: each regressor is an expression"));
 }
 
 TEST_CASE("A regressor gives exactly the keys its kind uses", "[study_file]") {
