@@ -14,7 +14,7 @@ endfunction()
 
 trackbound_test(test_core trackbound_core
   core/test_controller.cpp core/test_plant_actuator.cpp core/test_bounds.cpp core/test_jacobian.cpp
-  core/test_expression.cpp)
+  core/test_expression.cpp core/test_time_function.cpp)
 trackbound_test(test_sim trackbound_sim
   sim/test_integrators.cpp sim/test_hysteresis.cpp sim/test_examples.cpp sim/test_trajectory.cpp
   sim/test_ndf.cpp)

@@ -154,7 +154,7 @@ int RunSimulate(const SimulateArgs& args) {
     output = args.output.empty() ? default_output : args.output;
     if (RefuseOverwrite("simulate", output, args.force)) return kExitBadInput;
   }
-  const TheoremBound bound = MakeTheoremBound(*loop, CertifiedD0(*loop));
+  const TheoremBound bound = MakeTheoremBound(*loop, CertifiedD0(*loop, options.horizon));
   // The point goes through the same checks and decision table as a study sample.
   StudySpec spec;
   spec.name = loop->config().name;

@@ -345,7 +345,7 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   if (RefuseOverwrite("replay", output, force)) return kExitBadInput;
   try {
     const ClosedLoop loop(config, false);
-    const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+    const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop, spec.simulation.horizon));
     const auto parent = std::filesystem::path(output).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent);
     io::WriteSimulationFile(output, loop, bound, spec.simulation, r, trace);

@@ -6,6 +6,7 @@ add_library(trackbound_core
   bounds.cpp
   examples.cpp
   expression.cpp
+  time_function.cpp
   plant.cpp)
 target_include_directories(trackbound_core PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(trackbound_core PUBLIC Eigen3::Eigen PRIVATE trackbound_warnings)

@@ -5,7 +5,7 @@
 
 namespace trackbound {
 
-double CertifiedD0(const ClosedLoop& loop) {
+double CertifiedD0(const ClosedLoop& loop, double horizon) {
   const ClosedLoopConfig& c = loop.config();
   const int n = c.plant.order;
   double actuator_part = 0.0;
@@ -26,8 +26,8 @@ double CertifiedD0(const ClosedLoop& loop) {
   }
   // A bound computed in floating point is rounded outward: the few roundings above (and those of
   // the empirical sup it is compared with) are covered by 32 units of round-off.
-  const double sum = std::abs(c.plant.b) * actuator_part + c.plant.disturbance.Sup() +
-                     c.reference.SupDerivative(n);
+  const double sum = std::abs(c.plant.b) * actuator_part + c.plant.disturbance.Sup(horizon) +
+                     c.reference.SupDerivative(n, horizon);
   return sum * (1.0 + 32.0 * std::numeric_limits<double>::epsilon() / 2.0);
 }
 

@@ -1,4 +1,6 @@
 #pragma once
+
+#include <limits>
 // Theorem 1's guarantees (31)–(36) for one closed loop, and the certified d0 (docs/theory.md).
 
 #include <algorithm>
@@ -12,7 +14,10 @@ namespace trackbound {
 // "The certified d0"):
 //   hysteresis: |d1(t)| ≤ max(|u(0) − c v(0)|, (c − B1)/α);  dead zone: |d2| ≤ |m| max(b_r, −b_l).
 // Example 1: 31.5685, Example 2: 3.1 (each rounded up by 32 units of round-off).
-double CertifiedD0(const ClosedLoop& loop);
+// The sups of d and x_d^{(n)} are over 0 ≤ t ≤ horizon: sinusoids are bounded for all t (the
+// horizon does not matter); a reference or disturbance written as an expression is bounded by
+// branch and bound over [0, horizon] (TimeFunction::CertifiedSup), +inf for an infinite horizon.
+double CertifiedD0(const ClosedLoop& loop, double horizon = std::numeric_limits<double>::infinity());
 
 // The constants of (19), (20), (24) and (31)–(35) for a chosen d0.
 struct TheoremBound {

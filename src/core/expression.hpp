@@ -86,7 +86,8 @@ class Expression {
 };
 
 // The scalar functions the programs need, for double and the dual numbers alike. sign and the
-// branches of abs, min and max have derivative 0 and the chosen branch's derivative.
+// branches of abs, min and max have derivative 0 and the chosen branch's derivative. A scalar
+// with its own overloads in namespace trackbound (Interval, core/taylor.hpp) is found by ADL.
 namespace expression_ops {
 using std::abs, std::cos, std::exp, std::log, std::sin, std::sqrt, std::tanh, std::tan;
 inline double tan_of(double a) { return std::tan(a); }
@@ -129,6 +130,14 @@ T sign_of(const T& a) {
   return T(v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0));
 }
 template <class T>
+T min_of(const T& a, const T& b) {
+  return Value(b) < Value(a) ? b : a;
+}
+template <class T>
+T max_of(const T& a, const T& b) {
+  return Value(b) > Value(a) ? b : a;
+}
+template <class T>
 T sigmoid_of(const T& a) {
   using std::tanh;
   return tanh(a * 0.5);  // (1 − e^{−a}) / (1 + e^{−a}), overflow-free, as in (37)
@@ -163,14 +172,8 @@ T Expression::Evaluate(const T* x, const T& t, const double* constants) const {
       case Op::kTanh: stack[top - 1] = tanh(stack[top - 1]); break;
       case Op::kSigmoid: stack[top - 1] = sigmoid_of(stack[top - 1]); break;
       case Op::kSign: stack[top - 1] = sign_of(stack[top - 1]); break;
-      case Op::kMin:
-        --top;
-        if (Value(stack[top]) < Value(stack[top - 1])) stack[top - 1] = stack[top];
-        break;
-      case Op::kMax:
-        --top;
-        if (Value(stack[top]) > Value(stack[top - 1])) stack[top - 1] = stack[top];
-        break;
+      case Op::kMin: --top; stack[top - 1] = min_of(stack[top - 1], stack[top]); break;
+      case Op::kMax: --top; stack[top - 1] = max_of(stack[top - 1], stack[top]); break;
     }
   }
   return stack[0];

@@ -2,9 +2,13 @@
 // Reference trajectory x_d(t) with its first n derivatives in closed form (Assumption 1).
 
 #include <cmath>
+#include <limits>
+#include <memory>
 #include <numbers>
 #include <string>
 #include <vector>
+
+#include "core/time_function.hpp"
 
 namespace trackbound {
 
@@ -20,9 +24,28 @@ struct Sinusoid {
 struct Reference {
   double offset = 0.0;
   std::vector<Sinusoid> terms;
+  // Or x_d(t) written as an expression (then offset and terms are unused).
+  std::shared_ptr<const TimeFunction> function;
+  // For a function: a certified sup of |x_d^{(certified_order)}| over [0, certified_horizon]
+  // (TimeFunction::CertifiedSup), computed once for a study by Certify: branch and bound is too
+  // slow to repeat for every sample.
+  int certified_order = -1;
+  double certified_horizon = 0.0;
+  double certified_sup = std::numeric_limits<double>::infinity();
+
+  void Certify(int order, double horizon) {
+    if (!function) return;
+    certified_order = order;
+    certified_horizon = horizon;
+    certified_sup = function->CertifiedSup(order, horizon);
+  }
 
   // out[k] = x_d^{(k)}(t) for k = 0..order.
   void Derivatives(double t, int order, double* out) const {
+    if (function) {
+      function->Derivatives(t, order, out);
+      return;
+    }
     for (int k = 0; k <= order; ++k) out[k] = (k == 0) ? offset : 0.0;
     for (const Sinusoid& s : terms) {
       const double arg = s.omega * t + s.phase;
@@ -37,8 +60,14 @@ struct Reference {
     }
   }
 
-  // A certified bound on sup_t |x_d^{(k)}(t)|: Σ_j |A_j| |ω_j|^k (exact for a single term).
-  double SupDerivative(int k) const {
+  // A certified bound on sup |x_d^{(k)}(t)| over 0 ≤ t ≤ horizon: for sinusoids Σ_j |A_j| |ω_j|^k
+  // over all t (exact for a single term); for a function the certified value if it covers k and
+  // the horizon, else computed now.
+  double SupDerivative(int k, double horizon = std::numeric_limits<double>::infinity()) const {
+    if (function) {
+      if (certified_order == k && certified_horizon >= horizon) return certified_sup;
+      return function->CertifiedSup(k, horizon);
+    }
     double sup = (k == 0) ? std::abs(offset) : 0.0;
     for (const Sinusoid& s : terms) sup += std::abs(s.amplitude) * std::pow(std::abs(s.omega), k);
     return sup;
@@ -51,22 +80,38 @@ struct Disturbance {
   std::vector<Sinusoid> terms;
   double step_amplitude = 0.0;  // d gains this value for t ≥ step_time
   double step_time = 0.0;       // s
+  // Or d(t) written as an expression, added to the above (which are then zero).
+  std::shared_ptr<const TimeFunction> function;
+  // For a function: its certified sup over [0, certified_horizon] (Certify).
+  double certified_horizon = 0.0;
+  double certified_sup = std::numeric_limits<double>::infinity();
+
+  void Certify(double horizon) {
+    if (!function) return;
+    certified_horizon = horizon;
+    certified_sup = function->CertifiedSup(0, horizon);
+  }
 
   double operator()(double t) const {
     double d = (step_amplitude != 0.0 && t >= step_time) ? step_amplitude : 0.0;
     for (const Sinusoid& s : terms) d += s.amplitude * std::sin(s.omega * t + s.phase);
+    if (function) d += (*function)(t);
     return d;
   }
-  // dd/dt (the step contributes nothing away from its jump).
+  // dd/dt (the step contributes nothing away from its jump, nor sign() away from its).
   double Rate(double t) const {
     double r = 0.0;
     for (const Sinusoid& s : terms) r += s.amplitude * s.omega * std::cos(s.omega * t + s.phase);
+    if (function) r += function->Rate(t);
     return r;
   }
-  // Certified sup_t |d(t)|: Σ |A_j| + |step|.
-  double Sup() const {
+  // Certified sup |d(t)| over 0 ≤ t ≤ horizon: Σ |A_j| + |step| (+ the function's).
+  double Sup(double horizon = std::numeric_limits<double>::infinity()) const {
     double sup = std::abs(step_amplitude);
     for (const Sinusoid& s : terms) sup += std::abs(s.amplitude);
+    if (function) {
+      sup += certified_horizon >= horizon ? certified_sup : function->CertifiedSup(0, horizon);
+    }
     return sup;
   }
 };

@@ -442,7 +442,24 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
 
   // [reference]
   if (const toml::table* rf = r.Table(root, "reference")) {
-    r.CheckKeys(*rf, "reference.", {"offset", "terms", "amplitude", "omega", "phase"});
+    r.CheckKeys(*rf, "reference.", {"offset", "terms", "amplitude", "omega", "phase", "x_d"});
+    if (const toml::node* xd = rf->get("x_d")) {
+      // x_d(t) as an expression of t (docs/study-files.md, "Expressions"): its derivatives are
+      // exact (Taylor series) and its sup certified over the horizon, below.
+      for (const char* other : {"offset", "terms", "amplitude", "omega", "phase"}) {
+        if (const toml::node* o = rf->get(other)) {
+          r.Fail(o, std::string("reference.") + other, "give x_d or the sinusoid keys, not both");
+        }
+      }
+      const ExpressionSymbols symbols;  // t only
+      Expression e = r.ParseExpression(*xd, "reference.x_d", symbols);
+      spec.base.reference = Reference{};
+      try {
+        spec.base.reference.function = std::make_shared<const TimeFunction>(std::move(e), /*smooth=*/true);
+      } catch (const InvalidInput& ex) {
+        r.Fail(xd, "reference.x_d", ex.what());
+      }
+    }
     if (general && rf->empty()) {
       // An empty table would leave x_d = 0; only the offset (0) and phases (0) may be left out.
       r.Fail(rf, "reference",
@@ -477,10 +494,21 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   // [disturbance]
   if (const toml::table* ds = r.Table(root, "disturbance")) {
     const toml::node* kv = ds->get("kind");
-    if (kv == nullptr) r.Fail(ds, "disturbance.kind", "missing (none, sinusoids, step, noise)");
-    const std::string kind = r.String(*kv, "disturbance.kind");
+    if (kv == nullptr && ds->get("d") == nullptr) {
+      r.Fail(ds, "disturbance.kind", "missing (none, sinusoids, step, noise, or d = \"an expression of t\")");
+    }
+    const std::string kind = kv == nullptr ? "expression" : r.String(*kv, "disturbance.kind");
     spec.base.plant.disturbance = Disturbance{};
-    if (kind == "none") {
+    if (kind == "expression") {
+      // d(t) as an expression of t: bounded, not necessarily smooth (sign() is allowed); its sup
+      // is certified over the horizon, below.
+      r.CheckKeys(*ds, "disturbance.", {"kind", "d"});
+      const toml::node* d = ds->get("d");
+      if (d == nullptr) r.Fail(ds, "disturbance.d", "missing (kind = \"expression\" needs d = \"...\")");
+      ExpressionSymbols symbols;
+      spec.base.plant.disturbance.function =
+          std::make_shared<const TimeFunction>(r.ParseExpression(*d, "disturbance.d", symbols), /*smooth=*/false);
+    } else if (kind == "none") {
       r.CheckKeys(*ds, "disturbance.", {"kind"});
     } else if (kind == "sinusoids") {
       r.CheckKeys(*ds, "disturbance.", {"kind", "terms"});
@@ -570,6 +598,25 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       r.Fail(nullptr, "disturbance",
              "components * bandwidth * horizon = " + FormatValue(work) +
                  ". Violated constraint: components * bandwidth (rad/s) * horizon (s) <= 1e7");
+    }
+  }
+
+  // Functions of t written as expressions: their certified sups over the horizon, once for the
+  // study (every sample copies them; no sampled parameter enters these expressions).
+  if (spec.base.reference.function) {
+    spec.base.reference.Certify(n, spec.simulation.horizon);
+    if (!std::isfinite(spec.base.reference.certified_sup)) {
+      r.Fail(root.get("reference"), "reference.x_d",
+             "x_d^(" + std::to_string(n) + ") is not finite somewhere on [0, horizon = " +
+                 FormatValue(spec.simulation.horizon) + "] (x_d must be " + std::to_string(n + 1) +
+                 " times differentiable, Assumption 1)");
+    }
+  }
+  if (spec.base.plant.disturbance.function) {
+    spec.base.plant.disturbance.Certify(spec.simulation.horizon);
+    if (!std::isfinite(spec.base.plant.disturbance.certified_sup)) {
+      r.Fail(root.get("disturbance"), "disturbance.d",
+             "not finite somewhere on [0, horizon = " + FormatValue(spec.simulation.horizon) + "]");
     }
   }
 

@@ -211,7 +211,7 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
   try {
     const std::string assumptions = CheckAssumptions(config);
     const ClosedLoop loop(config, /*enforce_assumptions=*/false);
-    const double d0 = CertifiedD0(loop);
+    const double d0 = CertifiedD0(loop, spec.simulation.horizon);
     const TheoremBound bound = MakeTheoremBound(loop, d0);
     SimulationOptions options = spec.simulation;
     options.envelope_points = spec.envelope_points;

@@ -86,7 +86,7 @@ ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const Cl
     ClosedLoopConfig c = base;
     c.controller = design;
     const ClosedLoop loop(c, /*enforce_assumptions=*/false);
-    const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+    const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop, study.simulation.horizon));
     SimulationOptions options = study.simulation;
     if (spec.scenario_max_steps > 0) options.integrator.max_steps = spec.scenario_max_steps;
     RunSummary s = Simulate(loop, bound, options);

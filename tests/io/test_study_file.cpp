@@ -209,6 +209,46 @@ TEST_CASE("A bad expression is refused at its file, line and column", "[study_fi
                       Contains("bad.toml:8: plant.regressors[0]: each regressor is an expression"));
 }
 
+TEST_CASE("A reference and a disturbance written as expressions", "[study_file][expression]") {
+  // Example 2's reference 2.5 sin t as an expression: the same loop to round-off, and a certified
+  // d0 within the sup's tolerance above the closed form's.
+  const std::string text = General("amplitude = 2.5\nomega = 1\n", "x_d = \"2.5*sin(t)\"\n");
+  const ClosedLoopConfig c = Nominal(text);
+  REQUIRE(c.reference.function);
+  const ClosedLoop a(c), b(Example2());
+  const SimulationOptions o;
+  const double d0a = CertifiedD0(a, o.horizon), d0b = CertifiedD0(b, o.horizon);
+  CHECK(d0a >= d0b);
+  CHECK(d0a <= d0b * (1.0 + kSupRelativeTolerance));
+  const RunSummary ra = Simulate(a, MakeTheoremBound(a, d0a), o);
+  const RunSummary rb = Simulate(b, MakeTheoremBound(b, d0b), o);
+  REQUIRE(ra.status.ok());
+  // x_d and its derivatives by Taylor series differ from the closed form by round-off, so the
+  // runs agree to the integration's sensitivity to it, far inside 1e-9.
+  CHECK(ra.theta_hat_final == Approx(rb.theta_hat_final).epsilon(1e-9));
+  CHECK(ra.trajectory.e_scaled.value == Approx(rb.trajectory.e_scaled.value).epsilon(1e-9));
+
+  // A disturbance with a jump: its sup enters d0 exactly.
+  const std::string dist = General("kind = \"none\"", "d = \"0.2*sign(sin(0.5*t))\"");
+  const ClosedLoop ld(Nominal(dist));
+  CHECK(CertifiedD0(ld, 20.0) == Approx(CertifiedD0(b, 20.0) + 0.2).epsilon(1e-12));
+  CHECK(ld.config().plant.disturbance(1.0) == 0.2);
+
+  // Refusals, at their line and column (x_d is on line 36 of kGeneral).
+  REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\nomega = 1\n", "x_d = \"2.5*sin(x1)\"\n")),
+                      Contains("bad.toml:36:16: reference.x_d: unknown symbol 'x1': no state is allowed here"));
+  REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\nomega = 1\n", "x_d = \"abs(sin(t))\"\n")),
+                      Contains("bad.toml:36: reference.x_d:") && Contains("abs, sign, min and max are not allowed"));
+  REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\nomega = 1\n", "x_d = \"sin(t)\"\nomega = 1\n")),
+                      Contains("reference.omega: give x_d or the sinusoid keys, not both"));
+  REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\nomega = 1\n", "x_d = \"log(t - 1)\"\n")),
+                      Contains("reference.x_d: x_d^(2) is not finite somewhere on [0, horizon = 20]"));
+  REQUIRE_THROWS_WITH(Parse(General("kind = \"none\"", "d = \"1/(t - 3)\"")),
+                      Contains("disturbance.d: not finite somewhere on [0, horizon = 20]"));
+  REQUIRE_THROWS_WITH(Parse(General("kind = \"none\"", "kind = \"expression\"")),
+                      Contains("disturbance.d: missing"));
+}
+
 TEST_CASE("A regressor gives exactly the keys its kind uses", "[study_file]") {
   // Without omega, state_sin_time would be gain x_i sin(0 t) = 0 while its |a_i| still enters θ.
   REQUIRE_THROWS_WITH(Parse(General(", omega = 3 }", " }")),
