@@ -2,7 +2,8 @@
 # Sanitizer and fuzzing runs (part of the test command, scripts/test.sh):
 #   1. the whole test suite built with AddressSanitizer + UndefinedBehaviorSanitizer (GCC);
 #   2. the parallel runner's tests built with ThreadSanitizer;
-#   3. the study-file parser under libFuzzer (clang) for FUZZ_SECONDS (default 60) from a seed corpus.
+#   3. the study-file parser under libFuzzer (clang) for FUZZ_SECONDS (default 60) from a seed corpus,
+#      then the expression parser and its evaluators for half that.
 # These builds leave MPI out (-DTRACKBOUND_MPI=OFF, which also checks that the build without it
 # works): OpenMPI's own allocations would drown LeakSanitizer. The MPI test runs in the Release
 # build of scripts/test.sh.
@@ -30,8 +31,11 @@ TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/ts
 echo "== libFuzzer: study-file parser for ${fuzz_seconds} s"
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \
   -DTRACKBOUND_FUZZ=ON -DTRACKBOUND_BUILD_TESTS=OFF -DTRACKBOUND_BUILD_BENCH=OFF -DTRACKBOUND_MPI=OFF > /dev/null
-cmake --build build-fuzz --target fuzz_study_file
-mkdir -p build-fuzz/corpus
+cmake --build build-fuzz --target fuzz_study_file fuzz_expression
+mkdir -p build-fuzz/corpus build-fuzz/expressions
 ASAN_OPTIONS=detect_leaks=1 build-fuzz/fuzz_study_file -max_total_time="$fuzz_seconds" \
   -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 build-fuzz/corpus tests/fuzz/corpus
+echo "== libFuzzer: expression parser and evaluators for $((fuzz_seconds / 2)) s"
+ASAN_OPTIONS=detect_leaks=1 build-fuzz/fuzz_expression -max_total_time="$((fuzz_seconds / 2))" \
+  -timeout=10 -rss_limit_mb=2048 -max_len=512 -print_final_stats=1 build-fuzz/expressions tests/fuzz/expressions
 echo "sanitizers and fuzzing: clean"

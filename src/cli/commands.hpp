@@ -90,6 +90,10 @@ struct FalsifyArgs {
 };
 int RunFalsifyCommand(const FalsifyArgs& args);
 int RunSummaryCommand(const std::string& file, bool json);
+// The study's nominal loop as trackbound reads it, without simulating: the plant, actuator,
+// reference, disturbance and f of (17) (DescribeModel), P of (15), lambda_min(P), the certified
+// d0 over the horizon, and which of Theorem 1's assumptions hold at the nominal point.
+int RunCheckCommand(const std::string& study_file);
 int RunReplayCommand(const std::string& file, long long sample, const std::string& output, bool json,
                      bool force);
 

@@ -130,6 +130,11 @@ int Main(int argc, char** argv) {
   summary_cmd->add_option("file", summary_file, "HDF5 file written by run")->required();
   summary_cmd->add_flag("--json", summary_json, "one JSON object");
 
+  std::string check_file;
+  CLI::App* check_cmd = app.add_subcommand(
+      "check", "print a study's nominal loop as trackbound reads it (plant, f of (17), P, d0, assumptions), without simulating");
+  check_cmd->add_option("study", check_file, "study file (TOML)")->required();
+
   std::string replay_file, replay_output;
   long long replay_sample = -1;
   bool replay_json = false;
@@ -187,6 +192,7 @@ int Main(int argc, char** argv) {
     if (*tune_cmd) return cli::RunTuneCommand(tune_args);
     if (*falsify_cmd) return cli::RunFalsifyCommand(fal);
     if (*summary_cmd) return cli::RunSummaryCommand(summary_file, summary_json);
+    if (*check_cmd) return cli::RunCheckCommand(check_file);
     if (*replay_cmd) return cli::RunReplayCommand(replay_file, replay_sample, replay_output, replay_json, replay_force);
     if (*hysteresis) return cli::RunHysteresis(hys);
     if (*plot) return cli::RunPlot(plot_file, plot_script, plot_python);

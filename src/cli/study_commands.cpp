@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <sstream>
 #include <thread>
 
 #include "cli/commands.hpp"
@@ -297,6 +298,41 @@ int RunTuneCommand(const TuneArgs& args) {
     std::printf("  written %s (%.1f s)\n", output.c_str(), outcome.wall_s);
   }
   return outcome.optimization.feasible ? kExitOk : kExitRunFailed;
+}
+
+int RunCheckCommand(const std::string& study_file) {
+  StudySpec spec;
+  try {
+    spec = io::LoadStudyFile(study_file);
+    const ClosedLoopConfig nominal = NominalConfig(spec, nullptr);
+    const ClosedLoop loop(nominal, /*enforce_assumptions=*/false);
+    const double d0 = CertifiedD0(loop, spec.simulation.horizon);
+    const TheoremBound bound = MakeTheoremBound(loop, d0);
+    std::ostringstream os;
+    os << "study " << spec.name << " (" << study_file << "), nominal point";
+    if (!spec.parameters.empty()) os << " (medians of " << spec.parameters.size() << " uncertain parameters)";
+    os << "\n" << DescribeModel(nominal);
+    const Eigen::MatrixXd& P = loop.controller().P();
+    os << "P of (15):    [";
+    for (int i = 0; i < P.rows(); ++i) {
+      os << (i == 0 ? "[" : ", [");
+      for (int j = 0; j < P.cols(); ++j) os << (j == 0 ? "" : ", ") << FormatValue(P(i, j));
+      os << "]";
+    }
+    os << "]\n";
+    os << "lambda_min(P) = " << FormatValue(loop.controller().lambda_min_P()) << "\n";
+    os << "certified d0 = " << FormatValue(d0) << " over [0, " << FormatValue(spec.simulation.horizon)
+       << "] (|b| sup|d1 or d2| + sup|d| + sup|x_d^(" << nominal.plant.order << ")|)\n";
+    os << "bound (34) at t = 0: B(0) = " << FormatValue(bound.ErrorBound(0.0)) << ", C of (31) = " << FormatValue(bound.C)
+       << ", theta* = " << FormatValue(bound.theta_star) << "\n";
+    const std::string violated = CheckAssumptions(nominal);
+    os << "assumptions of Theorem 1 at the nominal point: "
+       << (violated.empty() ? "all hold" : "violated: " + violated) << "\n";
+    std::cout << os.str();
+  } catch (const InvalidInput& e) {
+    return BadInput("check", e.what());
+  }
+  return kExitOk;
 }
 
 int RunSummaryCommand(const std::string& file, bool json) {

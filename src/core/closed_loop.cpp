@@ -28,6 +28,69 @@ void ClosedLoopConfig::Validate(bool enforce_assumptions) const {
   }
 }
 
+namespace {
+std::string Understood(const Regressor& y) {
+  return y.kind == RegressorKind::kExpression && y.expression ? y.expression->Canonical() : y.Describe();
+}
+std::string SinusoidSum(double offset, const std::vector<Sinusoid>& terms) {
+  std::string out = offset != 0.0 ? FormatValue(offset) : "";
+  for (const Sinusoid& s : terms) {
+    if (!out.empty()) out += " + ";
+    out += FormatValue(s.amplitude) + "*sin(" + FormatValue(s.omega) + "*t" +
+           (s.phase != 0.0 ? " + " + FormatValue(s.phase) : "") + ")";
+  }
+  return out.empty() ? "0" : out;
+}
+}  // namespace
+
+std::string DescribeModel(const ClosedLoopConfig& c) {
+  const Plant& p = c.plant;
+  const int n = p.order;
+  std::string out = "plant (1):    x^(" + std::to_string(n) + ") =";
+  for (std::size_t i = 0; i < p.a.size(); ++i) {
+    // (1): x^(n) + Σ a_i Y_i = b u + d, so each term enters with −a_i.
+    const double coef = -p.a[i];
+    out += std::string(i == 0 ? " " : (coef < 0.0 ? " - " : " + ")) +
+           (i == 0 && coef < 0.0 ? "-" : "") + FormatValue(std::abs(coef)) + "*" + Understood(p.regressors[i]);
+  }
+  out += std::string(p.a.empty() ? " " : (p.b < 0.0 ? " - " : " + ")) + FormatValue(std::abs(p.b)) + "*u + d(t)\n";
+  out += "              X = [x1";
+  for (int i = 2; i <= n; ++i) out += ", x" + std::to_string(i);
+  out += "] = [x";
+  for (int i = 1; i < n; ++i) out += ", x" + std::string(static_cast<std::size_t>(i), '\'');
+  out += "]\n";
+  const Actuator& act = c.actuator;
+  switch (act.kind) {
+    case ActuatorKind::kBacklashHysteresis:
+      out += "actuator:     backlash-like hysteresis (2): alpha = " + FormatValue(act.hysteresis.alpha) +
+             ", c = " + FormatValue(act.hysteresis.c) + ", B1 = " + FormatValue(act.hysteresis.B1) +
+             ", u(0) = " + FormatValue(act.hysteresis.u0) + "\n";
+      break;
+    case ActuatorKind::kDeadZone:
+      out += "actuator:     dead zone (3): m = " + FormatValue(act.dead_zone.m) + ", b_r = " +
+             FormatValue(act.dead_zone.b_r) + ", b_l = " + FormatValue(act.dead_zone.b_l) + "\n";
+      break;
+    case ActuatorKind::kNone: out += "actuator:     none (u = v)\n"; break;
+  }
+  out += "reference:    x_d(t) = " +
+         (c.reference.function ? c.reference.function->expression().Canonical()
+                               : SinusoidSum(c.reference.offset, c.reference.terms)) + "\n";
+  const Disturbance& d = p.disturbance;
+  std::string dist = SinusoidSum(0.0, d.terms);
+  if (d.step_amplitude != 0.0) {
+    dist = (dist == "0" ? "" : dist + " + ") + FormatValue(d.step_amplitude) + "*[t >= " + FormatValue(d.step_time) + "]";
+  }
+  if (d.function) dist = (dist == "0" ? "" : dist + " + ") + d.function->expression().Canonical();
+  out += "disturbance:  d(t) = " + dist + "\n";
+  out += "f of (17):    f = 1";
+  for (std::size_t i = 0; i < p.regressors.size(); ++i) {
+    const double h = i < c.controller.h_i.size() ? c.controller.h_i[i] : 0.0;
+    out += " + sqrt((" + Understood(p.regressors[i]) + ")^2 + " + FormatValue(h) + ")";
+  }
+  out += " + sqrt(|e|^2 + " + FormatValue(c.controller.h) + ")\n";
+  return out;
+}
+
 std::string CheckAssumptions(const ClosedLoopConfig& c) {
   std::string out;
   const auto add = [&](const std::string& s) { out += (out.empty() ? "" : "; ") + s; };

@@ -46,6 +46,11 @@ struct ClosedLoopConfig {
 // (empty when all hold).
 std::string CheckAssumptions(const ClosedLoopConfig& config);
 
+// The loop as trackbound reads it, one line per part: the plant (1) solved for x^{(n)} with its
+// signs and numbers and the regressors as understood (expressions fully parenthesized), the
+// actuator, x_d(t), d(t), and f of (17). For `trackbound check`, simulate and results files.
+std::string DescribeModel(const ClosedLoopConfig& config);
+
 // Every signal of the loop at one instant, for traces and checks.
 struct LoopSignals {
   double t = 0.0;

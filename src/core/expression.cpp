@@ -378,6 +378,20 @@ Expression Expression::Parse(std::string_view text, const ExpressionSymbols& sym
   return e;
 }
 
+namespace {
+// "(a + b)" → "a + b" when the outer parentheses enclose the whole text (a function's argument
+// needs no second pair).
+std::string StripOuter(const std::string& s) {
+  if (s.size() < 2 || s.front() != '(' || s.back() != ')') return s;
+  int depth = 0;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    depth += s[i] == '(' ? 1 : (s[i] == ')' ? -1 : 0);
+    if (depth == 0 && i + 1 < s.size()) return s;  // the first '(' closes before the end
+  }
+  return s.substr(1, s.size() - 2);
+}
+}  // namespace
+
 std::string Expression::Canonical() const {
   std::vector<std::string> stack;
   for (const Instruction& in : program_) {
@@ -401,10 +415,10 @@ std::string Expression::Canonical() const {
       case Op::kMin: case Op::kMax: {
         const std::string b = stack.back();
         stack.pop_back();
-        stack.back() = std::string(Symbol(in.op)) + "(" + stack.back() + ", " + b + ")";
+        stack.back() = std::string(Symbol(in.op)) + "(" + StripOuter(stack.back()) + ", " + StripOuter(b) + ")";
         break;
       }
-      default: stack.back() = std::string(Symbol(in.op)) + "(" + stack.back() + ")"; break;
+      default: stack.back() = std::string(Symbol(in.op)) + "(" + StripOuter(stack.back()) + ")"; break;
     }
   }
   return stack.empty() ? "0" : stack.back();

@@ -145,6 +145,10 @@ double TimeFunction::CertifiedSup(int k, double horizon) const {
   lower = std::max({lower, point(0.0), point(horizon)});
   double upper = lower;
   int enclosures = 0;
+  const double coefficients = smooth_ ? k + 2 : 1;
+  const int max_enclosures = static_cast<int>(std::clamp(
+      kSupWorkBudget / (static_cast<double>(expression_.program().size()) * coefficients * coefficients),
+      static_cast<double>(kSupMinEnclosures), static_cast<double>(kSupMaxEnclosures)));
   while (!pieces.empty()) {
     const auto [lo, hi] = pieces.back();
     pieces.pop_back();
@@ -156,7 +160,7 @@ double TimeFunction::CertifiedSup(int k, double horizon) const {
       upper = std::max(upper, u);
       continue;
     }
-    if (enclosures >= kSupMaxEnclosures || hi - lo <= horizon * 1e-12) {
+    if (enclosures >= max_enclosures || hi - lo <= horizon * 1e-12) {
       upper = std::max(upper, u);  // still an upper bound, only looser
       continue;
     }

@@ -20,7 +20,13 @@ namespace trackbound {
 // the largest value seen (or of the absolute floor kSupAbsoluteTolerance).
 inline constexpr double kSupRelativeTolerance = 1e-3;
 inline constexpr double kSupAbsoluteTolerance = 1e-12;
+// Work bound of one CertifiedSup: at most kSupMaxEnclosures enclosures, and at most
+// kSupWorkBudget instructions × coefficients² over all of them (at least kSupMinEnclosures), so
+// that a long expression cannot take minutes. Where the budget ends the bound stays certified,
+// only looser.
 inline constexpr int kSupMaxEnclosures = 200000;
+inline constexpr int kSupMinEnclosures = 200;
+inline constexpr double kSupWorkBudget = 2e7;
 inline constexpr int kMaxTimeDerivative = 9;  // x_d^{(n+1)}, n ≤ 8
 
 class TimeFunction {

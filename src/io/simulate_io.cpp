@@ -57,6 +57,7 @@ void WriteParametersGroup(const h5::Group& g, const ClosedLoop& loop) {
   std::string regs;
   for (const Regressor& r : c.plant.regressors) regs += (regs.empty() ? "" : "; ") + r.Describe();
   g.SetAttribute("regressors", regs);
+  g.SetAttribute("model", DescribeModel(c));  // as trackbound reads it: signs, numbers, f of (17)
   g.SetAttribute("b", c.plant.b);
   g.SetAttribute("disturbance_amplitude", Terms(c.plant.disturbance.terms, &Sinusoid::amplitude));
   g.SetAttribute("disturbance_omega", Terms(c.plant.disturbance.terms, &Sinusoid::omega));

@@ -341,6 +341,56 @@ def same_samples(test, a_path, b_path):
                          [b["worst"][k].attrs["sample"] for k in sorted(b["worst"])])
 
 
+class ExpressionStudyTest(unittest.TestCase):
+    """A plant, reference and disturbance written as expressions (studies/pendulum_friction.toml)."""
+
+    def test_check_prints_the_model_as_read(self):
+        p = run("check", os.path.join(STUDIES, "pendulum_friction.toml"))
+        self.assertEqual(p.returncode, 0, p.stderr)
+        out = p.stdout
+        # The plant solved for x'' with the nominal numbers and the signs of (1), as understood.
+        self.assertIn("x^(2) = -0.30000000000000004*x2 - 8*sin(x1) - 0.35*tanh(10 * x2)", out)
+        self.assertIn("dead zone (3): m = 1, b_r = 0.25, b_l = -0.25", out)
+        self.assertIn("x_d(t) = (((0.8 * sin(0.7 * t)) * exp(-0.05 * t)) + (0.4 * tanh(0.5 * (t - 8))))", out)
+        self.assertIn("d(t) = (0.1 * sign(sin(0.9 * t)))", out)
+        self.assertIn("f of (17):    f = 1 + sqrt((x2)^2 + 1)", out)
+        self.assertIn("lambda_min(P) = ", out)
+        self.assertIn("certified d0 = ", out)
+        self.assertIn("assumptions of Theorem 1 at the nominal point: all hold", out)
+
+    def test_run_replay_and_the_model_in_the_file(self):
+        out = os.path.join(WORK, "pendulum.h5")
+        p = run("run", os.path.join(STUDIES, "pendulum_friction.toml"), "-o", out, "--force", "--json", "-q")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        j = json.loads(p.stdout)
+        self.assertEqual(j["samples"], 2000)
+        self.assertEqual(j["classes"]["holds"], 2000)
+        r = run("replay", out, "--sample", "1758", "-o", os.path.join(WORK, "pendulum_1758.h5"), "--force", "--json")
+        self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
+        self.assertTrue(json.loads(r.stdout)["identical"])
+        with h5py.File(os.path.join(WORK, "pendulum_1758.h5"), "r") as f:
+            groups = [g for g in f.values() if isinstance(g, h5py.Group) and "model" in g.attrs]
+            self.assertTrue(groups, list(f.keys()))
+            model = groups[0].attrs["model"]
+            model = model.decode() if isinstance(model, bytes) else model
+            self.assertIn("tanh(10 * x2)", model)
+
+    def test_bad_expressions_name_line_and_column(self):
+        with open(os.path.join(STUDIES, "pendulum_friction.toml")) as f:
+            text = f.read()
+        bad = os.path.join(WORK, "pendulum_bad.toml")
+        with open(bad, "w") as f:
+            f.write(text.replace('"x1*x2"', '"x1*x3"'))
+        line = next(i + 1 for i, l in enumerate(text.splitlines()) if l.startswith("regressors"))
+        column = text.splitlines()[line - 1].index('"x1*x2"') + 1 + 4  # the quote, then x3 at 4
+        p = run("check", bad)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("pendulum_bad.toml:%d:%d: plant.regressors[3]: unknown symbol 'x3'" % (line, column), p.stderr)
+        p = run("run", bad, "-o", os.path.join(WORK, "never.h5"))
+        self.assertEqual(p.returncode, 2)
+        self.assertFalse(os.path.exists(os.path.join(WORK, "never.h5")))
+
+
 class ReliabilityTest(unittest.TestCase):
     """Crash safety, resume, interruption and overwrite protection of `run`."""
 
