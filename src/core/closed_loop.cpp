@@ -32,6 +32,19 @@ namespace {
 std::string Understood(const Regressor& y) {
   return y.kind == RegressorKind::kExpression && y.expression ? y.expression->Canonical() : y.Describe();
 }
+// y in parentheses unless one pair already encloses all of it.
+std::string Parenthesized(const std::string& y) {
+  if (y.size() >= 2 && y.front() == '(' && y.back() == ')') {
+    int depth = 0;
+    bool whole = true;
+    for (std::size_t i = 0; i < y.size(); ++i) {
+      depth += y[i] == '(' ? 1 : (y[i] == ')' ? -1 : 0);
+      if (depth == 0 && i + 1 < y.size()) whole = false;
+    }
+    if (whole) return y;
+  }
+  return "(" + y + ")";
+}
 std::string SinusoidSum(double offset, const std::vector<Sinusoid>& terms) {
   std::string out = offset != 0.0 ? FormatValue(offset) : "";
   for (const Sinusoid& s : terms) {
@@ -85,7 +98,8 @@ std::string DescribeModel(const ClosedLoopConfig& c) {
   out += "f of (17):    f = 1";
   for (std::size_t i = 0; i < p.regressors.size(); ++i) {
     const double h = i < c.controller.h_i.size() ? c.controller.h_i[i] : 0.0;
-    out += " + sqrt((" + Understood(p.regressors[i]) + ")^2 + " + FormatValue(h) + ")";
+    const std::string y = Understood(p.regressors[i]);
+    out += " + sqrt(" + Parenthesized(y) + "^2 + " + FormatValue(h) + ")";
   }
   out += " + sqrt(|e|^2 + " + FormatValue(c.controller.h) + ")\n";
   return out;
