@@ -67,6 +67,14 @@ std::string DescribeModel(const ClosedLoopConfig& c) {
            (i == 0 && coef < 0.0 ? "-" : "") + FormatValue(std::abs(coef)) + "*" + Understood(p.regressors[i]);
   }
   out += std::string(p.a.empty() ? " " : (p.b < 0.0 ? " - " : " + ")) + FormatValue(std::abs(p.b)) + "*u + d(t)\n";
+  if (!p.constants.empty()) {
+    out += "              with";
+    for (std::size_t i = 0; i < p.constants.size(); ++i) {
+      out += (i == 0 ? " " : ", ") + (i < p.constant_names.size() ? p.constant_names[i] : "?") + " = " +
+             FormatValue(p.constants[i]);
+    }
+    out += "\n";
+  }
   out += "              X = [x1";
   for (int i = 2; i <= n; ++i) out += ", x" + std::to_string(i);
   out += "] = [x";
@@ -177,7 +185,8 @@ T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, co
   const Eigen::VectorXd& PB = controller_.PB();
   *s = T(0.0);
   for (int i = 0; i < n; ++i) *s += PB[i] * e[i];  // s = eᵀ P B
-  for (int i = 0; i < r; ++i) Y[i] = config_.plant.regressors[i].Evaluate(X, t);
+  const double* constants = config_.plant.constants.data();
+  for (int i = 0; i < r; ++i) Y[i] = config_.plant.regressors[i].Evaluate(X, t, constants);
   *f = controller_.F(Y, r, e, n);                                    // (17)
   return controller_.ControlV(*s, theta_hat * *f, log_eps, eps);  // (21)
 }

@@ -343,6 +343,13 @@ int Emit(const std::vector<Node>& nodes, int root, std::vector<Expression::Instr
 
 }  // namespace
 
+bool IsExpressionFunction(std::string_view name) {
+  for (const Function& f : kFunctions) {
+    if (name == f.name) return true;
+  }
+  return false;
+}
+
 Expression::Expression() : text_("0") {
   Instruction zero;
   program_.push_back(zero);

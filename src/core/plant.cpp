@@ -39,7 +39,9 @@ void Plant::Validate() const {
         if (in.op == Expression::Op::kState && in.index >= order) {
           ThrowViolation(key, y.expression->text(), "uses x1..x" + std::to_string(order) + " only");
         }
-        if (in.op == Expression::Op::kConstant) ThrowViolation(key, y.expression->text(), "no named constants");
+        if (in.op == Expression::Op::kConstant && !(in.index >= 0 && static_cast<std::size_t>(in.index) < constants.size())) {
+          ThrowViolation(key, y.expression->text(), "its named constants given in [constants]");
+        }
       }
       continue;
     }
@@ -51,6 +53,10 @@ void Plant::Validate() const {
     if (y.kind == RegressorKind::kPower && y.power < 1) ThrowViolation(key + ".power", y.power, ">= 1");
   }
   if (!std::isfinite(b) || b == 0.0) ThrowViolation("plant.b", b, "finite and nonzero");
+  for (std::size_t i = 0; i < constants.size(); ++i) {
+    const std::string name = i < constant_names.size() ? constant_names[i] : std::to_string(i);
+    if (!std::isfinite(constants[i])) ThrowViolation("constants." + name, constants[i], "finite");
+  }
   for (const Sinusoid& s : disturbance.terms) {
     if (!std::isfinite(s.amplitude) || !std::isfinite(s.omega)) {
       ThrowViolation("disturbance.amplitude", s.amplitude, "finite amplitude and frequency");

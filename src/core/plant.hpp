@@ -37,8 +37,9 @@ struct Regressor {
   std::shared_ptr<const Expression> expression;
 
   // Y(X, t). T is double or Dual (for dv/dt along the flow).
+  // constants: the plant's named constants (Plant::constants), for kExpression.
   template <class T>
-  T Evaluate(const T* X, const T& t) const {
+  T Evaluate(const T* X, const T& t, const double* constants = nullptr) const {
     using std::abs, std::sin, std::tanh, std::pow;
     switch (kind) {
       case RegressorKind::kSigmoid:
@@ -56,7 +57,7 @@ struct Regressor {
       case RegressorKind::kSine:
         return sin(X[i]);
       case RegressorKind::kExpression:
-        return expression->Evaluate(X, t, nullptr);
+        return expression->Evaluate(X, t, constants);
     }
     return T(0.0);
   }
@@ -71,6 +72,10 @@ struct Plant {
   std::vector<Regressor> regressors;  // Y_i, same length as a
   double b = 1.0;                   // control gain, unknown; sign fixed by Assumption 2
   Disturbance disturbance;          // d(t)
+  // Named constants of the regressor expressions ([constants] of a study), values in the order of
+  // the names; each may be an uncertain parameter.
+  std::vector<std::string> constant_names;
+  std::vector<double> constants;
 
   // Throws std::invalid_argument naming the field, value and violated constraint.
   void Validate() const;

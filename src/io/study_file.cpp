@@ -1,6 +1,7 @@
 #include "io/study_file.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -79,11 +80,13 @@ std::string Join(const std::vector<std::string>& items) {
   return out;
 }
 
-Regressor ParseRegressor(const Reader& r, const toml::node& n, const std::string& key, int order) {
+Regressor ParseRegressor(const Reader& r, const toml::node& n, const std::string& key, int order,
+                         const std::vector<std::string>& constants) {
   if (n.is_string()) {
-    // An expression of x1..xn and t (docs/study-files.md, "Expressions").
+    // An expression of x1..xn, t and the [constants] (docs/study-files.md, "Expressions").
     ExpressionSymbols symbols;
     symbols.states = order;
+    symbols.constants = constants;
     Regressor y;
     y.kind = RegressorKind::kExpression;
     y.expression = std::make_shared<const Expression>(r.ParseExpression(n, key, symbols));
@@ -192,7 +195,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     os << source_name << ":" << e.source().begin.line << ": syntax error: " << e.description();
     throw InvalidInput(os.str());
   }
-  r.CheckKeys(root, "", {"study", "plant", "actuator", "controller", "initial", "reference",
+  r.CheckKeys(root, "", {"study", "constants", "plant", "actuator", "controller", "initial", "reference",
                          "disturbance", "simulation", "tune", "falsify"});
   StudySpec spec;
   spec.source_text = text;
@@ -261,6 +264,31 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     spec.envelope_points = static_cast<int>(k);
   }
 
+  // [constants]: named constants of the regressor expressions, each a number or uncertain. Their
+  // names are read first, for the expressions; their values are set once the plant exists.
+  std::vector<std::string> constant_names;
+  std::vector<const toml::node*> constant_nodes;
+  const toml::table* constants_table = r.Table(root, "constants");
+  if (constants_table != nullptr) {
+    for (const auto& [k, v] : *constants_table) {
+      const std::string name(k.str());
+      const std::string key = "constants." + name;
+      const bool identifier = !name.empty() && (std::isalpha(static_cast<unsigned char>(name[0])) || name[0] == '_') &&
+                              std::all_of(name.begin(), name.end(), [](char c) {
+                                return std::isalnum(static_cast<unsigned char>(c)) || c == '_';
+                              });
+      if (!identifier) r.Fail(&v, key, "a constant's name is a letter or _ followed by letters, digits or _");
+      const bool state = name.size() >= 2 && name[0] == 'x' &&
+                         std::all_of(name.begin() + 1, name.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)) != 0; });
+      if (state || name == "t" || name == "pi" || IsExpressionFunction(name)) {
+        r.Fail(&v, key, "'" + name + "' is reserved in expressions (x1..xn, t, pi and the functions)");
+      }
+      if (constant_names.size() >= 64) r.Fail(&v, "constants", "at most 64 constants");
+      constant_names.push_back(name);
+      constant_nodes.push_back(&v);
+    }
+  }
+
   // [plant]
   const toml::table* pl = r.Table(root, "plant");
   if (pl == nullptr) r.Fail(nullptr, "[plant]", "missing");
@@ -300,7 +328,8 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     spec.base.plant.order = static_cast<int>(n);
     const toml::array& ra = r.Array(*rg, "plant.regressors");
     for (std::size_t i = 0; i < ra.size(); ++i) {
-      spec.base.plant.regressors.push_back(ParseRegressor(r, *ra.get(i), "plant.regressors[" + std::to_string(i) + "]", static_cast<int>(n)));
+      spec.base.plant.regressors.push_back(ParseRegressor(r, *ra.get(i), "plant.regressors[" + std::to_string(i) + "]",
+                                                          static_cast<int>(n), constant_names));
     }
     // Storage only: plant.a and initial.x0 are required and write every entry.
     spec.base.plant.a.assign(ra.size(), 0.0);
@@ -326,6 +355,15 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   }
   if (const toml::node* v = pl->get("b")) {
     Add(spec, "b", "plant.b", r.GetUncertain(*v, "plant.b"), [](ClosedLoopConfig& c, double x) { c.plant.b = x; });
+  }
+
+  // The constants' values, each a fixed number or an uncertain parameter named as the constant.
+  spec.base.plant.constant_names = constant_names;
+  spec.base.plant.constants.assign(constant_names.size(), 0.0);
+  for (std::size_t i = 0; i < constant_names.size(); ++i) {
+    const std::string key = "constants." + constant_names[i];
+    Add(spec, constant_names[i], key, r.GetUncertain(*constant_nodes[i], key),
+        [i](ClosedLoopConfig& c, double x) { c.plant.constants[i] = x; });
   }
 
   // [actuator]
@@ -451,8 +489,12 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
           r.Fail(o, std::string("reference.") + other, "give x_d or the sinusoid keys, not both");
         }
       }
-      const ExpressionSymbols symbols;  // t only
+      ExpressionSymbols symbols;  // t, and the constants only to name them in the refusal below
+      symbols.constants = constant_names;
       Expression e = r.ParseExpression(*xd, "reference.x_d", symbols);
+      if (e.DependsOnConstants()) {
+        r.Fail(xd, "reference.x_d", "named constants are not yet allowed in x_d (its certified sup is computed once per study); write the number");
+      }
       spec.base.reference = Reference{};
       try {
         spec.base.reference.function = std::make_shared<const TimeFunction>(std::move(e), /*smooth=*/true);
@@ -506,6 +548,11 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       const toml::node* d = ds->get("d");
       if (d == nullptr) r.Fail(ds, "disturbance.d", "missing (kind = \"expression\" needs d = \"...\")");
       ExpressionSymbols symbols;
+      symbols.constants = constant_names;
+      if (r.ParseExpression(*d, "disturbance.d", symbols).DependsOnConstants()) {
+        r.Fail(d, "disturbance.d", "named constants are not yet allowed in d (its certified sup is computed once per study); write the number");
+      }
+      symbols.constants.clear();
       spec.base.plant.disturbance.function =
           std::make_shared<const TimeFunction>(r.ParseExpression(*d, "disturbance.d", symbols), /*smooth=*/false);
     } else if (kind == "none") {
@@ -598,6 +645,16 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       r.Fail(nullptr, "disturbance",
              "components * bandwidth * horizon = " + FormatValue(work) +
                  ". Violated constraint: components * bandwidth (rad/s) * horizon (s) <= 1e7");
+    }
+  }
+
+  // Every uncertain parameter has its own name (a constant may not take a parameter's name).
+  for (std::size_t i = 0; i < spec.parameters.size(); ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      if (spec.parameters[i].name == spec.parameters[j].name) {
+        r.Fail(nullptr, spec.parameters[i].key,
+               "the parameter name '" + spec.parameters[i].name + "' is already used by " + spec.parameters[j].key);
+      }
     }
   }
 

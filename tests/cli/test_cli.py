@@ -349,7 +349,8 @@ class ExpressionStudyTest(unittest.TestCase):
         self.assertEqual(p.returncode, 0, p.stderr)
         out = p.stdout
         # The plant solved for x'' with the nominal numbers and the signs of (1), as understood.
-        self.assertIn("x^(2) = -0.30000000000000004*x2 - 8*sin(x1) - 0.35*tanh(10 * x2)", out)
+        self.assertIn("x^(2) = -0.30000000000000004*x2 - 8*sin(x1) - 0.35*tanh(kf * x2)", out)
+        self.assertIn("with kf = 10", out)
         self.assertIn("dead zone (3): m = 1, b_r = 0.25, b_l = -0.25", out)
         self.assertIn("x_d(t) = (((0.8 * sin(0.7 * t)) * exp(-0.05 * t)) + (0.4 * tanh(0.5 * (t - 8))))", out)
         self.assertIn("d(t) = (0.1 * sign(sin(0.9 * t)))", out)
@@ -373,7 +374,7 @@ class ExpressionStudyTest(unittest.TestCase):
             self.assertTrue(groups, list(f.keys()))
             model = groups[0].attrs["model"]
             model = model.decode() if isinstance(model, bytes) else model
-            self.assertIn("tanh(10 * x2)", model)
+            self.assertIn("tanh(kf * x2)", model)
 
     def test_bad_expressions_name_line_and_column(self):
         with open(os.path.join(STUDIES, "pendulum_friction.toml")) as f:

@@ -8,6 +8,7 @@
 #include "core/validate.hpp"
 #include "io/study_file.hpp"
 #include "sim/simulate.hpp"
+#include "study/study.hpp"
 
 using namespace trackbound;
 using Catch::Matchers::Contains;
@@ -247,6 +248,47 @@ TEST_CASE("A reference and a disturbance written as expressions", "[study_file][
                       Contains("disturbance.d: not finite somewhere on [0, horizon = 20]"));
   REQUIRE_THROWS_WITH(Parse(General("kind = \"none\"", "kind = \"expression\"")),
                       Contains("disturbance.d: missing"));
+}
+
+TEST_CASE("Named constants in regressor expressions, fixed or uncertain", "[study_file][expression]") {
+  // 0.5*x1*sin(3*t) written with two constants: g fixed at 0.5, w uncertain around 3.
+  const std::string fixed = "[constants]\ng = 0.5\nw = 3\n\n" +
+                            General("{ kind = \"state_sin_time\", i = 1, gain = 0.5, omega = 3 }", "\"g*x1*sin(w*t)\"");
+  const ClosedLoopConfig c = Nominal(fixed);
+  REQUIRE(c.plant.constants == std::vector<double>{0.5, 3.0});
+  CHECK(c.plant.regressors[2].expression->Canonical() == "((g * x1) * sin(w * t))");
+  const ClosedLoop a(c), b(Example2());
+  const SimulationOptions o;
+  const RunSummary ra = Simulate(a, MakeTheoremBound(a, CertifiedD0(a, o.horizon)), o);
+  const RunSummary rb = Simulate(b, MakeTheoremBound(b, CertifiedD0(b, o.horizon)), o);
+  CHECK(ra.theta_hat_final == Approx(rb.theta_hat_final).epsilon(1e-12));
+  CHECK_THAT(DescribeModel(c), Contains("with g = 0.5, w = 3"));
+
+  // Uncertain: a parameter named as the constant, sampled like any other.
+  std::string uncertain = fixed;
+  uncertain.replace(uncertain.find("w = 3"), 5, "w = { uniform = [2.5, 3.5] }");
+  const StudySpec spec = Parse(uncertain);
+  bool found = false;
+  for (const UncertainParameter& q : spec.parameters) found = found || (q.name == "w" && q.key == "constants.w");
+  CHECK(found);
+  std::vector<double> values;
+  CHECK(NominalConfig(spec, &values).plant.constants[1] == 3.0);
+
+  // Refusals.
+  const auto with_constants = [&](const std::string& table, const std::string& regressor) {
+    return Parse("[constants]\n" + table + "\n\n" +
+                 General("{ kind = \"state_sin_time\", i = 1, gain = 0.5, omega = 3 }", "\"" + regressor + "\""));
+  };
+  REQUIRE_THROWS_WITH(with_constants("sin = 2", "x1"), Contains("constants.sin: 'sin' is reserved"));
+  REQUIRE_THROWS_WITH(with_constants("x2 = 2", "x1"), Contains("constants.x2: 'x2' is reserved"));
+  REQUIRE_THROWS_WITH(with_constants("t = 2", "x1"), Contains("'t' is reserved"));
+  REQUIRE_THROWS_WITH(with_constants("w = 2", "q*x1"), Contains("unknown symbol 'q'") && Contains("known: x1..x2, t, w, pi"));
+  REQUIRE_THROWS_WITH(with_constants("w = \"fast\"", "w*x1"), Contains("constants.w: wrong type"));
+  REQUIRE_THROWS_WITH(Parse("[constants]\nb = { uniform = [1, 2] }\n\n" +
+                            General("b = 1\n", "b = { uniform = [0.5, 1.5] }\n")),
+                      Contains("the parameter name 'b' is already used"));
+  REQUIRE_THROWS_WITH(Parse("[constants]\nw = 1\n\n" + General("amplitude = 2.5\nomega = 1\n", "x_d = \"2.5*sin(w*t)\"\n")),
+                      Contains("reference.x_d: named constants are not yet allowed in x_d"));
 }
 
 TEST_CASE("A regressor gives exactly the keys its kind uses", "[study_file]") {
