@@ -12,9 +12,9 @@
 // accepted step (output_dt = horizon), and with the 0.01 s output grid too. The three are
 // interleaved run by run, so that a slower moment of the machine affects all three alike; the
 // median and the best of `reps` runs (default 300 for Example 2, 60 for Example 1).
-// --expressions compares Example 2 with its regressors written as expressions (as a study file
-// would: "sigmoid(x1)", "(x2^2 + 2*x1)*sin(x2)", "0.5*x1*sin(3*t)") against the built-in kinds:
-// time per run (interleaved, median and best of `reps`, default 300) and θ̂(20 s) of both.
+// --expressions compares each example with its regressors written as expressions (as a study
+// file would: "sigmoid(x1)", "(x2^2 + 2*x1)*sin(x2)", "0.5*x1*sin(3*t)") against the built-in
+// kinds: time per run (interleaved, median and best of `reps`, default 300 and 60) and θ̂(20 s).
 
 #include <algorithm>
 #include <chrono>
@@ -110,39 +110,46 @@ int Breakdown(int reps_arg) {
 }
 
 int Expressions(int reps_arg) {
-  const int reps = reps_arg > 0 ? reps_arg : 300;
-  ClosedLoopConfig written = Example2();
-  ExpressionSymbols symbols;
-  symbols.states = 2;
-  written.plant.regressors.clear();
-  for (const char* text : {"sigmoid(x1)", "(x2^2 + 2*x1)*sin(x2)", "0.5*x1*sin(3*t)"}) {
-    Regressor y;
-    y.kind = RegressorKind::kExpression;
-    y.expression = std::make_shared<const Expression>(Expression::Parse(text, symbols));
-    written.plant.regressors.push_back(y);
+  std::printf("%-8s %-22s %10s %10s %18s %8s\n", "example", "regressors", "median_ms", "best_ms",
+              "theta_hat(T)", "steps");
+  for (int example : {2, 1}) {
+    const int reps = reps_arg > 0 ? reps_arg : (example == 2 ? 300 : 60);
+    ClosedLoopConfig written = ExampleByNumber(example);
+    ExpressionSymbols symbols;
+    symbols.states = written.plant.order;
+    written.plant.regressors.clear();
+    const std::vector<const char*> texts =
+        example == 2 ? std::vector<const char*>{"sigmoid(x1)", "(x2^2 + 2*x1)*sin(x2)", "0.5*x1*sin(3*t)"}
+                     : std::vector<const char*>{"sigmoid(x1)"};
+    for (const char* text : texts) {
+      Regressor y;
+      y.kind = RegressorKind::kExpression;
+      y.expression = std::make_shared<const Expression>(Expression::Parse(text, symbols));
+      written.plant.regressors.push_back(y);
+    }
+    const ClosedLoop builtin(ExampleByNumber(example)), expressions(written);
+    const SimulationOptions options;
+    const TheoremBound bound_b = MakeTheoremBound(builtin, CertifiedD0(builtin, options.horizon));
+    const TheoremBound bound_e = MakeTheoremBound(expressions, CertifiedD0(expressions, options.horizon));
+    std::vector<double> tb, te;
+    RunSummary sb, se;
+    for (int r = 0; r < reps; ++r) {
+      const auto t0 = std::chrono::steady_clock::now();
+      sb = Simulate(builtin, bound_b, options);
+      const auto t1 = std::chrono::steady_clock::now();
+      se = Simulate(expressions, bound_e, options);
+      const auto t2 = std::chrono::steady_clock::now();
+      tb.push_back(std::chrono::duration<double>(t1 - t0).count());
+      te.push_back(std::chrono::duration<double>(t2 - t1).count());
+    }
+    std::printf("%-8d %-22s %10.3f %10.3f %18.12f %8ld\n", example, "built-in kinds", 1e3 * Median(tb),
+                1e3 * Best(tb), sb.theta_hat_final, sb.stats.steps);
+    std::printf("%-8d %-22s %10.3f %10.3f %18.12f %8ld\n", example, "expressions", 1e3 * Median(te),
+                1e3 * Best(te), se.theta_hat_final, se.stats.steps);
+    std::printf("example %d: time ratio (median) %.2f, theta_hat relative difference %.2e\n", example,
+                Median(te) / Median(tb), std::abs(se.theta_hat_final / sb.theta_hat_final - 1.0));
+    std::fflush(stdout);
   }
-  const ClosedLoop builtin(Example2()), expressions(written);
-  const TheoremBound bound_b = MakeTheoremBound(builtin, CertifiedD0(builtin));
-  const TheoremBound bound_e = MakeTheoremBound(expressions, CertifiedD0(expressions));
-  const SimulationOptions options;
-  std::vector<double> tb, te;
-  RunSummary sb, se;
-  for (int r = 0; r < reps; ++r) {
-    const auto t0 = std::chrono::steady_clock::now();
-    sb = Simulate(builtin, bound_b, options);
-    const auto t1 = std::chrono::steady_clock::now();
-    se = Simulate(expressions, bound_e, options);
-    const auto t2 = std::chrono::steady_clock::now();
-    tb.push_back(std::chrono::duration<double>(t1 - t0).count());
-    te.push_back(std::chrono::duration<double>(t2 - t1).count());
-  }
-  std::printf("%-22s %10s %10s %18s %8s\n", "example 2 regressors", "median_ms", "best_ms", "theta_hat(T)", "steps");
-  std::printf("%-22s %10.3f %10.3f %18.12f %8ld\n", "built-in kinds", 1e3 * Median(tb), 1e3 * Best(tb),
-              sb.theta_hat_final, sb.stats.steps);
-  std::printf("%-22s %10.3f %10.3f %18.12f %8ld\n", "expressions", 1e3 * Median(te), 1e3 * Best(te),
-              se.theta_hat_final, se.stats.steps);
-  std::printf("time ratio (median) %.2f, theta_hat relative difference %.2e\n", Median(te) / Median(tb),
-              std::abs(se.theta_hat_final / sb.theta_hat_final - 1.0));
   return 0;
 }
 

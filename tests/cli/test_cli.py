@@ -376,6 +376,32 @@ class ExpressionStudyTest(unittest.TestCase):
             model = model.decode() if isinstance(model, bytes) else model
             self.assertIn("tanh(kf * x2)", model)
 
+    def test_example2_written_as_expressions_is_the_same_study(self):
+        # The first 300 samples of example2_uncertain and of example2_expressions: every per-sample
+        # dataset is the same bit for bit (only the wall times differ).
+        outs = []
+        for name in ("example2_uncertain", "example2_expressions"):
+            with open(os.path.join(STUDIES, name + ".toml")) as f:
+                text = f.read().replace("samples = 10000", "samples = 300")
+            path = os.path.join(WORK, name + "_300.toml")
+            with open(path, "w") as f:
+                f.write(text)
+            out = os.path.join(WORK, name + "_300.h5")
+            p = run("run", path, "-o", out, "--force", "-q")
+            self.assertEqual(p.returncode, 0, p.stderr)
+            outs.append(out)
+        with h5py.File(outs[0], "r") as a, h5py.File(outs[1], "r") as b:
+            names = [k for k in a["samples"].keys() if k not in ("wall_s",)]
+            self.assertIn("ratio_certified", names)
+            self.assertIn("theta_hat_final", names)
+            for k in names:
+                self.assertIn(k, b["samples"], k)
+                x, y = a["samples"][k][()], b["samples"][k][()]
+                if x.dtype.kind == "f":
+                    self.assertTrue(np.array_equal(x, y, equal_nan=True), k)
+                else:
+                    self.assertTrue(np.array_equal(x, y), k)
+
     def test_bad_expressions_name_line_and_column(self):
         with open(os.path.join(STUDIES, "pendulum_friction.toml")) as f:
             text = f.read()

@@ -3,9 +3,11 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <memory>
 
 #include "core/bounds.hpp"
 #include "core/examples.hpp"
+#include "core/expression.hpp"
 #include "sim/simulate.hpp"
 
 using namespace trackbound;
@@ -42,6 +44,38 @@ TEST_CASE("Both examples track and respect bound (34) over 20 s", "[examples]") 
   CHECK(s.trajectory.broken == InvariantBreak::kNone);
   REQUIRE(trace.size() == 2001);
   for (std::size_t i = 0; i < trace.size(); ++i) CHECK(trace.e_norm[i] <= trace.bound[i]);
+}
+
+TEST_CASE("Both examples with their regressors written as expressions are the examples", "[examples][expression]") {
+  // The programs round as the built-in formulas do: θ̂(20), every sup and the step count are the
+  // same, bit for bit (acceptance: 1e-12). With x_d = "12.5*sin(2.3*t)" too, Example 1 differs by
+  // 4e-6 (its Taylor derivatives differ from the closed form's in the last bits, and the step
+  // control of Example 1 amplifies that to its integration error); Example 2 stays identical.
+  const int example = GENERATE(1, 2);
+  ClosedLoopConfig written = ExampleByNumber(example);
+  ExpressionSymbols symbols;
+  symbols.states = written.plant.order;
+  const std::vector<std::string> texts = example == 1
+      ? std::vector<std::string>{"sigmoid(x1)"}
+      : std::vector<std::string>{"sigmoid(x1)", "(x2^2 + 2*x1)*sin(x2)", "0.5*x1*sin(3*t)"};
+  written.plant.regressors.clear();
+  for (const std::string& text : texts) {
+    Regressor y;
+    y.kind = RegressorKind::kExpression;
+    y.expression = std::make_shared<const Expression>(Expression::Parse(text, symbols));
+    written.plant.regressors.push_back(y);
+  }
+  const ClosedLoop a(written), b(ExampleByNumber(example));
+  const SimulationOptions o;
+  const RunSummary ra = Simulate(a, MakeTheoremBound(a, CertifiedD0(a, o.horizon)), o);
+  const RunSummary rb = Simulate(b, MakeTheoremBound(b, CertifiedD0(b, o.horizon)), o);
+  REQUIRE(ra.status.ok());
+  CHECK(ra.theta_hat_final == rb.theta_hat_final);
+  CHECK(ra.trajectory.e_scaled.value == rb.trajectory.e_scaled.value);
+  CHECK(ra.trajectory.e_scaled_after_transient.value == rb.trajectory.e_scaled_after_transient.value);
+  CHECK(ra.trajectory.v_ratio.value == rb.trajectory.v_ratio.value);
+  CHECK(ra.trajectory.d0.value == rb.trajectory.d0.value);
+  CHECK(ra.stats.steps == rb.stats.steps);
 }
 
 TEST_CASE("The sups do not depend on the output grid", "[examples]") {
