@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <sstream>
 #include <filesystem>
 #include <iostream>
 
@@ -40,6 +41,9 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
               loop.config().name.c_str(), ToString(loop.config().actuator.kind).c_str(),
               ToString(o.integrator.method).c_str(), o.integrator.rtol, o.integrator.atol,
               o.horizon);
+  // The loop as read (DescribeModel), indented: the signs and numbers the run used.
+  std::istringstream model(DescribeModel(loop.config()));
+  for (std::string line; std::getline(model, line);) std::printf("  %s\n", line.c_str());
   std::printf("  class             %s  (decision table row %d: %s)\n", ToString(r.cls).c_str(),
               static_cast<int>(r.decision), Describe(r.decision).c_str());
   std::printf("  status            %s%s%s\n", ToString(s.status.code).c_str(),

@@ -359,6 +359,14 @@ class ExpressionStudyTest(unittest.TestCase):
         self.assertIn("certified d0 = ", out)
         self.assertIn("assumptions of Theorem 1 at the nominal point: all hold", out)
 
+    def test_simulate_prints_the_model_it_ran(self):
+        p = run("simulate", os.path.join(STUDIES, "pendulum_friction.toml"), "--no-output")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertIn("  plant (1):    x^(2) = -0.30000000000000004*x2 - 8*sin(x1) - 0.35*tanh(kf * x2)", p.stdout)
+        self.assertIn("  reference:    x_d(t) = (((0.8 * sin(0.7 * t))", p.stdout)
+        p = run("simulate", "--example", "1", "--no-output")
+        self.assertIn("  plant (1):    x^(1) = 1*sigmoid(x1) + 1*u + d(t)", p.stdout)
+
     def test_run_replay_and_the_model_in_the_file(self):
         out = os.path.join(WORK, "pendulum.h5")
         p = run("run", os.path.join(STUDIES, "pendulum_friction.toml"), "-o", out, "--force", "--json", "-q")
