@@ -7,16 +7,18 @@
 
 namespace trackbound {
 
+// In the expression syntax of study files (docs/study-files.md), so that the text can be pasted
+// back as an expression.
 std::string Regressor::Describe() const {
   const auto x = [](int idx) { return "x" + std::to_string(idx + 1); };
   switch (kind) {
     case RegressorKind::kSigmoid: return "sigmoid(" + x(i) + ")";
-    case RegressorKind::kQuadraticSine: return "(" + x(j) + "^2 + 2 " + x(i) + ") sin(" + x(j) + ")";
+    case RegressorKind::kQuadraticSine: return "(" + x(j) + "^2 + 2*" + x(i) + ")*sin(" + x(j) + ")";
     case RegressorKind::kStateSinTime:
-      return std::to_string(gain) + " " + x(i) + " sin(" + std::to_string(omega) + " t)";
+      return FormatValue(gain) + "*" + x(i) + "*sin(" + FormatValue(omega) + "*t)";
     case RegressorKind::kState: return x(i);
     case RegressorKind::kPower: return x(i) + "^" + std::to_string(power);
-    case RegressorKind::kAbsTimes: return "|" + x(i) + "| " + x(j);
+    case RegressorKind::kAbsTimes: return "abs(" + x(i) + ")*" + x(j);
     case RegressorKind::kSine: return "sin(" + x(i) + ")";
     case RegressorKind::kExpression: return expression ? expression->text() : "?";
   }

@@ -135,10 +135,15 @@ TEST_CASE("Expressions: Example 2's regressors written out equal the built-in ki
   for (int i = 0; i < 3; ++i) {
     INFO(written[i]);
     const Expression e = Expression::Parse(written[i], Symbols(2));
+    // A built-in regressor describes itself in the expression syntax: the text reads back as
+    // the same function.
+    const Expression described = Expression::Parse(builtin[i].Describe(), Symbols(2));
     for (int k = 0; k < 500; ++k) {
       const Dual X[2] = {Dual(u(rng), u(rng)), Dual(u(rng), u(rng))};
       const Dual t(u(rng) + 3.0, 1.0);
       const Dual a = builtin[i].Evaluate(X, t), b = e.Evaluate(X, t, nullptr);
+      const Dual c = described.Evaluate(X, t, nullptr);
+      CHECK(c.v == Approx(a.v).epsilon(1e-15).margin(1e-15));
       CHECK(b.v == Approx(a.v).epsilon(1e-15).margin(1e-15));
       CHECK(b.d == Approx(a.d).epsilon(1e-14).margin(1e-14));
     }
