@@ -26,8 +26,8 @@ double CertifiedD0(const ClosedLoop& loop, double horizon) {
   }
   // A bound computed in floating point is rounded outward: the few roundings above (and those of
   // the empirical sup it is compared with) are covered by 32 units of round-off.
-  const double sum = std::abs(c.plant.b) * actuator_part + c.plant.disturbance.Sup(horizon) +
-                     c.reference.SupDerivative(n, horizon);
+  const double sum = std::abs(c.plant.b) * actuator_part + c.plant.disturbance.Sup(horizon, c.plant.constants) +
+                     c.reference.SupDerivative(n, horizon, c.plant.constants);
   return sum * (1.0 + 32.0 * std::numeric_limits<double>::epsilon() / 2.0);
 }
 

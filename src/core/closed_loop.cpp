@@ -155,7 +155,7 @@ Eigen::VectorXd ClosedLoop::InitialState() const {
   Eigen::VectorXd z(state_size());
   const int n = order();
   double xd[kMaxOrder + 1];
-  config_.reference.Derivatives(0.0, n, xd);
+  config_.reference.Derivatives(0.0, n, xd, config_.plant.constants.data());
   for (int i = 0; i < n; ++i) z[i] = config_.x0[i] - xd[i];  // e(0) = X(0) − X_d(0), (11)
   z[n] = config_.controller.theta_hat0;
   if (config_.actuator.HasState()) {
@@ -201,13 +201,14 @@ T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, T*
 
 void ClosedLoop::FillTimeTerms(double t, TimeTerms* terms) const {
   terms->t = t;
-  config_.reference.Derivatives(t, order() + 1, terms->x_d);
+  const double* constants = config_.plant.constants.data();
+  config_.reference.Derivatives(t, order() + 1, terms->x_d, constants);
   terms->log_eps = controller_.LogBoundaryLayer(t);
   terms->eps = terms->log_eps > Controller::kLogEpsilonDirect ? std::exp(terms->log_eps) : 0.0;
   const double exponent = 2.0 * config_.controller.sigma1 * t;
   terms->growth = exponent < 600.0 ? std::exp(exponent) : 0.0;
-  terms->d = config_.plant.disturbance(t);
-  terms->d_rate = config_.plant.disturbance.Rate(t);
+  terms->d = config_.plant.disturbance(t, constants);
+  terms->d_rate = config_.plant.disturbance.Rate(t, constants);
 }
 
 void ClosedLoop::Rhs(double t, const double* z, double* dz) const {
@@ -382,7 +383,7 @@ LoopSignals ClosedLoop::Evaluate(double t, const double* z) const {
   LoopSignals sig;
   sig.t = t;
   double xd[kMaxOrder + 1];
-  config_.reference.Derivatives(t, n, xd);
+  config_.reference.Derivatives(t, n, xd, config_.plant.constants.data());
   double dz[kMaxOrder + 2];
   Rhs(t, z, dz);
   Dual ed[kMaxOrder], Xd[kMaxOrder], Yd[kMaxRegressors], sd, fd;
@@ -415,7 +416,7 @@ LoopSignals ClosedLoop::Evaluate(double t, const double* z) const {
       break;
     case ActuatorKind::kNone: sig.u = sig.v; break;
   }
-  sig.D = config_.plant.b * sig.u - rho() * sig.v + config_.plant.disturbance(t);
+  sig.D = config_.plant.b * sig.u - rho() * sig.v + config_.plant.disturbance(t, config_.plant.constants.data());
   sig.x_d_n = xd[n];
   sig.epsilon = controller_.BoundaryLayer(t);
   return sig;

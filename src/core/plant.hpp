@@ -82,7 +82,7 @@ struct Plant {
 
   // (1) solved for x^{(n)}: −Σ a_i Y_i + b u + d(t), with Y the regressor values at (X, t).
   double HighestDerivative(double t, double u, const double* Y) const {
-    double acc = b * u + disturbance(t);
+    double acc = b * u + disturbance(t, constants.data());
     for (std::size_t k = 0; k < a.size(); ++k) acc -= a[k] * Y[k];
     return acc;
   }

@@ -29,21 +29,24 @@ struct Reference {
   // For a function: a certified sup of |x_d^{(certified_order)}| over [0, certified_horizon]
   // (TimeFunction::CertifiedSup), computed once for a study by Certify: branch and bound is too
   // slow to repeat for every sample.
+  // It holds for the named constants' values it was computed with (certified_constants).
   int certified_order = -1;
   double certified_horizon = 0.0;
   double certified_sup = std::numeric_limits<double>::infinity();
+  std::vector<double> certified_constants;
 
-  void Certify(int order, double horizon) {
+  void Certify(int order, double horizon, const std::vector<double>& constants) {
     if (!function) return;
     certified_order = order;
     certified_horizon = horizon;
-    certified_sup = function->CertifiedSup(order, horizon);
+    certified_constants = constants;
+    certified_sup = function->CertifiedSup(order, horizon, constants.data());
   }
 
-  // out[k] = x_d^{(k)}(t) for k = 0..order.
-  void Derivatives(double t, int order, double* out) const {
+  // out[k] = x_d^{(k)}(t) for k = 0..order. constants: Plant::constants (for a function).
+  void Derivatives(double t, int order, double* out, const double* constants = nullptr) const {
     if (function) {
-      function->Derivatives(t, order, out);
+      function->Derivatives(t, order, out, constants);
       return;
     }
     for (int k = 0; k <= order; ++k) out[k] = (k == 0) ? offset : 0.0;
@@ -63,10 +66,12 @@ struct Reference {
   // A certified bound on sup |x_d^{(k)}(t)| over 0 ≤ t ≤ horizon: for sinusoids Σ_j |A_j| |ω_j|^k
   // over all t (exact for a single term); for a function the certified value if it covers k and
   // the horizon, else computed now.
-  double SupDerivative(int k, double horizon = std::numeric_limits<double>::infinity()) const {
+  double SupDerivative(int k, double horizon = std::numeric_limits<double>::infinity(),
+                       const std::vector<double>& constants = {}) const {
     if (function) {
-      if (certified_order == k && certified_horizon >= horizon) return certified_sup;
-      return function->CertifiedSup(k, horizon);
+      const bool same = !function->expression().DependsOnConstants() || constants == certified_constants;
+      if (certified_order == k && certified_horizon >= horizon && same) return certified_sup;
+      return function->CertifiedSup(k, horizon, constants.data());
     }
     double sup = (k == 0) ? std::abs(offset) : 0.0;
     for (const Sinusoid& s : terms) sup += std::abs(s.amplitude) * std::pow(std::abs(s.omega), k);
@@ -82,35 +87,42 @@ struct Disturbance {
   double step_time = 0.0;       // s
   // Or d(t) written as an expression, added to the above (which are then zero).
   std::shared_ptr<const TimeFunction> function;
-  // For a function: its certified sup over [0, certified_horizon] (Certify).
+  // For a function: its certified sup over [0, certified_horizon] for the named constants'
+  // values certified_constants (Certify).
   double certified_horizon = 0.0;
   double certified_sup = std::numeric_limits<double>::infinity();
+  std::vector<double> certified_constants;
 
-  void Certify(double horizon) {
+  void Certify(double horizon, const std::vector<double>& constants) {
     if (!function) return;
     certified_horizon = horizon;
-    certified_sup = function->CertifiedSup(0, horizon);
+    certified_constants = constants;
+    certified_sup = function->CertifiedSup(0, horizon, constants.data());
   }
 
-  double operator()(double t) const {
+  // constants: Plant::constants (for a function).
+  double operator()(double t, const double* constants = nullptr) const {
     double d = (step_amplitude != 0.0 && t >= step_time) ? step_amplitude : 0.0;
     for (const Sinusoid& s : terms) d += s.amplitude * std::sin(s.omega * t + s.phase);
-    if (function) d += (*function)(t);
+    if (function) d += (*function)(t, constants);
     return d;
   }
   // dd/dt (the step contributes nothing away from its jump, nor sign() away from its).
-  double Rate(double t) const {
+  double Rate(double t, const double* constants = nullptr) const {
     double r = 0.0;
     for (const Sinusoid& s : terms) r += s.amplitude * s.omega * std::cos(s.omega * t + s.phase);
-    if (function) r += function->Rate(t);
+    if (function) r += function->Rate(t, constants);
     return r;
   }
   // Certified sup |d(t)| over 0 ≤ t ≤ horizon: Σ |A_j| + |step| (+ the function's).
-  double Sup(double horizon = std::numeric_limits<double>::infinity()) const {
+  double Sup(double horizon = std::numeric_limits<double>::infinity(),
+             const std::vector<double>& constants = {}) const {
     double sup = std::abs(step_amplitude);
     for (const Sinusoid& s : terms) sup += std::abs(s.amplitude);
     if (function) {
-      sup += certified_horizon >= horizon ? certified_sup : function->CertifiedSup(0, horizon);
+      const bool same = !function->expression().DependsOnConstants() || constants == certified_constants;
+      sup += certified_horizon >= horizon && same ? certified_sup
+                                                  : function->CertifiedSup(0, horizon, constants.data());
     }
     return sup;
   }

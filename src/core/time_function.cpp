@@ -24,10 +24,10 @@ bool UsesNonSmooth(const Expression& e) {
 }
 
 template <int K>
-void TaylorDerivatives(const Expression& e, double t, double* out) {
+void TaylorDerivatives(const Expression& e, double t, double* out, const double* c) {
   Taylor<K> tt(t);
   tt.c[1] = 1.0;
-  const Taylor<K> r = e.Evaluate<Taylor<K>>(nullptr, tt, nullptr);
+  const Taylor<K> r = e.Evaluate<Taylor<K>>(nullptr, tt, c);
   double factorial = 1.0;
   for (int k = 0; k < K; ++k) {
     if (k > 0) factorial *= k;
@@ -37,12 +37,12 @@ void TaylorDerivatives(const Expression& e, double t, double* out) {
 
 // f^{(k)} enclosed over [lo, hi] (k + 2 Taylor coefficients over the interval).
 template <int K>
-Interval Enclose(const Expression& e, double lo, double hi, int k, bool mean_value) {
+Interval Enclose(const Expression& e, double lo, double hi, int k, bool mean_value, const double* c) {
   using T = Taylor<K, Interval>;
   T t(0.0);
   t.c[0] = Interval(lo, hi);
   t.c[1] = Interval(1.0);
-  const T r = e.Evaluate<T>(nullptr, t, nullptr);
+  const T r = e.Evaluate<T>(nullptr, t, c);
   Interval kf(1.0), k1f(1.0);  // k! and (k + 1)!, exact in double for k ≤ 9
   for (int j = 2; j <= k; ++j) kf = kf * Interval(static_cast<double>(j));
   k1f = kf * Interval(static_cast<double>(k + 1));
@@ -53,31 +53,31 @@ Interval Enclose(const Expression& e, double lo, double hi, int k, bool mean_val
   T tm(0.0);
   tm.c[0] = Interval(mid);
   tm.c[1] = Interval(1.0);
-  const Interval at_mid = e.Evaluate<T>(nullptr, tm, nullptr).c[k] * kf;
+  const Interval at_mid = e.Evaluate<T>(nullptr, tm, c).c[k] * kf;
   const Interval mv = at_mid + (r.c[k + 1] * k1f) * Interval(-half, half);
   return {std::max(natural.lo, mv.lo), std::min(natural.hi, mv.hi)};
 }
 
-Interval EncloseK(const Expression& e, double lo, double hi, int k, bool mean_value) {
+Interval EncloseK(const Expression& e, double lo, double hi, int k, bool mean_value, const double* c) {
   // K = k + 2 coefficients: the k-th derivative and the next.
   switch (k) {
-    case 0: return Enclose<2>(e, lo, hi, k, mean_value);
-    case 1: return Enclose<3>(e, lo, hi, k, mean_value);
-    case 2: return Enclose<4>(e, lo, hi, k, mean_value);
-    case 3: return Enclose<5>(e, lo, hi, k, mean_value);
-    case 4: return Enclose<6>(e, lo, hi, k, mean_value);
-    case 5: return Enclose<7>(e, lo, hi, k, mean_value);
-    case 6: return Enclose<8>(e, lo, hi, k, mean_value);
-    case 7: return Enclose<9>(e, lo, hi, k, mean_value);
-    case 8: return Enclose<10>(e, lo, hi, k, mean_value);
-    default: return Enclose<11>(e, lo, hi, k, mean_value);
+    case 0: return Enclose<2>(e, lo, hi, k, mean_value, c);
+    case 1: return Enclose<3>(e, lo, hi, k, mean_value, c);
+    case 2: return Enclose<4>(e, lo, hi, k, mean_value, c);
+    case 3: return Enclose<5>(e, lo, hi, k, mean_value, c);
+    case 4: return Enclose<6>(e, lo, hi, k, mean_value, c);
+    case 5: return Enclose<7>(e, lo, hi, k, mean_value, c);
+    case 6: return Enclose<8>(e, lo, hi, k, mean_value, c);
+    case 7: return Enclose<9>(e, lo, hi, k, mean_value, c);
+    case 8: return Enclose<10>(e, lo, hi, k, mean_value, c);
+    default: return Enclose<11>(e, lo, hi, k, mean_value, c);
   }
 }
 
 // The plain interval program (no Taylor series): the natural enclosure of f itself, where the
 // function may jump (sign) and the mean-value form would not hold.
-Interval EncloseValue(const Expression& e, double lo, double hi) {
-  return e.Evaluate<Interval>(nullptr, Interval(lo, hi), nullptr);
+Interval EncloseValue(const Expression& e, double lo, double hi, const double* c) {
+  return e.Evaluate<Interval>(nullptr, Interval(lo, hi), c);
 }
 
 }  // namespace
@@ -94,40 +94,42 @@ TimeFunction::TimeFunction(Expression expression, bool smooth)
   }
 }
 
-double TimeFunction::operator()(double t) const { return expression_.Evaluate<double>(nullptr, t, nullptr); }
-
-double TimeFunction::Rate(double t) const {
-  return expression_.Evaluate<Dual>(nullptr, Dual(t, 1.0), nullptr).d;
+double TimeFunction::operator()(double t, const double* c) const {
+  return expression_.Evaluate<double>(nullptr, t, c);
 }
 
-void TimeFunction::Derivatives(double t, int order, double* out) const {
+double TimeFunction::Rate(double t, const double* c) const {
+  return expression_.Evaluate<Dual>(nullptr, Dual(t, 1.0), c).d;
+}
+
+void TimeFunction::Derivatives(double t, int order, double* out, const double* c) const {
   switch (std::clamp(order, 0, kMaxTimeDerivative)) {
-    case 0: out[0] = (*this)(t); return;
-    case 1: return TaylorDerivatives<2>(expression_, t, out);
-    case 2: return TaylorDerivatives<3>(expression_, t, out);
-    case 3: return TaylorDerivatives<4>(expression_, t, out);
-    case 4: return TaylorDerivatives<5>(expression_, t, out);
-    case 5: return TaylorDerivatives<6>(expression_, t, out);
-    case 6: return TaylorDerivatives<7>(expression_, t, out);
-    case 7: return TaylorDerivatives<8>(expression_, t, out);
-    case 8: return TaylorDerivatives<9>(expression_, t, out);
-    default: return TaylorDerivatives<10>(expression_, t, out);
+    case 0: out[0] = (*this)(t, c); return;
+    case 1: return TaylorDerivatives<2>(expression_, t, out, c);
+    case 2: return TaylorDerivatives<3>(expression_, t, out, c);
+    case 3: return TaylorDerivatives<4>(expression_, t, out, c);
+    case 4: return TaylorDerivatives<5>(expression_, t, out, c);
+    case 5: return TaylorDerivatives<6>(expression_, t, out, c);
+    case 6: return TaylorDerivatives<7>(expression_, t, out, c);
+    case 7: return TaylorDerivatives<8>(expression_, t, out, c);
+    case 8: return TaylorDerivatives<9>(expression_, t, out, c);
+    default: return TaylorDerivatives<10>(expression_, t, out, c);
   }
 }
 
-double TimeFunction::CertifiedSup(int k, double horizon) const {
+double TimeFunction::CertifiedSup(int k, double horizon, const double* c) const {
   const double inf = std::numeric_limits<double>::infinity();
   if (!smooth_) k = 0;
   k = std::clamp(k, 0, kMaxTimeDerivative);
   if (!(horizon > 0.0) || !std::isfinite(horizon)) return inf;
   const auto point = [&](double t) {
     double d[kMaxTimeDerivative + 1];
-    Derivatives(t, k, d);
+    Derivatives(t, k, d, c);
     return std::abs(d[k]);
   };
   const auto enclose = [&](double lo, double hi) {
-    return smooth_ ? EncloseK(expression_, lo, hi, k, true)
-                   : (k == 0 ? EncloseValue(expression_, lo, hi) : Interval(-inf, inf));
+    return smooth_ ? EncloseK(expression_, lo, hi, k, true, c)
+                   : (k == 0 ? EncloseValue(expression_, lo, hi, c) : Interval(-inf, inf));
   };
   // Start from 256 equal pieces; settle a piece whose enclosure cannot exceed the largest value
   // seen by more than the tolerance, split the others.

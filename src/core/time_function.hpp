@@ -38,14 +38,17 @@ class TimeFunction {
   const Expression& expression() const { return expression_; }
   bool smooth() const { return smooth_; }
 
-  double operator()(double t) const;  // f(t)
-  double Rate(double t) const;        // f'(t) (0 at the jumps of sign, on its branches elsewhere)
+  // constants: the values of the named constants the expression uses (Plant::constants), or
+  // null when it uses none.
+  double operator()(double t, const double* constants = nullptr) const;  // f(t)
+  // f'(t) (0 at the jumps of sign, on its branches elsewhere)
+  double Rate(double t, const double* constants = nullptr) const;
   // out[k] = f^{(k)}(t) for k = 0..order, order ≤ kMaxTimeDerivative.
-  void Derivatives(double t, int order, double* out) const;
+  void Derivatives(double t, int order, double* out, const double* constants = nullptr) const;
 
   // A certified upper bound on sup_{0 ≤ t ≤ horizon} |f^{(k)}(t)| (k = 0 for a function that is
   // not smooth). +inf if the function is not finite somewhere there.
-  double CertifiedSup(int k, double horizon) const;
+  double CertifiedSup(int k, double horizon, const double* constants = nullptr) const;
 
  private:
   Expression expression_;

@@ -489,12 +489,9 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
           r.Fail(o, std::string("reference.") + other, "give x_d or the sinusoid keys, not both");
         }
       }
-      ExpressionSymbols symbols;  // t, and the constants only to name them in the refusal below
+      ExpressionSymbols symbols;  // t and the named constants
       symbols.constants = constant_names;
       Expression e = r.ParseExpression(*xd, "reference.x_d", symbols);
-      if (e.DependsOnConstants()) {
-        r.Fail(xd, "reference.x_d", "named constants are not yet allowed in x_d (its certified sup is computed once per study); write the number");
-      }
       spec.base.reference = Reference{};
       try {
         spec.base.reference.function = std::make_shared<const TimeFunction>(std::move(e), /*smooth=*/true);
@@ -547,12 +544,8 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       r.CheckKeys(*ds, "disturbance.", {"kind", "d"});
       const toml::node* d = ds->get("d");
       if (d == nullptr) r.Fail(ds, "disturbance.d", "missing (kind = \"expression\" needs d = \"...\")");
-      ExpressionSymbols symbols;
+      ExpressionSymbols symbols;  // t and the named constants
       symbols.constants = constant_names;
-      if (r.ParseExpression(*d, "disturbance.d", symbols).DependsOnConstants()) {
-        r.Fail(d, "disturbance.d", "named constants are not yet allowed in d (its certified sup is computed once per study); write the number");
-      }
-      symbols.constants.clear();
       spec.base.plant.disturbance.function =
           std::make_shared<const TimeFunction>(r.ParseExpression(*d, "disturbance.d", symbols), /*smooth=*/false);
     } else if (kind == "none") {
@@ -659,21 +652,23 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
   }
 
   // Functions of t written as expressions: their certified sups over the horizon, once for the
-  // study (every sample copies them; no sampled parameter enters these expressions).
+  // study at the nominal values of the named constants. Every sample copies them; a sample whose
+  // constants differ, where the expression uses them, computes its own (CertifiedD0).
+  const std::vector<double> nominal_constants = NominalConfig(spec, nullptr).plant.constants;
   if (spec.base.reference.function) {
-    spec.base.reference.Certify(n, spec.simulation.horizon);
+    spec.base.reference.Certify(n, spec.simulation.horizon, nominal_constants);
     if (!std::isfinite(spec.base.reference.certified_sup)) {
       r.Fail(root.get("reference"), "reference.x_d",
-             "x_d^(" + std::to_string(n) + ") is not finite somewhere on [0, horizon = " +
+             "x_d^(" + std::to_string(n) + ") at the nominal point is not finite somewhere on [0, horizon = " +
                  FormatValue(spec.simulation.horizon) + "] (x_d must be " + std::to_string(n + 1) +
                  " times differentiable, Assumption 1)");
     }
   }
   if (spec.base.plant.disturbance.function) {
-    spec.base.plant.disturbance.Certify(spec.simulation.horizon);
+    spec.base.plant.disturbance.Certify(spec.simulation.horizon, nominal_constants);
     if (!std::isfinite(spec.base.plant.disturbance.certified_sup)) {
       r.Fail(root.get("disturbance"), "disturbance.d",
-             "not finite somewhere on [0, horizon = " + FormatValue(spec.simulation.horizon) + "]");
+             "at the nominal point not finite somewhere on [0, horizon = " + FormatValue(spec.simulation.horizon) + "]");
     }
   }
 

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include "core/validate.hpp"
 #include "study/stats.hpp"
@@ -209,9 +210,14 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
   r.index = index;
   r.values = std::move(values);
   try {
-    const std::string assumptions = CheckAssumptions(config);
+    std::string assumptions = CheckAssumptions(config);
     const ClosedLoop loop(config, /*enforce_assumptions=*/false);
     const double d0 = CertifiedD0(loop, spec.simulation.horizon);
+    // Assumption 1 and the boundedness of d: an x_d or d written as an expression whose sup is
+    // not finite on [0, T] for this sample's constants leaves (34) without a bound.
+    if (!std::isfinite(d0)) {
+      assumptions += std::string(assumptions.empty() ? "" : "; ") + "sup |d| and sup |x_d^(n)| finite on [0, T]";
+    }
     const TheoremBound bound = MakeTheoremBound(loop, d0);
     SimulationOptions options = spec.simulation;
     options.envelope_points = spec.envelope_points;

@@ -410,6 +410,27 @@ class ExpressionStudyTest(unittest.TestCase):
                 else:
                     self.assertTrue(np.array_equal(x, y), k)
 
+    def test_a_sample_whose_reference_has_a_pole_does_not_meet_the_assumptions(self):
+        # x_d = 0.8 sin(0.7 t)/(w - t) with w uniform on [5, 45]: a pole inside [0, 20] for the
+        # samples with w < 20, whose certified sup of x_d'' is +inf (Assumption 1 fails).
+        with open(os.path.join(STUDIES, "pendulum_friction.toml")) as f:
+            text = f.read()
+        text = text.replace("kf = { uniform = [5, 15] }", "kf = { uniform = [5, 15] }\nw = { uniform = [5, 45] }")
+        text = text.replace('x_d = "0.8*sin(0.7*t)*exp(-0.05*t) + 0.4*tanh(0.5*(t - 8))"', 'x_d = "0.8*sin(0.7*t)/(w - t)"')
+        text = text.replace("samples = 2000", "samples = 64")
+        path = os.path.join(WORK, "pole.toml")
+        with open(path, "w") as f:
+            f.write(text)
+        out = os.path.join(WORK, "pole.h5")
+        p = run("run", path, "-o", out, "--force", "-q", "--json")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        with h5py.File(out, "r") as f:
+            w = f["samples"]["w"][()]
+            cls = f["samples"]["class"][()]  # codes: 0 holds, 3 assumption_not_met
+        self.assertGreater(sum(w < 20), 0)
+        for wi, c in zip(w, cls):
+            self.assertEqual(c, 3 if wi < 20 else 0, wi)
+
     def test_bad_expressions_name_line_and_column(self):
         with open(os.path.join(STUDIES, "pendulum_friction.toml")) as f:
             text = f.read()

@@ -1,5 +1,6 @@
 // Study files: the shipped ones parse, and every kind of bad input is named precisely.
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <filesystem>
 
@@ -243,9 +244,9 @@ TEST_CASE("A reference and a disturbance written as expressions", "[study_file][
   REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\nomega = 1\n", "x_d = \"sin(t)\"\nomega = 1\n")),
                       Contains("reference.omega: give x_d or the sinusoid keys, not both"));
   REQUIRE_THROWS_WITH(Parse(General("amplitude = 2.5\nomega = 1\n", "x_d = \"log(t - 1)\"\n")),
-                      Contains("reference.x_d: x_d^(2) is not finite somewhere on [0, horizon = 20]"));
+                      Contains("reference.x_d: x_d^(2) at the nominal point is not finite somewhere on [0, horizon = 20]"));
   REQUIRE_THROWS_WITH(Parse(General("kind = \"none\"", "d = \"1/(t - 3)\"")),
-                      Contains("disturbance.d: not finite somewhere on [0, horizon = 20]"));
+                      Contains("disturbance.d: at the nominal point not finite somewhere on [0, horizon = 20]"));
   REQUIRE_THROWS_WITH(Parse(General("kind = \"none\"", "kind = \"expression\"")),
                       Contains("disturbance.d: missing"));
 }
@@ -255,7 +256,7 @@ TEST_CASE("Named constants in regressor expressions, fixed or uncertain", "[stud
   const std::string fixed = "[constants]\ng = 0.5\nw = 3\n\n" +
                             General("{ kind = \"state_sin_time\", i = 1, gain = 0.5, omega = 3 }", "\"g*x1*sin(w*t)\"");
   const ClosedLoopConfig c = Nominal(fixed);
-  REQUIRE(c.plant.constants == std::vector<double>{0.5, 3.0});
+  REQUIRE(c.plant.constants == std::vector<double>{0.5, 3.0});  // g, w (in the order of their names)
   CHECK(c.plant.regressors[2].expression->Canonical() == "((g * x1) * sin(w * t))");
   const ClosedLoop a(c), b(Example2());
   const SimulationOptions o;
@@ -287,8 +288,36 @@ TEST_CASE("Named constants in regressor expressions, fixed or uncertain", "[stud
   REQUIRE_THROWS_WITH(Parse("[constants]\nb = { uniform = [1, 2] }\n\n" +
                             General("b = 1\n", "b = { uniform = [0.5, 1.5] }\n")),
                       Contains("the parameter name 'b' is already used"));
-  REQUIRE_THROWS_WITH(Parse("[constants]\nw = 1\n\n" + General("amplitude = 2.5\nomega = 1\n", "x_d = \"2.5*sin(w*t)\"\n")),
-                      Contains("reference.x_d: named constants are not yet allowed in x_d"));
+}
+
+TEST_CASE("Named constants in x_d and d: each sample's certified d0 is its own", "[study_file][expression]") {
+  const std::string text = "[constants]\nA = 2.5\nw = { uniform = [0.8, 1.2] }\nq = 0.1\n\n" +
+                           General("amplitude = 2.5\nomega = 1\n", "x_d = \"A*sin(w*t)\"\n");
+  const std::string with_d = [&] {
+    std::string t = text;
+    t.replace(t.find("kind = \"none\""), 13, "d = \"q*sign(sin(w*t))\"");
+    return t;
+  }();
+  const StudySpec spec = Parse(with_d);
+  // The nominal point (w = 1) is Example 2's reference, with d = 0.1 sign(sin t).
+  const ClosedLoopConfig nominal = NominalConfig(spec, nullptr);
+  const ClosedLoop example(Example2());
+  const double d0_example = CertifiedD0(example, 20.0);
+  const ClosedLoop at_nominal(nominal);
+  CHECK(CertifiedD0(at_nominal, 20.0) >= d0_example + 0.1);
+  CHECK(CertifiedD0(at_nominal, 20.0) <= (d0_example + 0.1) * (1.0 + kSupRelativeTolerance));
+  // Another w: sup |x_d''| = A w² and sup |d| = q, computed for this sample.
+  ClosedLoopConfig other = nominal;
+  const auto w = std::find(other.plant.constant_names.begin(), other.plant.constant_names.end(), "w");
+  REQUIRE(w != other.plant.constant_names.end());
+  other.plant.constants[static_cast<std::size_t>(w - other.plant.constant_names.begin())] = 1.2;
+  const ClosedLoop at_other(other);
+  const double expected = 0.6 * 1.0 + 0.1 + 2.5 * 1.2 * 1.2;  // |b| |m| max(b_r, -b_l) + q + A w^2
+  CHECK(CertifiedD0(at_other, 20.0) >= expected);
+  CHECK(CertifiedD0(at_other, 20.0) <= expected * (1.0 + kSupRelativeTolerance));
+  double xd[3];
+  other.reference.Derivatives(1.0, 2, xd, other.plant.constants.data());
+  CHECK(xd[2] == Approx(-2.5 * 1.44 * std::sin(1.2)).epsilon(1e-14));
 }
 
 TEST_CASE("A regressor gives exactly the keys its kind uses", "[study_file]") {
