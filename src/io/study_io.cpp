@@ -9,6 +9,7 @@
 #include <sstream>
 #include <string_view>
 
+#include "core/closed_loop.hpp"
 #include "core/validate.hpp"
 #include "io/simulate_io.hpp"
 #include "io/study_file.hpp"
@@ -173,6 +174,9 @@ void StudyWriter::Impl::CreateLayout(const std::string& file_path) {
   WriteProvenance(file, "trackbound/study");
   file.SetAttribute("study_name", st.name);
   file.SetAttribute("study_text", st.source_text);
+  // The nominal loop as trackbound reads it (`trackbound check`): the plant with signs and
+  // numbers, expressions as understood, f of (17).
+  file.SetAttribute("model", DescribeModel(NominalConfig(st, nullptr)));
   file.SetAttribute("study_hash", StudyHash(st.source_text));
   file.SetAttribute("seed", static_cast<long>(st.seed));
   file.SetAttribute("samples", static_cast<long>(st.samples));

@@ -374,6 +374,13 @@ class ExpressionStudyTest(unittest.TestCase):
         j = json.loads(p.stdout)
         self.assertEqual(j["samples"], 2000)
         self.assertEqual(j["classes"]["holds"], 2000)
+        with h5py.File(out, "r") as f:
+            model = f.attrs["model"]
+            model = model.decode() if isinstance(model, bytes) else model
+            self.assertIn("tanh(kf * x2)", model)
+            text = f.attrs["study_text"]
+            text = text.decode() if isinstance(text, bytes) else text
+            self.assertIn('regressors = ["x2", "sin(x1)", "tanh(kf*x2)", "x1*x2"]', text)
         r = run("replay", out, "--sample", "1758", "-o", os.path.join(WORK, "pendulum_1758.h5"), "--force", "--json")
         self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
         self.assertTrue(json.loads(r.stdout)["identical"])
@@ -384,17 +391,21 @@ class ExpressionStudyTest(unittest.TestCase):
             model = model.decode() if isinstance(model, bytes) else model
             self.assertIn("tanh(kf * x2)", model)
 
-    def test_example2_written_as_expressions_is_the_same_study(self):
-        # The first 300 samples of example2_uncertain and of example2_expressions: every per-sample
-        # dataset is the same bit for bit (only the wall times differ).
+    def test_examples_written_as_expressions_are_the_same_studies(self):
+        for example, samples in ((2, 300), (1, 60)):
+            self.same_study("example%d_uncertain" % example, "example%d_expressions" % example, samples)
+
+    def same_study(self, builtin, written, samples):
+        # The first samples of a study and of the same study written with expressions: every
+        # per-sample dataset is the same bit for bit.
         outs = []
-        for name in ("example2_uncertain", "example2_expressions"):
+        for name in (builtin, written):
             with open(os.path.join(STUDIES, name + ".toml")) as f:
-                text = f.read().replace("samples = 10000", "samples = 300")
-            path = os.path.join(WORK, name + "_300.toml")
+                text = f.read().replace("samples = 10000", "samples = %d" % samples)
+            path = os.path.join(WORK, name + "_part.toml")
             with open(path, "w") as f:
                 f.write(text)
-            out = os.path.join(WORK, name + "_300.h5")
+            out = os.path.join(WORK, name + "_part.h5")
             p = run("run", path, "-o", out, "--force", "-q")
             self.assertEqual(p.returncode, 0, p.stderr)
             outs.append(out)
@@ -405,6 +416,7 @@ class ExpressionStudyTest(unittest.TestCase):
             for k in names:
                 self.assertIn(k, b["samples"], k)
                 x, y = a["samples"][k][()], b["samples"][k][()]
+                self.assertEqual(len(x), samples)
                 if x.dtype.kind == "f":
                     self.assertTrue(np.array_equal(x, y, equal_nan=True), k)
                 else:

@@ -78,6 +78,24 @@ TEST_CASE("Both examples with their regressors written as expressions are the ex
   CHECK(ra.stats.steps == rb.stats.steps);
 }
 
+TEST_CASE("An expression that is not finite ends the run with a status", "[examples][expression]") {
+  // sqrt(x1) with x1(0) = -2.5, and log(x1 + 2.6) once x1 falls below -2.6: NaN in the
+  // right-hand side is a run status, never a crash or an exception.
+  for (const char* text : {"sqrt(x1)", "log(x1 + 2.6)"}) {
+    INFO(text);
+    ClosedLoopConfig c = Example2();
+    ExpressionSymbols symbols;
+    symbols.states = 2;
+    c.plant.regressors[0].kind = RegressorKind::kExpression;
+    c.plant.regressors[0].expression = std::make_shared<const Expression>(Expression::Parse(text, symbols));
+    const ClosedLoop loop(c);
+    RunSummary s;
+    REQUIRE_NOTHROW(s = Simulate(loop, MakeTheoremBound(loop, CertifiedD0(loop, 20.0)), SimulationOptions{}));
+    CHECK(!s.status.ok());
+    CHECK(!s.status.message.empty());
+  }
+}
+
 TEST_CASE("The sups do not depend on the output grid", "[examples]") {
   // Acceptance of the verdict issue: Example 1's max ratio with output_dt 0.05 within 0.2% of
   // the value on a 0.001 s grid. Every accepted step and every located interior maximum is
