@@ -56,8 +56,8 @@ void Plant::Validate() const {
   }
   if (!std::isfinite(b) || b == 0.0) ThrowViolation("plant.b", b, "finite and nonzero");
   for (std::size_t i = 0; i < constants.size(); ++i) {
-    const std::string name = i < constant_names.size() ? constant_names[i] : std::to_string(i);
-    if (!std::isfinite(constants[i])) ThrowViolation("constants." + name, constants[i], "finite");
+    const std::string constant_name = i < constant_names.size() ? constant_names[i] : std::to_string(i);
+    if (!std::isfinite(constants[i])) ThrowViolation("constants." + constant_name, constants[i], "finite");
   }
   for (const Sinusoid& s : disturbance.terms) {
     if (!std::isfinite(s.amplitude) || !std::isfinite(s.omega)) {
