@@ -33,18 +33,7 @@ std::string Understood(const Regressor& y) {
   return y.kind == RegressorKind::kExpression && y.expression ? y.expression->Canonical() : y.Describe();
 }
 // y in parentheses unless one pair already encloses all of it.
-std::string Parenthesized(const std::string& y) {
-  if (y.size() >= 2 && y.front() == '(' && y.back() == ')') {
-    int depth = 0;
-    bool whole = true;
-    for (std::size_t i = 0; i < y.size(); ++i) {
-      depth += y[i] == '(' ? 1 : (y[i] == ')' ? -1 : 0);
-      if (depth == 0 && i + 1 < y.size()) whole = false;
-    }
-    if (whole) return y;
-  }
-  return "(" + y + ")";
-}
+std::string Parenthesized(const std::string& y) { return EnclosedInParentheses(y) ? y : "(" + y + ")"; }
 std::string SinusoidSum(double offset, const std::vector<Sinusoid>& terms) {
   std::string out = offset != 0.0 ? FormatValue(offset) : "";
   for (const Sinusoid& s : terms) {

@@ -385,18 +385,19 @@ Expression Expression::Parse(std::string_view text, const ExpressionSymbols& sym
   return e;
 }
 
-namespace {
-// "(a + b)" → "a + b" when the outer parentheses enclose the whole text (a function's argument
-// needs no second pair).
-std::string StripOuter(const std::string& s) {
-  if (s.size() < 2 || s.front() != '(' || s.back() != ')') return s;
+bool EnclosedInParentheses(std::string_view s) {
+  if (s.size() < 2 || s.front() != '(' || s.back() != ')') return false;
   int depth = 0;
   for (std::size_t i = 0; i < s.size(); ++i) {
     depth += s[i] == '(' ? 1 : (s[i] == ')' ? -1 : 0);
-    if (depth == 0 && i + 1 < s.size()) return s;  // the first '(' closes before the end
+    if (depth == 0 && i + 1 < s.size()) return false;  // the first '(' closes before the end
   }
-  return s.substr(1, s.size() - 2);
+  return true;
 }
+
+namespace {
+// "(a + b)" → "a + b": a function's argument needs no second pair.
+std::string StripOuter(const std::string& s) { return EnclosedInParentheses(s) ? s.substr(1, s.size() - 2) : s; }
 }  // namespace
 
 std::string Expression::Canonical() const {

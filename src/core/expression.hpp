@@ -43,6 +43,9 @@ inline constexpr std::size_t kMaxExpressionLength = 4096;  // characters
 inline constexpr int kMaxExpressionStack = 32;             // operands pending at once (nesting)
 inline constexpr int kMaxExpressionNodes = 2048;
 
+// True if text is "( ... )" with the first '(' closing at the last character.
+bool EnclosedInParentheses(std::string_view text);
+
 // True for the names of the functions an expression may call (sin, cos, ..., max).
 bool IsExpressionFunction(std::string_view name);
 

@@ -35,9 +35,10 @@ void TaylorDerivatives(const Expression& e, double t, double* out, const double*
   }
 }
 
-// f^{(k)} enclosed over [lo, hi] (k + 2 Taylor coefficients over the interval).
+// f^{(k)} enclosed over [lo, hi] (k + 2 Taylor coefficients over the interval): the direct
+// enclosure intersected with the mean-value form.
 template <int K>
-Interval Enclose(const Expression& e, double lo, double hi, int k, bool mean_value, const double* c) {
+Interval Enclose(const Expression& e, double lo, double hi, int k, const double* c) {
   using T = Taylor<K, Interval>;
   T t(0.0);
   t.c[0] = Interval(lo, hi);
@@ -47,7 +48,7 @@ Interval Enclose(const Expression& e, double lo, double hi, int k, bool mean_val
   for (int j = 2; j <= k; ++j) kf = kf * Interval(static_cast<double>(j));
   k1f = kf * Interval(static_cast<double>(k + 1));
   const Interval natural = r.c[k] * kf;
-  if (!mean_value || K < k + 2) return natural;
+  if (K < k + 2) return natural;
   // Mean-value form: f^{(k)}(mid) + f^{(k+1)}([lo, hi]) [−w/2, w/2], tighter for small pieces.
   const double mid = 0.5 * (lo + hi), half = 0.5 * (hi - lo);
   T tm(0.0);
@@ -58,19 +59,19 @@ Interval Enclose(const Expression& e, double lo, double hi, int k, bool mean_val
   return {std::max(natural.lo, mv.lo), std::min(natural.hi, mv.hi)};
 }
 
-Interval EncloseK(const Expression& e, double lo, double hi, int k, bool mean_value, const double* c) {
+Interval EncloseK(const Expression& e, double lo, double hi, int k, const double* c) {
   // K = k + 2 coefficients: the k-th derivative and the next.
   switch (k) {
-    case 0: return Enclose<2>(e, lo, hi, k, mean_value, c);
-    case 1: return Enclose<3>(e, lo, hi, k, mean_value, c);
-    case 2: return Enclose<4>(e, lo, hi, k, mean_value, c);
-    case 3: return Enclose<5>(e, lo, hi, k, mean_value, c);
-    case 4: return Enclose<6>(e, lo, hi, k, mean_value, c);
-    case 5: return Enclose<7>(e, lo, hi, k, mean_value, c);
-    case 6: return Enclose<8>(e, lo, hi, k, mean_value, c);
-    case 7: return Enclose<9>(e, lo, hi, k, mean_value, c);
-    case 8: return Enclose<10>(e, lo, hi, k, mean_value, c);
-    default: return Enclose<11>(e, lo, hi, k, mean_value, c);
+    case 0: return Enclose<2>(e, lo, hi, k, c);
+    case 1: return Enclose<3>(e, lo, hi, k, c);
+    case 2: return Enclose<4>(e, lo, hi, k, c);
+    case 3: return Enclose<5>(e, lo, hi, k, c);
+    case 4: return Enclose<6>(e, lo, hi, k, c);
+    case 5: return Enclose<7>(e, lo, hi, k, c);
+    case 6: return Enclose<8>(e, lo, hi, k, c);
+    case 7: return Enclose<9>(e, lo, hi, k, c);
+    case 8: return Enclose<10>(e, lo, hi, k, c);
+    default: return Enclose<11>(e, lo, hi, k, c);
   }
 }
 
@@ -128,7 +129,7 @@ double TimeFunction::CertifiedSup(int k, double horizon, const double* c) const 
     return std::abs(d[k]);
   };
   const auto enclose = [&](double lo, double hi) {
-    return smooth_ ? EncloseK(expression_, lo, hi, k, true, c)
+    return smooth_ ? EncloseK(expression_, lo, hi, k, c)
                    : (k == 0 ? EncloseValue(expression_, lo, hi, c) : Interval(-inf, inf));
   };
   // Start from 256 equal pieces; settle a piece whose enclosure cannot exceed the largest value
