@@ -73,6 +73,16 @@ execute_process(COMMAND git rev-parse --short=12 HEAD
 if(NOT TRACKBOUND_GIT_REVISION)
   set(TRACKBOUND_GIT_REVISION "unknown")
 endif()
+# The revision is read when CMake configures. A commit or a checkout changes the files below, and
+# the build then configures again, so a results file never carries an older revision than the
+# code that wrote it. Only simulate_io.cpp sees the revision, so only it recompiles.
+if(EXISTS "${CMAKE_SOURCE_DIR}/.git/HEAD")
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/.git/HEAD")
+  file(READ "${CMAKE_SOURCE_DIR}/.git/HEAD" TRACKBOUND_GIT_HEAD)
+  if(TRACKBOUND_GIT_HEAD MATCHES "^ref: ([^\n]+)" AND EXISTS "${CMAKE_SOURCE_DIR}/.git/${CMAKE_MATCH_1}")
+    set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/.git/${CMAKE_MATCH_1}")
+  endif()
+endif()
 
 add_subdirectory(src/core)
 add_subdirectory(src/sim)

@@ -12,5 +12,5 @@ add_library(trackbound_io
 target_link_libraries(trackbound_io
   PUBLIC trackbound_tune trackbound_falsify nlohmann_json::nlohmann_json
   PRIVATE HDF5::HDF5 tomlplusplus::tomlplusplus trackbound_warnings)
-target_compile_definitions(trackbound_io PRIVATE
-  TRACKBOUND_VERSION="${PROJECT_VERSION}" TRACKBOUND_GIT_REVISION="${TRACKBOUND_GIT_REVISION}")
+set_source_files_properties(simulate_io.cpp PROPERTIES COMPILE_DEFINITIONS
+  "TRACKBOUND_VERSION=\"${PROJECT_VERSION}\";TRACKBOUND_GIT_REVISION=\"${TRACKBOUND_GIT_REVISION}\"")

@@ -4,6 +4,10 @@
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include <sys/utsname.h>
 
 #include "io/h5.hpp"
 #include "study/metrics.hpp"
@@ -26,6 +30,25 @@ std::string UtcNow() {
   return buf;
 }
 
+// "Linux 6.18.0 x86_64, AMD EPYC, 2 hardware threads": where a file's wall times were measured.
+std::string Machine() {
+  std::string out;
+  struct utsname u {};
+  if (uname(&u) == 0) out = std::string(u.sysname) + " " + u.release + " " + u.machine;
+  std::ifstream cpuinfo("/proc/cpuinfo");
+  for (std::string line; std::getline(cpuinfo, line);) {
+    if (line.rfind("model name", 0) == 0 && line.find(':') != std::string::npos) {
+      std::string model = line.substr(line.find(':') + 1);
+      model.erase(0, model.find_first_not_of(" \t"));
+      out += (out.empty() ? "" : ", ") + model;
+      break;
+    }
+  }
+  const unsigned threads = std::thread::hardware_concurrency();
+  if (threads > 0) out += (out.empty() ? "" : ", ") + std::to_string(threads) + " hardware threads";
+  return out.empty() ? "unknown" : out;
+}
+
 }  // namespace
 
 void WriteProvenance(const h5::Group& file, const std::string& format) {
@@ -37,6 +60,7 @@ void WriteProvenance(const h5::Group& file, const std::string& format) {
   file.SetAttribute("hdf5_version", h5::LibraryVersion());
   file.SetAttribute("sundials_version", SundialsVersion());
   file.SetAttribute("created_utc", UtcNow());
+  file.SetAttribute("machine", Machine());
 }
 
 namespace {

@@ -278,8 +278,14 @@ class StudyTest(unittest.TestCase):
 
     def test_provenance_attributes(self):
         with h5py.File(self.out1, "r") as f:
-            for key in ("tool_version", "git_revision", "study_hash", "seed", "library_versions"):
+            for key in ("tool_version", "git_revision", "study_hash", "seed", "library_versions", "machine"):
                 self.assertIn(key, f.attrs)
+            self.assertIn("hardware threads", f.attrs["machine"])
+            # The revision of the code that wrote the file, not of an older configure.
+            head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True,
+                                  cwd=os.path.dirname(os.path.abspath(__file__)))
+            if head.returncode == 0:
+                self.assertEqual(f.attrs["git_revision"], head.stdout.strip())
             self.assertIn("SUNDIALS 6.", f.attrs["library_versions"])
             self.assertIn("oneTBB", f.attrs["library_versions"])
 
