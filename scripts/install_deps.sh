@@ -18,6 +18,7 @@ PACKAGES=(
   clang libclang-rt-14-dev                      # libFuzzer target of the study-file parser
   python3 python3-numpy python3-h5py python3-matplotlib   # plots and end-to-end tests
   python3-pandas                                # the documented snippets and the export test (pandas.read_csv)
+  chromium                                      # the report test renders each page in headless Chromium
 )
 
 missing=()

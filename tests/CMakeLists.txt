@@ -33,6 +33,9 @@ target_sources(test_io PRIVATE io/test_decision_summary.cpp)
 add_test(NAME "cli: end to end"
   COMMAND ${TRACKBOUND_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.py
           $<TARGET_FILE:trackbound> ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
+add_test(NAME "cli: report in headless chromium"
+  COMMAND ${TRACKBOUND_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_report.py
+          $<TARGET_FILE:trackbound> ${CMAKE_CURRENT_BINARY_DIR}/report_work)
 add_test(NAME "cli: designs and sensitivity"
   COMMAND ${TRACKBOUND_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_designs.py
           $<TARGET_FILE:trackbound> ${CMAKE_CURRENT_BINARY_DIR}/designs_work)

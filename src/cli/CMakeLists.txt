@@ -6,6 +6,7 @@ if(TRACKBOUND_WITH_MPI)
 endif()
 target_compile_definitions(trackbound PRIVATE
   TRACKBOUND_PLOT_SCRIPT="${PROJECT_SOURCE_DIR}/src/plot/trackbound_plot.py"
+  TRACKBOUND_REPORT_SCRIPT="${PROJECT_SOURCE_DIR}/src/plot/trackbound_report.py"
   TRACKBOUND_PYTHON="${TRACKBOUND_PYTHON}")
 # build/trackbound, as the README promises.
 set_target_properties(trackbound PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

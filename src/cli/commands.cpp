@@ -16,6 +16,7 @@
 #include "core/validate.hpp"
 #include "io/h5.hpp"
 #include "io/simulate_io.hpp"
+#include "io/study_io.hpp"
 #include "io/study_file.hpp"
 #include "sim/hysteresis_demo.hpp"
 #include "sim/simulate.hpp"
@@ -181,6 +182,11 @@ int Announce(int code) {
 
 int AwaitRoot() { return static_cast<int>(Dist()->Broadcast(0)); }
 
+std::string BesideInput(const std::string& file, const std::string& suffix) {
+  const std::filesystem::path input(file);
+  return (input.parent_path() / (input.stem().string() + suffix)).string();
+}
+
 bool RefuseOverwrite(const std::string& command, const std::string& path, bool force) {
   std::error_code ec;
   if (force || !std::filesystem::exists(path, ec)) return false;
@@ -299,44 +305,90 @@ int RunHysteresis(const HysteresisArgs& args) {
   return run.status.ok() ? kExitOk : kExitRunFailed;
 }
 
-int RunPlot(const std::string& file, const std::string& script, const std::string& python, const PlotArgs& args) {
+namespace {
+
+// The format of a trackbound results file ("trackbound/study", ...); empty after the error has
+// been reported (exit 2 with the command's name).
+std::string ResultsFormat(const char* command, const std::string& file) {
   try {
     h5::File f = h5::File::OpenReadOnly(file);
     if (!f.HasAttribute("format")) {
-      return BadInput("plot", h5::Damaged(file, "no format attribute can be read (damaged, or not a trackbound "
-                                                "results file)").what());
+      BadInput(command, h5::Damaged(file, "no format attribute can be read (damaged, or not a trackbound "
+                                          "results file)").what());
+      return "";
     }
     const std::string format = f.GetStringAttribute("format");
     if (format.rfind("trackbound/", 0) != 0) {
-      return BadInput("plot", "'" + file + "' is an HDF5 file but not a trackbound result "
-                              "(no attribute format = trackbound/...)");
+      BadInput(command, "'" + file + "' is an HDF5 file but not a trackbound result "
+                        "(no attribute format = trackbound/...)");
+      return "";
     }
+    return format;
   } catch (const h5::Error& e) {
-    return BadInput("plot", e.what());
+    BadInput(command, e.what());
+    return "";
   }
+}
+
+// Runs python on script with args and maps its exit: 0 ok, its own 2 (it said why) bad input,
+// anything else a failed run.
+int RunScript(const char* command, const std::string& python, const std::string& script,
+              std::vector<std::string> args) {
   if (!std::filesystem::exists(script)) {
-    return BadInput("plot", "plotting script '" + script + "' not found (use --script)");
+    return BadInput(command, "script '" + script + "' not found (use --script)");
   }
   std::fflush(stdout);
   const pid_t pid = fork();
   if (pid == 0) {
-    std::vector<std::string> argv = {python, script, file, "--format", args.format, "--dpi", std::to_string(args.dpi)};
-    if (!args.directory.empty()) argv.insert(argv.end(), {"-o", args.directory});
-    if (!args.size.empty()) argv.insert(argv.end(), {"--size", args.size});
-    if (args.force) argv.push_back("--force");
+    std::vector<std::string> argv = {python, script};
+    argv.insert(argv.end(), args.begin(), args.end());
     std::vector<char*> c_argv;
     for (std::string& a : argv) c_argv.push_back(a.data());
     c_argv.push_back(nullptr);
     execvp(python.c_str(), c_argv.data());
-    std::fprintf(stderr, "trackbound plot: error: cannot run '%s'\n", python.c_str());
+    std::fprintf(stderr, "trackbound %s: error: cannot run '%s'\n", command, python.c_str());
     _exit(127);
   }
   int status = 0;
   if (pid < 0 || waitpid(pid, &status, 0) < 0) return kExitInternal;
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return kExitOk;
-  // The script's own exit 2: the file is not one it can plot (it said why).
   if (WIFEXITED(status) && WEXITSTATUS(status) == kExitBadInput) return kExitBadInput;
   return kExitRunFailed;
+}
+
+}  // namespace
+
+int RunPlot(const std::string& file, const std::string& script, const std::string& python, const PlotArgs& args) {
+  if (ResultsFormat("plot", file).empty()) return kExitBadInput;
+  std::vector<std::string> argv = {file, "--format", args.format, "--dpi", std::to_string(args.dpi)};
+  if (!args.directory.empty()) argv.insert(argv.end(), {"-o", args.directory});
+  if (!args.size.empty()) argv.insert(argv.end(), {"--size", args.size});
+  if (args.force) argv.push_back("--force");
+  return RunScript("plot", python, script, argv);
+}
+
+int RunReport(const std::string& file, const std::string& script, const std::string& python,
+              const std::string& output, bool force) {
+  const std::string format = ResultsFormat("report", file);
+  if (format.empty()) return kExitBadInput;
+  if (format != "trackbound/study" && format != "trackbound/tune" && format != "trackbound/falsify") {
+    return BadInput("report", "'" + file + "' is a " + format + " file: a report covers study, tune and "
+                              "falsify results (use `trackbound plot` for its figures)");
+  }
+  if (format == "trackbound/study") {
+    try {
+      io::ReadStudySummary(file);  // an unfinished or damaged study is said as such, here
+    } catch (const InvalidInput& e) {
+      return BadInput("report", e.what());
+    } catch (const h5::Error& e) {
+      return BadInput("report", e.what());
+    }
+  }
+  const std::string page = output.empty() ? BesideInput(file, "_report.html") : output;
+  if (RefuseOverwrite("report", page, force)) return kExitBadInput;
+  std::vector<std::string> argv = {file, "-o", page};
+  if (force) argv.push_back("--force");
+  return RunScript("report", python, script, argv);
 }
 
 }  // namespace trackbound::cli

@@ -155,6 +155,8 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
 
 // Refuses (exit 2, message on stderr) to overwrite an existing file without --force.
 bool RefuseOverwrite(const std::string& command, const std::string& path, bool force);
+// The default output of a command that reads a results file: beside it, <stem><suffix>.
+std::string BesideInput(const std::string& file, const std::string& suffix);
 
 struct PlotArgs {
   std::string directory;  // empty: beside the results file
@@ -164,5 +166,9 @@ struct PlotArgs {
   bool force = false;
 };
 int RunPlot(const std::string& file, const std::string& script, const std::string& python, const PlotArgs& args);
+// `report FILE [-o PAGE] [--force]`: the HTML page of a study, tune or falsify results file,
+// drawn by the report script beside the plotting script.
+int RunReport(const std::string& file, const std::string& script, const std::string& python,
+              const std::string& output, bool force);
 
 }  // namespace trackbound::cli

@@ -187,7 +187,7 @@ int Main(int argc, char** argv) {
 
   std::string plot_file;
   std::string plot_script = TRACKBOUND_PLOT_SCRIPT;
-  CLI::App* plot = app.add_subcommand("plot", "draw the paper's figures from a results file as PNG");
+  CLI::App* plot = app.add_subcommand("plot", "draw the figures of a results file (PNG, SVG or PDF)");
   plot->add_option("file", plot_file, "results file (simulate, hysteresis, run, tune or falsify)")->required();
   cli::PlotArgs plot_args;
   plot->add_option("-o,--output", plot_args.directory, "directory for the figures (default: beside the file)");
@@ -201,6 +201,18 @@ int Main(int argc, char** argv) {
   plot->add_option("--script", plot_script, "plotting script")->capture_default_str();
   plot->add_option("--python", plot_python,
                    "python3 with numpy, h5py and matplotlib (env TRACKBOUND_PYTHON)")
+      ->capture_default_str();
+
+  std::string report_file, report_output;
+  bool report_force = false;
+  std::string report_script = TRACKBOUND_REPORT_SCRIPT;
+  CLI::App* report = app.add_subcommand(
+      "report", "one self-contained HTML page of a study, tune or falsify results file (works offline)");
+  report->add_option("file", report_file, "results file (run, sensitivity, tune or falsify)")->required();
+  report->add_option("-o,--output", report_output, "the page (default: beside the file, <stem>_report.html)");
+  report->add_flag("--force", report_force, "replace an existing page");
+  report->add_option("--script", report_script, "report script")->capture_default_str();
+  report->add_option("--python", plot_python, "python3 with numpy, h5py and matplotlib (env TRACKBOUND_PYTHON)")
       ->capture_default_str();
 
   // A bad flag is reported before the flags are known: --json anywhere asks for the JSON form.
@@ -250,6 +262,7 @@ int Main(int argc, char** argv) {
                                                   replay_no_output);
     if (*hysteresis) return cli::RunHysteresis(hys);
     if (*plot) return cli::RunPlot(plot_file, plot_script, plot_python, plot_args);
+    if (*report) return cli::RunReport(report_file, report_script, plot_python, report_output, report_force);
   } catch (const h5::Damaged& e) {
     cli::BadInput(app.get_subcommands().front()->get_name(), e.what());
     if (cli::Distributed()) cli::Dist()->Abort(cli::kExitBadInput);

@@ -331,14 +331,6 @@ int RunSummaryCommand(const std::string& file, bool json) {
   return kExitOk;
 }
 
-namespace {
-// The default output of a command that reads a results file: beside it, <stem><suffix>.
-std::string BesideInput(const std::string& file, const std::string& suffix) {
-  const std::filesystem::path input(file);
-  return (input.parent_path() / (input.stem().string() + suffix)).string();
-}
-}  // namespace
-
 int RunExportCommand(const std::string& file, const std::string& format, const std::string& output_arg,
                      bool force) {
   if (format != "csv") {

@@ -258,7 +258,7 @@ def out_path(h5_path, number, what):
 # ---------------------------------------------------------------- Fig. 1
 
 
-def plot_hysteresis_file(h5, h5_path):
+def hysteresis_figures(h5, h5_path):
     """Fig. 1: the backlash-like hysteresis loop u(v) with the lines u = c v."""
     a = attrs_dict(h5)
     traces = read_traces(h5["traces"])
@@ -275,7 +275,7 @@ def plot_hysteresis_file(h5, h5_path):
                  f"alpha={float(a['alpha']):g}, c={c:g}, B1={float(a['B1']):g}")
     ax.grid(True, alpha=0.4)
     ax.legend(loc="upper left")
-    return [save(fig, out_path(h5_path, "1", "hysteresis"))]
+    yield "fig1_hysteresis", fig, None
 
 
 # ---------------------------------------------------------------- Figs. 2-9
@@ -545,8 +545,8 @@ def run_label(name):
     return name or "run"
 
 
-def plot_simulate_file(h5, h5_path):
-    """Figs. 2-5 / 6-9 / a-e of a closed-loop run."""
+def simulate_figures(h5, h5_path):
+    """Figs. 2-5 / 6-9 / a-e of a closed-loop run, and the actuator's deviation."""
     params = attrs_dict(h5["parameters"])
     summary = attrs_dict(h5["summary"]) if "summary" in h5 else {}
     run = read_traces(h5["traces"])
@@ -564,15 +564,14 @@ def plot_simulate_file(h5, h5_path):
         ("theta_hat", lambda nr: fig_theta_hat(run, nr)),
         ("control", lambda nr: fig_control(run, nr, params)),
     ]
-    paths = [save(make(nr), out_path(h5_path, nr, what))
-             for (what, make), nr in zip(makers, numbers)]
+    for (what, make), nr in zip(makers, numbers):
+        yield f"fig{nr}_{what}", make(nr), None
     fig = fig_deviation(run, params, summary)
     if fig is not None:
-        paths.append(save(fig, figure_path(h5_path, "deviation")))
+        yield "deviation", fig, None
     else:
         print(f"trackbound_plot: note: '{h5_path}' has no actuator deviation with a band, "
               "no deviation figure", file=sys.stderr)
-    return paths
 
 
 # ---------------------------------------------------------------- studies
@@ -1923,21 +1922,21 @@ def fig_study_grid(study):
     return fig, (0, (0.15 + 0.22 * len(legend)) / fig.get_figheight(), 1, 1)
 
 
-def plot_study_file(h5, h5_path):
-    """Envelope, ratio histograms and ratio against the parameters of a Monte Carlo study."""
+def study_figures(h5, h5_path):
+    """Envelope, ratio histograms and ratio against the parameters of a Monte Carlo study;
+    sensitivity and grid figures when the study has them."""
     study = Study(h5, h5_path)
-    paths = []
     if isinstance(h5.get("envelope"), h5py.Group) and "t" in h5["envelope"]:
-        paths.append(save(fig_study_envelope(study), study.out("envelope")))
+        yield "envelope", fig_study_envelope(study), None
     else:
         print(f"trackbound_plot: note: '{h5_path}' has no envelope group, "
               "no envelope figure", file=sys.stderr)
     if study.column("ratio_certified") is not None:
         fig, rect = fig_study_ratio_hist(study)
-        paths.append(save(fig, study.out("ratio_hist"), rect=rect))
+        yield "ratio_hist", fig, rect
         if study.params:
             fig, rect = fig_study_ratio_vs_params(study)
-            paths.append(save(fig, study.out("ratio_vs_params"), rect=rect))
+            yield "ratio_vs_params", fig, rect
         else:
             print(f"trackbound_plot: note: '{h5_path}' has no sampled parameters, "
                   "no ratio_vs_params figure", file=sys.stderr)
@@ -1946,7 +1945,7 @@ def plot_study_file(h5, h5_path):
               "no ratio figures", file=sys.stderr)
     if isinstance(h5.get("sensitivity"), h5py.Group):
         fig, rect = fig_study_sensitivity(study)
-        paths.append(save(fig, study.out("sensitivity"), rect=rect))
+        yield "sensitivity", fig, rect
     if text(h5.attrs.get("design", "")) == "grid":
         if "grid_axes" in h5.attrs and "grid_levels" in h5.attrs:
             try:
@@ -1955,11 +1954,10 @@ def plot_study_file(h5, h5_path):
                 print(f"trackbound_plot: note: '{h5_path}': {err}, no grid figure",
                       file=sys.stderr)
             else:
-                paths.append(save(fig, study.out("grid"), rect=rect))
+                yield "grid", fig, rect
         else:
             print(f"trackbound_plot: note: '{h5_path}' is a grid study without grid_axes and "
                   "grid_levels, no grid figure", file=sys.stderr)
-    return paths
 
 
 # ---------------------------------------------------------------- tuning
@@ -2056,11 +2054,11 @@ def fig_tune_convergence(h5):
     return fig
 
 
-def plot_tune_file(h5, h5_path):
+def tune_figures(h5, h5_path):
     """The convergence figure of a tuning run."""
     if "history" not in h5 or "objective" not in h5["history"] or "summary_json" not in h5.attrs:
         raise NotOurs("trackbound/tune file without history/objective or summary_json")
-    return [save(fig_tune_convergence(h5), figure_path(h5_path, "convergence"))]
+    yield "convergence", fig_tune_convergence(h5), None
 
 
 # ---------------------------------------------------------------- falsification
@@ -2140,37 +2138,48 @@ def fig_falsification(h5):
     return fig
 
 
-def plot_falsify_file(h5, h5_path):
+def falsify_figures(h5, h5_path):
     """The best-so-far figure of a falsification run."""
     if "search" not in h5 or "summary_json" not in h5.attrs:
         raise NotOurs("trackbound/falsify file without /search or summary_json")
-    return [save(fig_falsification(h5), figure_path(h5_path, "falsification"))]
+    yield "falsification", fig_falsification(h5), None
 
 
 # ---------------------------------------------------------------- main
 
-PLOTTERS = {
-    "trackbound/hysteresis": plot_hysteresis_file,
-    "trackbound/simulate": plot_simulate_file,
-    "trackbound/study": plot_study_file,
-    "trackbound/tune": plot_tune_file,
-    "trackbound/falsify": plot_falsify_file,
+# Per file format: a generator of (name, figure, rect) for every figure the file gives, name the
+# suffix of its file name (figure_path) and rect the area tight_layout keeps for the axes.
+FIGURES = {
+    "trackbound/hysteresis": hysteresis_figures,
+    "trackbound/simulate": simulate_figures,
+    "trackbound/study": study_figures,
+    "trackbound/tune": tune_figures,
+    "trackbound/falsify": falsify_figures,
 }
 
 
-def plot_file(h5_path):
-    """Write every figure of one results file; returns the PNG paths."""
+def open_results(h5_path):
+    """(open h5py file, its format) of a trackbound results file with figures, else NotOurs."""
     try:
         h5 = h5py.File(h5_path, "r")
     except OSError as err:
         raise NotOurs(f"damaged or incomplete results file: h5py cannot open it ({err})") from err
+    fmt = read_format(h5)
+    if fmt is None or not fmt.startswith(FORMAT_PREFIX):
+        h5.close()
+        raise NotOurs("not a trackbound result (no root attribute format = trackbound/...)")
+    if fmt not in FIGURES:
+        h5.close()
+        raise NotOurs(f"format '{fmt}' has no figures (known: {', '.join(FIGURES)})")
+    return h5, fmt
+
+
+def plot_file(h5_path):
+    """Draw every figure of one results file into the staging area; returns their paths."""
+    h5, fmt = open_results(h5_path)
     with h5:
-        fmt = read_format(h5)
-        if fmt is None or not fmt.startswith(FORMAT_PREFIX):
-            raise NotOurs("not a trackbound result (no root attribute format = trackbound/...)")
-        if fmt not in PLOTTERS:
-            raise NotOurs(f"format '{fmt}' has no figures (known: {', '.join(PLOTTERS)})")
-        return PLOTTERS[fmt](h5, h5_path)
+        return [save(fig, figure_path(h5_path, name), rect=rect)
+                for name, fig, rect in FIGURES[fmt](h5, h5_path)]
 
 
 def parse_size(text):
