@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cerrno>
 #include <cstdio>
@@ -130,7 +131,46 @@ void Object::SetAttribute(const std::string& name, const std::string& value) con
   CheckStatus(st, "write attribute " + name);
 }
 
+void Object::SetAttribute(const std::string& name, const std::vector<std::string>& value) const {
+  Point("set attribute", true);
+  const hid_t type = Check(H5Tcopy(H5T_C_S1), "copy string type");
+  H5Tset_size(type, H5T_VARIABLE);
+  H5Tset_cset(type, H5T_CSET_UTF8);
+  const hsize_t count = value.size();
+  const hid_t space = H5Screate_simple(1, &count, nullptr);
+  if (H5Aexists(id_, name.c_str()) > 0) H5Adelete(id_, name.c_str());
+  const hid_t attr = H5Acreate2(id_, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT);
+  H5Sclose(space);
+  if (attr < 0) H5Tclose(type);
+  Check(attr, "create attribute " + name);
+  std::vector<const char*> data;
+  for (const std::string& v : value) data.push_back(v.c_str());
+  const herr_t st = H5Awrite(attr, type, data.data());
+  H5Aclose(attr);
+  H5Tclose(type);
+  CheckStatus(st, "write attribute " + name);
+}
+
 namespace {
+// True for a dataset stored as integers (CreateDataset with integer = true).
+bool IsInteger(hid_t dataset) {
+  const hid_t type = H5Dget_type(dataset);
+  const bool integer = type >= 0 && H5Tget_class(type) == H5T_INTEGER;
+  if (type >= 0) H5Tclose(type);
+  return integer;
+}
+
+// Reads the selection of an integer dataset into doubles, -1 (none) as NaN.
+herr_t ReadIntegers(hid_t ds, hid_t mem_space, hid_t file_space, double* out, std::size_t n) {
+  std::vector<long long> raw(n);
+  const herr_t st = H5Dread(ds, H5T_NATIVE_LLONG, mem_space, file_space, H5P_DEFAULT, raw.data());
+  for (std::size_t i = 0; i < n; ++i) {
+    out[i] = raw[i] == Group::kIntegerNone ? std::numeric_limits<double>::quiet_NaN()
+                                           : static_cast<double>(raw[i]);
+  }
+  return st;
+}
+
 void WriteNumericAttribute(hid_t loc, const std::string& name, hid_t mem_type, hid_t file_type,
                            const void* data, hsize_t count, bool scalar) {
   Point("set attribute", true);
@@ -245,7 +285,7 @@ Object Group::WriteDataset(const std::string& name, const std::vector<double>& d
 Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size_t cols,
                             const std::string& units, const std::string& description,
                             std::size_t chunk_rows, std::size_t chunk_cols,
-                            std::size_t cache_bytes) const {
+                            std::size_t cache_bytes, bool integer) const {
   Point("create dataset", true);
   const int rank = cols == 0 ? 1 : 2;
   const hsize_t width = cols == 0 ? 1 : cols;
@@ -253,7 +293,12 @@ Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size
   const hid_t space = Check(H5Screate_simple(rank, dims, nullptr), "dataspace " + name);
   const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  H5Pset_fill_value(dcpl, H5T_NATIVE_DOUBLE, &nan);
+  const long long none = kIntegerNone;
+  if (integer) {
+    H5Pset_fill_value(dcpl, H5T_NATIVE_LLONG, &none);
+  } else {
+    H5Pset_fill_value(dcpl, H5T_NATIVE_DOUBLE, &nan);
+  }
   H5Pset_fill_time(dcpl, H5D_FILL_TIME_ALLOC);
   if (rows > 0) {
     const hsize_t chunk[2] = {std::min<hsize_t>(rows, std::max<std::size_t>(chunk_rows, 1)),
@@ -265,7 +310,8 @@ Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size
   }
   const hid_t dapl = H5Pcreate(H5P_DATASET_ACCESS);
   H5Pset_chunk_cache(dapl, 521, cache_bytes, 1.0);
-  const hid_t ds = H5Dcreate2(id(), name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, dapl);
+  const hid_t ds = H5Dcreate2(id(), name.c_str(), integer ? H5T_STD_I64LE : H5T_IEEE_F64LE, space,
+                              H5P_DEFAULT, dcpl, dapl);
   H5Pclose(dcpl);
   H5Pclose(dapl);
   H5Sclose(space);
@@ -290,8 +336,25 @@ void Group::WriteRows(const Object& dataset, std::size_t first, const std::vecto
   }
   H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, count, nullptr);
   const hid_t mem_space = H5Screate_simple(rank, count, nullptr);
-  const herr_t st =
-      H5Dwrite(dataset.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, data.data());
+  herr_t st = 0;
+  if (IsInteger(dataset.id())) {
+    std::vector<long long> raw(data.size());
+    for (std::size_t i = 0; i < data.size(); ++i) {
+      const double v = data[i];
+      if (std::isnan(v)) {
+        raw[i] = kIntegerNone;
+      } else if (v >= 0.0 && v < 9.0e15 && v == std::floor(v)) {
+        raw[i] = static_cast<long long>(v);
+      } else {
+        H5Sclose(mem_space);
+        H5Sclose(file_space);
+        throw Error("HDF5: " + std::to_string(v) + " is not a whole number >= 0 for an integer dataset");
+      }
+    }
+    st = H5Dwrite(dataset.id(), H5T_NATIVE_LLONG, mem_space, file_space, H5P_DEFAULT, raw.data());
+  } else {
+    st = H5Dwrite(dataset.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, data.data());
+  }
   H5Sclose(mem_space);
   H5Sclose(file_space);
   CheckStatus(st, "write rows");
@@ -323,7 +386,9 @@ std::vector<double> Group::ReadRows(const std::string& name, std::size_t first,
   const hsize_t cnt[2] = {count, width};
   H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, cnt, nullptr);
   const hid_t mem_space = H5Screate_simple(rank, cnt, nullptr);
-  const herr_t st = H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, out.data());
+  const herr_t st = IsInteger(ds.id())
+                        ? ReadIntegers(ds.id(), mem_space, file_space, out.data(), out.size())
+                        : H5Dread(ds.id(), H5T_NATIVE_DOUBLE, mem_space, file_space, H5P_DEFAULT, out.data());
   H5Sclose(mem_space);
   H5Sclose(file_space);
   if (st < 0) throw Damaged(FileName(ds.id()), "cannot read the rows of " + name);
@@ -344,7 +409,10 @@ std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* col
   H5Sclose(space);
   std::vector<double> out(static_cast<std::size_t>(dims[0] * (rank == 2 ? dims[1] : 1)));
   if (!out.empty()) {
-    if (H5Dread(ds.id(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) < 0) {
+    const herr_t st = IsInteger(ds.id())
+                          ? ReadIntegers(ds.id(), H5S_ALL, H5S_ALL, out.data(), out.size())
+                          : H5Dread(ds.id(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data());
+    if (st < 0) {
       throw Damaged(FileName(ds.id()), "cannot read dataset " + name);
     }
   }

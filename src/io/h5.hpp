@@ -50,6 +50,8 @@ class Object {
   void SetAttribute(const std::string& name, double value) const;
   void SetAttribute(const std::string& name, long value) const;
   void SetAttribute(const std::string& name, const std::vector<double>& value) const;
+  // A 1-D array of variable-length UTF-8 strings (h5py: an array of str).
+  void SetAttribute(const std::string& name, const std::vector<std::string>& value) const;
   std::string GetStringAttribute(const std::string& name) const;
   double GetDoubleAttribute(const std::string& name) const;
   bool HasAttribute(const std::string& name) const;
@@ -73,10 +75,16 @@ class Group : public Object {
   // blocks by WriteRows. chunk_rows × chunk_cols chunks (chunk_cols ignored for 1-D). The chunk
   // cache (cache_bytes) should hold the chunks one block of rows touches, and no more: memory
   // must not grow with the number of rows.
+  //
+  // An integer dataset (integer = true) is 64-bit signed, filled with kIntegerNone = -1. It is
+  // written and read through the same double vectors: NaN is stored as -1 and -1 read back as
+  // NaN, so -1 means "none" (no rerun, ...) or "not written yet", as NaN does in a float
+  // dataset. Its values must be whole numbers >= 0 (else Error).
   Object CreateDataset(const std::string& name, std::size_t rows, std::size_t cols,
                        const std::string& units, const std::string& description,
                        std::size_t chunk_rows = 1024, std::size_t chunk_cols = 0,
-                       std::size_t cache_bytes = 32 << 10) const;
+                       std::size_t cache_bytes = 32 << 10, bool integer = false) const;
+  static constexpr long long kIntegerNone = -1;
   // Writes rows [first, first + data.size()/width) of a dataset made by CreateDataset.
   static void WriteRows(const Object& dataset, std::size_t first, const std::vector<double>& data);
   Object OpenDataset(const std::string& name, std::size_t cache_bytes = 1 << 20) const;

@@ -53,7 +53,7 @@ std::string Machine() {
 
 void WriteProvenance(const h5::Group& file, const std::string& format) {
   file.SetAttribute("format", format);
-  file.SetAttribute("format_version", 1L);
+  file.SetAttribute("format_version", 2L);  // 2: code, flag and count columns of /samples are int64
   file.SetAttribute("tool", "trackbound");
   file.SetAttribute("tool_version", ToolVersion());
   file.SetAttribute("git_revision", GitRevision());

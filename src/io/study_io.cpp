@@ -211,8 +211,15 @@ void StudyWriter::Impl::CreateLayout(const std::string& file_path) {
     parameter_sets.back().SetAttribute("role", "parameter");
   }
   for (const Metric& c : SampleMetrics()) {
-    column_sets.push_back(samples.CreateDataset(c.name, n, 0, c.units, c.description, 1024, 0, kColumnCache));
+    const bool integer = IsIntegerColumn(c);
+    std::string description = c.description;
+    const std::size_t nan_none = description.find("NaN: none");
+    if (integer && nan_none != std::string::npos) description.replace(nan_none, 3, "-1");  // its "none"
+    column_sets.push_back(samples.CreateDataset(c.name, n, 0, c.units, description, 1024, 0, kColumnCache,
+                                                integer));
     column_sets.back().SetAttribute("role", SampleColumnRole(parameter_names, c.name));
+    const std::vector<std::string> codes = CodeNames(c.name);
+    if (!codes.empty()) column_sets.back().SetAttribute("codes", codes);
   }
   const h5::Group env = file.CreateGroup("envelope");
   const std::vector<double> grid = OutputGrid(st.simulation.horizon, st.simulation.output_dt);
@@ -733,6 +740,28 @@ std::string FormatStudySummary(const nlohmann::json& s) {
   }
   if (s.contains("sensitivity")) os << FormatSensitivity(s["sensitivity"]);
   return os.str();
+}
+
+bool IsIntegerColumn(const Metric& column) {
+  const std::string_view units = column.units, name = column.name;
+  return units == "code" || units == "row" || units == "0/1" || name == "index" || name == "steps" ||
+         name == "rhs_evals" || name == "rerun_rhs_evals" || name == "refinements";
+}
+
+std::vector<std::string> CodeNames(std::string_view column) {
+  std::vector<std::string> names;
+  if (column == "class" || column == "first_class" || column == "rerun_class" || column == "third_class") {
+    for (int k = 0; k < kNumRunClasses; ++k) names.push_back(ToString(static_cast<RunClass>(k)));
+  } else if (column == "status" || column == "rerun_status") {
+    for (int k = 0; k <= static_cast<int>(SimStatusCode::kSolverFailure); ++k) {
+      names.push_back(ToString(static_cast<SimStatusCode>(k)));
+    }
+  } else if (column == "invariant_break") {
+    for (int k = 0; k <= static_cast<int>(InvariantBreak::kThetaHatDecrease); ++k) {
+      names.push_back(ToString(static_cast<InvariantBreak>(k)));
+    }
+  }
+  return names;
 }
 
 std::string SampleColumnRole(const std::vector<std::string>& parameters, const std::string& column) {

@@ -4,6 +4,7 @@
 // Layout: docs/hdf5-schema.md.
 
 #include <memory>
+#include <string_view>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -55,6 +56,13 @@ StoredSample ReadStoredSample(const std::string& path, std::uint64_t i);
 // (the row's index, the decision table's rows, the reruns' own numbers, solver counts).
 // parameters: ParameterNames of the study.
 std::string SampleColumnRole(const std::vector<std::string>& parameters, const std::string& column);
+// True for the /samples columns of whole numbers, stored as 64-bit integers with -1 for none:
+// codes (class, status, invariant_break, ...), rows of the decision table, 0/1 flags, the index
+// and the solver counts.
+bool IsIntegerColumn(const Metric& column);
+// The code table of a code column (its `codes` attribute): codes[k] names code k; empty for a
+// column that is not a code.
+std::vector<std::string> CodeNames(std::string_view column);
 
 // The per-sample columns of a finished study file as a table: parameters first, then the
 // outcomes and bookkeeping columns, each with its role; only the finished rows.

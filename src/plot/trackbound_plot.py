@@ -103,6 +103,17 @@ def text(value):
     return str(value)
 
 
+def float_values(ds):
+    """A dataset's values as floats. Code, flag and count columns of /samples are integers whose
+    -1 means none (no rerun, not written yet): NaN here, as in the float columns."""
+    values = np.asarray(ds[()])
+    if values.dtype.kind in "iu":
+        out = values.astype(float)
+        out[values == -1] = np.nan
+        return out
+    return np.asarray(values, dtype=float)
+
+
 def read_format(h5):
     """The root 'format' attribute, or None when it is missing."""
     return text(h5.attrs["format"]) if "format" in h5.attrs else None
@@ -629,7 +640,7 @@ class Study:
         self.samples = h5["samples"]
         if not isinstance(self.samples.get("class"), h5py.Dataset):
             raise NotOurs("study file without samples/class")
-        cls = np.asarray(self.samples["class"][()], dtype=float).reshape(-1)
+        cls = float_values(self.samples["class"]).reshape(-1)
         self.total = cls.size
         # Rows of an unfinished study that no run has reached yet are NaN: leave them out.
         self.rows = np.isfinite(cls) if not self.complete else np.ones(cls.size, dtype=bool)
@@ -647,7 +658,7 @@ class Study:
         ds = self.samples.get(name)
         if not isinstance(ds, h5py.Dataset) or ds.ndim != 1 or ds.shape[0] != self.total:
             return None
-        return np.asarray(ds[()], dtype=float)[self.rows]
+        return float_values(ds)[self.rows]
 
     def row(self, group):
         """Row (in column()) of the run a nominal/worst group describes, or -1."""
@@ -1617,7 +1628,7 @@ class GridLayout:
         self.values, self.log = [], []
         for j, name in enumerate(self.axes):
             ds = study.samples[name]
-            column = np.asarray(ds[()], dtype=float).reshape(-1)
+            column = float_values(ds).reshape(-1)
             described = grid_description(text(ds.attrs.get("description", "")))
             values = np.full(self.levels[j], np.nan)
             for level in range(self.levels[j]):
@@ -1685,12 +1696,12 @@ def grid_cells(study, layout, shown, metric):
     shape = tuple(layout.levels[j] for j in shown)
     cell = layout.cell_of_run(shown)
     size = int(np.prod(shape))
-    cls = np.asarray(study.samples["class"][()], dtype=float).reshape(-1)
+    cls = float_values(study.samples["class"]).reshape(-1)
     done = np.isfinite(cls)
     worst = np.full(size, np.nan)
     ds = study.samples.get(metric)
     if isinstance(ds, h5py.Dataset) and ds.shape == (study.total,):
-        values = np.asarray(ds[()], dtype=float)
+        values = float_values(ds)
         ok = np.isfinite(values) & np.isin(cls, (0, 1, 2))
         np.fmax.at(worst, cell[ok], values[ok])
     finished = np.bincount(cell[done], minlength=size)
@@ -1795,9 +1806,9 @@ def grid_line_panel(ax, study, layout, metric):
     worst, finished, not_conclusive, violating = grid_cells(study, layout, [0], metric)
     x = layout.values[0]
     ds = study.samples.get(metric)
-    runs = (np.asarray(ds[()], dtype=float) if isinstance(ds, h5py.Dataset)
+    runs = (float_values(ds) if isinstance(ds, h5py.Dataset)
             and ds.shape == (study.total,) else np.full(study.total, np.nan))
-    cls = np.asarray(study.samples["class"][()], dtype=float).reshape(-1)
+    cls = float_values(study.samples["class"]).reshape(-1)
     xr = x[layout.index[0]]
     ok = np.isfinite(runs)
     conclusive = np.isin(cls, (0, 1, 2))

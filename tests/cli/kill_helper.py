@@ -18,7 +18,7 @@ def kill_once_rows_are_written(command, partial, rows, cwd, timeout=60.0):
         time.sleep(0.02)
         try:
             with h5py.File(partial, "r", swmr=True) as f:
-                done = int(np.sum(np.isfinite(f["samples/index"][:])))
+                done = int(np.sum(f["samples/index"][:] >= 0))  # -1 until the row is written
         except (OSError, KeyError):
             continue
         if done >= rows:

@@ -501,9 +501,9 @@ class ReliabilityTest(unittest.TestCase):
                 # The killed file is readable (SWMR read) and holds a finished prefix of rows.
                 with h5py.File(out + ".partial", "r", swmr=True) as f:
                     idx = f["samples/index"][:]
-                    done = int(np.sum(np.isfinite(idx)))
+                    done = int(np.sum(idx >= 0))  # an integer column: -1 until the row is written
                     np.testing.assert_array_equal(idx[:done], np.arange(done))
-                    self.assertTrue(np.all(np.isnan(idx[done:])))
+                    self.assertTrue(np.all(idx[done:] == -1))
                 with h5py.File(self.full, "r") as f:
                     for name in ("ratio_certified", "theta_hat_final", "b"):
                         with h5py.File(out + ".partial", "r", swmr=True) as g:
@@ -984,9 +984,23 @@ class ExportAndSnippetTest(unittest.TestCase):
             self.assertEqual(sorted(df["parameter"].columns), ["b", "b_r", "m", "theta_hat0", "x0_1"])
             self.assertIn("ratio_certified", df["outcome"].columns)
             self.assertIn("index", df["bookkeeping"].columns)
-            for role, name in df.columns:  # bit for bit, NaN where the file has NaN
+            for role, name in df.columns:  # bit for bit; NaN where the file has NaN, or -1 (none) in an integer column
                 self.assertEqual(s[name].attrs["role"], role)
-                np.testing.assert_array_equal(df[role][name].to_numpy(), s[name][:], err_msg=name)
+                column = s[name][:]
+                if column.dtype.kind == "i":
+                    column = np.where(column == -1, np.nan, column.astype(float))
+                np.testing.assert_array_equal(df[role][name].to_numpy(), column, err_msg=name)
+            # Codes, flags, rows of the decision table and counts are integers with their code tables.
+            for name in ("index", "class", "first_class", "rerun_class", "status", "rerun_status", "decision",
+                         "invariant_break", "rerun", "assumptions_met", "steps", "rhs_evals"):
+                self.assertEqual(s[name].dtype, np.int64, name)
+            self.assertEqual(list(s["class"].attrs["codes"]),
+                             ["holds", "violates_certified", "violates_empirical_only", "assumption_not_met",
+                              "numerical_failure", "inaccurate", "inconclusive"])
+            self.assertEqual(list(s["status"].attrs["codes"])[0], "reached_end")
+            self.assertEqual(list(s["invariant_break"].attrs["codes"])[0], "none")
+            self.assertEqual(s["ratio_certified"].dtype, np.float64)
+            self.assertEqual(int(f.attrs["format_version"]), 2)
         p = run("export", study)
         self.assertEqual(p.returncode, 2)
         self.assertIn("--force", p.stderr)

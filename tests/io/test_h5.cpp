@@ -1,8 +1,14 @@
 // HDF5 round trip of the simulate file, read back with our reader.
 
 #include <catch2/catch.hpp>
+#include <hdf5.h>
+
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
+#include <string>
+#include <vector>
 
 #include "core/bounds.hpp"
 #include "core/examples.hpp"
@@ -62,5 +68,44 @@ TEST_CASE("Opening a file that is not HDF5 fails with a clear error", "[io]") {
   REQUIRE_THROWS_WITH(h5::File::OpenReadOnly(path),
                       Catch::Matchers::Contains("not a readable HDF5 file") && Catch::Matchers::Contains("damaged or incomplete results file"));
   REQUIRE_THROWS_AS(h5::File::OpenReadOnly("/nonexistent/x.h5"), h5::Error);
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("Integer datasets store codes as int64 with -1 for none, read back as NaN", "[io]") {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "trackbound_test_integer.h5").string();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  {
+    const h5::File f = h5::File::Create(path);
+    const h5::Object codes = f.CreateDataset("codes", 6, 0, "code", "a code column", 4, 0, 32 << 10, true);
+    h5::Group::WriteRows(codes, 0, {0.0, 6.0, nan, 9.0e14});  // rows 4 and 5 never written
+    codes.SetAttribute("codes", std::vector<std::string>{"zero", "one"});
+    CHECK_THROWS_WITH(h5::Group::WriteRows(codes, 4, {2.5}), Catch::Matchers::Contains("not a whole number"));
+    CHECK_THROWS_WITH(h5::Group::WriteRows(codes, 4, {-3.0}), Catch::Matchers::Contains("not a whole number"));
+    const h5::Object real = f.CreateDataset("real", 2, 0, "1", "a float column");
+    h5::Group::WriteRows(real, 0, {-1.0});  // -1 is an ordinary value in a float column
+  }
+  const h5::File f = h5::File::OpenReadOnly(path);
+  const std::vector<double> back = f.ReadDataset("codes");
+  REQUIRE(back.size() == 6);
+  CHECK(back[0] == 0.0);
+  CHECK(back[1] == 6.0);
+  CHECK(std::isnan(back[2]));
+  CHECK(back[3] == 9.0e14);
+  CHECK(std::isnan(back[4]));
+  CHECK(std::isnan(back[5]));
+  const std::vector<double> rows = f.ReadRows("codes", 1, 2);
+  CHECK(rows[0] == 6.0);
+  CHECK(std::isnan(rows[1]));
+  const std::vector<double> real = f.ReadDataset("real");
+  CHECK(real[0] == -1.0);
+  CHECK(std::isnan(real[1]));
+  // The file type is a 64-bit integer (what h5py and pandas see as int64).
+  const hid_t ds = H5Dopen2(f.id(), "codes", H5P_DEFAULT);
+  const hid_t type = H5Dget_type(ds);
+  CHECK(H5Tget_class(type) == H5T_INTEGER);
+  CHECK(H5Tget_size(type) == 8);
+  H5Tclose(type);
+  H5Dclose(ds);
   std::filesystem::remove(path);
 }
