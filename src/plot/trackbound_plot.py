@@ -319,22 +319,53 @@ def fig_state(run, number):
     return fig
 
 
+ZOOM_FRACTION = 0.05  # the error figure zooms in once |e| stays below this share of its maximum
+
+
+def zoom_start(t, e):
+    """The first time after which every |e_i| stays below ZOOM_FRACTION of the largest |e_i|,
+    when that leaves at least a fifth of the horizon to show; else None."""
+    size = np.nanmax(np.abs(e), axis=1) if e.size else np.array([])
+    if size.size < 3 or not np.isfinite(size).any() or np.nanmax(size) <= 0:
+        return None
+    tail = np.maximum.accumulate(np.nan_to_num(size, nan=np.inf)[::-1])[::-1]  # max over [k, end]
+    below = np.flatnonzero(tail < ZOOM_FRACTION * np.nanmax(size))
+    if below.size == 0 or t[below[0]] > t[0] + 0.8 * (t[-1] - t[0]):
+        return None
+    return below[0]
+
+
 def fig_error(run, number):
-    """Tracking error components e_i(t) on a linear scale."""
+    """Tracking error components e_i(t) on a linear scale; when the error falls to a few percent
+    of its start early on (Example 1: within 0.3 s), a second panel shows the rest at its own
+    scale, where the linear plot of the whole horizon is a flat line."""
     t, t_units = run["t"]
     e, units = run["e"]
     e = as_columns(e)
     n = e.shape[1]
     comp = component_units(units, n)
-    fig, ax = plt.subplots(figsize=FIGSIZE)
-    for i in range(n):
-        name = "$e$" if n == 1 else f"$e_{i + 1}$"
-        ax.plot(t, e[:, i], lw=1.2, label=with_units(name, comp[i]))
-    ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_ylabel(with_units("tracking error e", comp[0]) if n == 1 else "tracking errors $e_i$")
-    time_axis(ax, t, t_units)
-    ax.legend(loc="upper right")
-    ax.set_title(f"{figure_prefix(number, run)}tracking error{'s' if n > 1 else ''}")
+    k = zoom_start(t, e)
+    panels = 1 if k is None else 2
+    fig, axes = plt.subplots(panels, 1, figsize=(FIGSIZE[0], FIGSIZE[1] * (1.0 if panels == 1 else 1.6)),
+                             squeeze=False)
+    for p, ax in enumerate(axes[:, 0]):
+        sel = slice(None) if p == 0 else slice(k, None)
+        for i in range(n):
+            name = "$e$" if n == 1 else f"$e_{i + 1}$"
+            ax.plot(t[sel], e[sel, i], lw=1.2, label=with_units(name, comp[i]))
+        ax.axhline(0.0, color="k", lw=0.6)
+        ax.set_ylabel(with_units("tracking error e", comp[0]) if n == 1 else "tracking errors $e_i$")
+        time_axis(ax, t[sel], t_units)
+        ax.legend(loc="upper right")
+        if panels == 2:
+            ax.set_title("(a) the whole horizon" if p == 0 else
+                         f"(b) from t = {t[k]:.3g} s on, where |e| stays below "
+                         f"{ZOOM_FRACTION:.0%} of its largest value", fontsize="medium")
+    title = f"{figure_prefix(number, run)}tracking error{'s' if n > 1 else ''}"
+    if panels == 1:
+        axes[0, 0].set_title(title)
+    else:
+        fig.suptitle(title)
     return fig
 
 
@@ -446,6 +477,9 @@ def control_hysteresis(run, number):
     return fig
 
 
+DEADZONE_VISIBLE = 0.03  # a dead-zone band narrower than this share of v's range gets a zoomed panel
+
+
 def control_deadzone(run, number, params):
     """v with the dead-zone band b_l < v < b_r, and u against t."""
     t, t_units = run["t"]
@@ -470,6 +504,27 @@ def control_deadzone(run, number, params):
     headroom(ax_u)
     ax_u.legend(loc="upper right")
     ax_u.set_title("(b) actuator output u", fontsize="medium")
+    finite = v[np.isfinite(v)]
+    span = float(finite.max() - finite.min()) if finite.size else 0.0
+    if span > 0 and (b_r - b_l) < DEADZONE_VISIBLE * span:
+        # The band is a hairline at the scale of v (a user's plant: +-0.2 against |v| up to 90):
+        # a third panel shows v near it, at a scale where it can be seen.
+        fig.set_size_inches(FIGSIZE[0], FIGSIZE[1] * 1.9)
+        gs = fig.add_gridspec(3, 1)
+        for ax, row in ((ax_v, 0), (ax_u, 1)):
+            ax.set_subplotspec(gs[row, 0])
+        ax_z = fig.add_subplot(gs[2, 0], sharex=ax_v)
+        half = 4.0 * max(abs(b_l), abs(b_r))
+        ax_z.axhspan(b_l, b_r, color="tab:orange", alpha=0.25, label=f"dead zone {b_l:g} < v < {b_r:g}")
+        for edge in (b_l, b_r):
+            ax_z.axhline(edge, color="tab:orange", lw=0.9)
+        ax_z.plot(t, v, lw=0.9, label="designed input v")
+        ax_z.set_ylim(-half, half)
+        ax_z.set_ylabel(with_units("v", v_units))
+        time_axis(ax_z, t, t_units)
+        ax_u.set_xlabel("")
+        ax_z.legend(loc="upper right", ncol=2)
+        ax_z.set_title(f"(c) v near the dead zone (|v| < {half:g}; (a) spans {span:.3g})", fontsize="medium")
     fig.suptitle(f"{figure_prefix(number, run)}designed input v and dead-zone region")
     return fig
 

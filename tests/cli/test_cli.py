@@ -951,6 +951,46 @@ class FigureTitleTest(unittest.TestCase):
             self.assertEqual(fig.axes[0].get_title(), title)
 
 
+class FigureZoomTest(unittest.TestCase):
+    """The linear error figure and the dead-zone figure zoom in where the whole view shows nothing."""
+
+    def test_error_after_the_transient_and_a_narrow_dead_zone_get_their_own_panel(self):
+        tp = plot_module()
+        # Example 1: |e| is below 5% of its start from about 0.2 s on; panel (b) shows the rest.
+        path = os.path.join(WORK, "zoom_ex1.h5")
+        self.assertEqual(run("simulate", "--example", "1", "-o", path, "--force").returncode, 0)
+        with h5py.File(path, "r") as f:
+            r = tp.read_traces(f["traces"])
+        r["_label"] = "Example 1"
+        fig = tp.fig_error(r, "3")
+        self.assertEqual(len(fig.axes), 2)
+        t, e = r["t"][0], tp.as_columns(r["e"][0])
+        k = tp.zoom_start(t, e)
+        self.assertLess(t[k], 1.0)
+        self.assertTrue(np.all(np.abs(e[k:]) < 0.05 * np.abs(e).max()))
+        low, high = fig.axes[1].get_ylim()
+        self.assertLess(high - low, 0.2 * (np.abs(e).max()))  # its own scale, not the transient's
+        # An error that never settles keeps one panel.
+        t = np.linspace(0, 20, 401)
+        one = tp.fig_error({"t": (t, "s"), "e": (np.sin(t), "x"), "_label": "x"}, "b")
+        self.assertEqual(len(one.axes), 1)
+        # A dead zone of +-0.2 under v up to 90 (a user's plant): panel (c) shows v near the band.
+        v = 90 * np.exp(-t / 3) * np.sin(2 * t) + 0.5 * np.sin(5 * t)
+        u = np.where(v > 0.2, v - 0.2, np.where(v < -0.2, v + 0.2, 0.0))
+        fig = tp.control_deadzone({"t": (t, "s"), "v": (v, "v"), "u": (u, "u"), "_label": "p"}, "e",
+                                  {"b_l": -0.2, "b_r": 0.2})
+        self.assertEqual(len(fig.axes), 3)
+        self.assertEqual(fig.axes[2].get_ylim(), (-0.8, 0.8))
+        # Example 2's band (-0.6, 0.5) under |v| < 10 is visible as it is: two panels.
+        path = os.path.join(WORK, "zoom_ex2.h5")
+        self.assertEqual(run("simulate", "--example", "2", "-o", path, "--force").returncode, 0)
+        with h5py.File(path, "r") as f:
+            r = tp.read_traces(f["traces"])
+            params = tp.attrs_dict(f["parameters"])
+        r["_label"] = "Example 2"
+        self.assertEqual(len(tp.control_deadzone(r, "9", params).axes), 2)
+
+
 class ExportAndSnippetTest(unittest.TestCase):
     def test_export_reads_back_with_pandas_and_every_documented_snippet_runs(self):
         import pandas as pd
