@@ -991,6 +991,40 @@ class FigureZoomTest(unittest.TestCase):
         self.assertEqual(len(tp.control_deadzone(r, "9", params).axes), 2)
 
 
+class FormatVersionOneTest(unittest.TestCase):
+    def test_a_file_with_float_code_columns_reads_as_before(self):
+        """format_version 1 stored every /samples column as float64 with NaN for none; every
+        reader still takes such a file and gives what it gives for the same file in version 2."""
+        quick = os.path.join(STUDIES, "quick.toml")
+        v2, v1 = os.path.join(WORK, "v2.h5"), os.path.join(WORK, "v1.h5")
+        self.assertEqual(run("run", quick, "-o", v2, "-q", "--force").returncode, 0)
+        shutil.copy(v2, v1)
+        with h5py.File(v1, "a") as f:
+            s = f["samples"]
+            for name in list(s):
+                if s[name].dtype.kind != "i":
+                    continue
+                raw = s[name][:]
+                attrs = {k: v for k, v in s[name].attrs.items() if k != "codes"}
+                del s[name]
+                new = s.create_dataset(name, data=np.where(raw == -1, np.nan, raw.astype(float)))
+                for k, v in attrs.items():
+                    new.attrs[k] = v
+            f.attrs["format_version"] = 1
+        a, b = run("summary", v2, "--json"), run("summary", v1, "--json")
+        self.assertEqual(json.loads(a.stdout), json.loads(b.stdout))
+        p = run("replay", v1, "--sample", "5", "--no-output")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertIn("bit for bit", p.stdout)
+        for path in (v1, v2):
+            self.assertEqual(run("export", path, "--force").returncode, 0)
+        with open(v1[:-3] + ".csv") as f1, open(v2[:-3] + ".csv") as f2:
+            self.assertEqual(f1.read(), f2.read())
+        p = run("plot", v1, "-o", os.path.join(WORK, "v1_figures"), "--force")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertEqual(len(p.stdout.split()), 3)
+
+
 class ExportAndSnippetTest(unittest.TestCase):
     def test_export_reads_back_with_pandas_and_every_documented_snippet_runs(self):
         import pandas as pd
