@@ -19,7 +19,7 @@ trackbound_test(test_core trackbound_core
   core/test_expression.cpp core/test_time_function.cpp)
 trackbound_test(test_sim trackbound_sim
   sim/test_integrators.cpp sim/test_hysteresis.cpp sim/test_examples.cpp sim/test_trajectory.cpp
-  sim/test_ndf.cpp)
+  sim/test_ndf.cpp sim/test_sampled.cpp)
 trackbound_test(test_study trackbound_study
   study/test_distributions.cpp study/test_design.cpp study/test_verdict.cpp study/test_stats.cpp
   study/test_runner.cpp study/test_sensitivity.cpp)

@@ -2,6 +2,7 @@
 # Eigen only: no I/O, no CLI, no ODE library.
 add_library(trackbound_core
   closed_loop.cpp
+  implementation.cpp
   controller.cpp
   bounds.cpp
   examples.cpp

@@ -10,6 +10,7 @@ namespace trackbound {
 void ClosedLoopConfig::Validate(bool enforce_assumptions) const {
   plant.Validate();
   actuator.Validate(enforce_assumptions);
+  implementation.Validate();
   if (plant.order > kMaxOrder) ThrowViolation("plant.order", plant.order, "n <= 8");
   if (static_cast<int>(plant.regressors.size()) > kMaxRegressors) {
     ThrowViolation("plant.regressors (count)", plant.regressors.size(), "r <= 16");
@@ -99,6 +100,10 @@ std::string DescribeModel(const ClosedLoopConfig& c) {
     out += " + sqrt(" + Parenthesized(y) + "^2 + " + FormatValue(h) + ")";
   }
   out += " + sqrt(|e|^2 + " + FormatValue(c.controller.h) + ")\n";
+  if (c.implementation.Active()) {
+    out += "implementation: " + c.implementation.Describe() +
+           " (a digital controller: outside Theorem 1, docs/theory.md section 15)\n";
+  }
   return out;
 }
 

@@ -16,6 +16,7 @@
 
 #include "core/actuator.hpp"
 #include "core/controller.hpp"
+#include "core/implementation.hpp"
 #include "core/plant.hpp"
 #include "core/reference.hpp"
 
@@ -34,6 +35,8 @@ struct ClosedLoopConfig {
   ControllerParams controller;
   Reference reference;
   Eigen::VectorXd x0;            // X(0), n entries
+  // How the controller is implemented (sampling, delay, saturation, ...): outside Theorem 1.
+  Implementation implementation;
 
   // Throws InvalidInput naming the field. With enforce_assumptions = false the loop only has to be
   // well posed: sampled parameters that break Assumption 2 or c > B1 are then simulated and

@@ -254,7 +254,7 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
     throw InvalidInput(os.str());
   }
   r.CheckKeys(root, "", {"study", "constants", "plant", "actuator", "controller", "initial", "reference",
-                         "disturbance", "simulation", "tune", "falsify"});
+                         "disturbance", "implementation", "simulation", "tune", "falsify"});
   StudySpec spec;
   spec.source_text = text;
   // The default name comes from the file name, made safe the way an explicit one must be.
@@ -751,6 +751,97 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
       o.Validate();
     } catch (const InvalidInput& e) {
       r.Fail(sm, "simulation", e.what());
+    }
+  }
+
+  // [implementation]: the digital controller and its actuator (docs/study-files.md,
+  // "Implementation"); every run of such a study is outside Theorem 1.
+  if (const toml::table* im = r.Table(root, "implementation")) {
+    r.CheckKeys(*im, "implementation.", {"sample_period", "input_delay", "saturation", "rate_limit",
+                                         "actuator_lag", "measurement_noise"});
+    using Apply = std::function<void(ClosedLoopConfig&, double)>;
+    // lowest: every value the quantity can take must be above it (strict) or at least it.
+    const auto quantity = [&](const toml::node& v, const std::string& key, double lowest, bool strict,
+                              const std::string& constraint, Apply apply) {
+      const Uncertain q = r.GetUncertain(v, key);
+      const double low = IsFixed(q) ? std::get<double>(q) : Support(q).first;
+      if (strict ? !(low > lowest) : !(low >= lowest)) {
+        r.Fail(&v, key, (IsFixed(q) ? "= " + FormatValue(low) : Describe(q) + " takes values down to " + FormatValue(low)) +
+                            ". Violated constraint: " + constraint + (IsFixed(q) ? "" : " for every sample"));
+      }
+      if (!IsFixed(q) && !std::isfinite(Support(q).second)) {
+        r.Fail(&v, key, Describe(q) + " is unbounded above. Violated constraint: a bounded distribution");
+      }
+      Add(spec, key.substr(std::string("implementation.").size()), key, q, std::move(apply));
+      return low;
+    };
+    const toml::node* period = im->get("sample_period");
+    if (period == nullptr) {
+      r.Fail(im, "implementation.sample_period", "missing (every effect is simulated on the digital controller, which needs its sample period)");
+    }
+    const double shortest = quantity(*period, "implementation.sample_period", 0.0, true, "sample_period > 0 (s)",
+                                     [](ClosedLoopConfig& c, double x) { c.implementation.sample_period = x; });
+    // One step per sample at least: bounded by the step budget, so that no run can take hours.
+    const double samples_per_run = spec.simulation.horizon / shortest;
+    if (samples_per_run > static_cast<double>(spec.simulation.integrator.max_steps)) {
+      r.Fail(period, "implementation.sample_period",
+             "= " + FormatValue(shortest) + " s gives " + FormatValue(samples_per_run) + " samples over the horizon. " +
+                 "Violated constraint: horizon / sample_period <= simulation.max_steps (" +
+                 std::to_string(spec.simulation.integrator.max_steps) + ")");
+    }
+    if (const toml::node* v = im->get("input_delay")) {
+      quantity(*v, "implementation.input_delay", 0.0, false, "input_delay >= 0 (s)",
+               [](ClosedLoopConfig& c, double x) { c.implementation.input_delay = x; });
+    }
+    if (const toml::node* v = im->get("saturation")) {
+      quantity(*v, "implementation.saturation", 0.0, true, "saturation > 0 (the largest |v|)",
+               [](ClosedLoopConfig& c, double x) { c.implementation.saturation = x; });
+    }
+    if (const toml::node* v = im->get("rate_limit")) {
+      quantity(*v, "implementation.rate_limit", 0.0, true, "rate_limit > 0 (the largest |dv/dt|, per s)",
+               [](ClosedLoopConfig& c, double x) { c.implementation.rate_limit = x; });
+    }
+    if (const toml::node* v = im->get("actuator_lag")) {
+      quantity(*v, "implementation.actuator_lag", 0.0, false, "actuator_lag >= 0 (s)",
+               [](ClosedLoopConfig& c, double x) { c.implementation.actuator_lag = x; });
+    }
+    if (const toml::node* v = im->get("measurement_noise")) {
+      const toml::table* nt = v->as_table();
+      if (nt == nullptr) r.Fail(v, "implementation.measurement_noise", "must be a table { rms = ..., bandwidth = ... }");
+      r.CheckKeys(*nt, "implementation.measurement_noise.", {"rms", "bandwidth", "components"});
+      const toml::node* rms = nt->get("rms");
+      const toml::node* bw = nt->get("bandwidth");
+      if (rms == nullptr || bw == nullptr) {
+        r.Fail(v, "implementation.measurement_noise", "needs rms and bandwidth (rad/s)");
+      }
+      const double bandwidth = r.Number(*bw, "implementation.measurement_noise.bandwidth");
+      if (!(bandwidth > 0.0 && bandwidth <= 1e6)) {
+        r.Fail(bw, "implementation.measurement_noise.bandwidth",
+               "= " + FormatValue(bandwidth) + ". Violated constraint: 0 < bandwidth <= 1e6 (rad/s)");
+      }
+      spec.base.implementation.noise_bandwidth = bandwidth;
+      if (const toml::node* mc = nt->get("components")) {
+        const std::int64_t m = r.Integer(*mc, "implementation.measurement_noise.components");
+        if (m < 1 || m > kMaxNoiseComponents) {
+          r.Fail(mc, "implementation.measurement_noise.components",
+                 "= " + std::to_string(m) + ". Violated constraint: 1 <= components <= " + std::to_string(kMaxNoiseComponents));
+        }
+        spec.base.implementation.noise_components = static_cast<int>(m);
+      }
+      // Named measurement_noise_rms in the results file (a sample column when uncertain).
+      const Uncertain q = r.GetUncertain(*rms, "implementation.measurement_noise.rms");
+      const double low = IsFixed(q) ? std::get<double>(q) : Support(q).first;
+      if (!(low >= 0.0)) {
+        r.Fail(rms, "implementation.measurement_noise.rms",
+               "takes values down to " + FormatValue(low) + ". Violated constraint: rms >= 0");
+      }
+      Add(spec, "measurement_noise_rms", "implementation.measurement_noise.rms", q,
+          [](ClosedLoopConfig& c, double x) { c.implementation.noise_rms = x; });
+    }
+    try {
+      spec.base.implementation.Validate();
+    } catch (const InvalidInput& e) {
+      r.Fail(im, "implementation", e.what());
     }
   }
 

@@ -416,7 +416,18 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
     return ranked.Indices();
   };
   const std::size_t keep = static_cast<std::size_t>(std::max(spec.keep_worst, 0));
-  const std::vector<std::uint64_t> worst_index = worst_of(static_cast<int>(ClassGroup::kTheoremApplies), keep);
+  // The worst runs with traces come from the runs the theorem covers; in a study whose runs all
+  // have an implementation, from those outside it.
+  int traced_group = static_cast<int>(ClassGroup::kTheoremApplies);
+  {
+    bool any = false, outside = false;
+    for (std::size_t i = 0; i < cls.size(); ++i) {
+      any = any || group_of(i) == traced_group;
+      outside = outside || group_of(i) == static_cast<int>(ClassGroup::kOutsideTheorem);
+    }
+    if (!any && outside) traced_group = static_cast<int>(ClassGroup::kOutsideTheorem);
+  }
+  const std::vector<std::uint64_t> worst_index = worst_of(traced_group, keep);
   const h5::Group worst = m.file.CreateGroup("worst");
   const Design design = MakeDesign(spec);
   const std::vector<std::string> names = ParameterNames(spec);
@@ -563,7 +574,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   nlohmann::json excluded = nlohmann::json::object();
   std::string excluded_text;
   for (RunClass c : {RunClass::kAssumptionNotMet, RunClass::kNumericalFailure, RunClass::kInaccurate,
-                     RunClass::kInconclusive}) {
+                     RunClass::kInconclusive, RunClass::kOutsideTheorem}) {
     excluded[ToString(c)] = at(c);
     excluded_text += (excluded_text.empty() ? "" : ", ") + std::to_string(at(c)) + " " + ToString(c);
   }
@@ -594,8 +605,38 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   s["violations"]["empirical"] =
       rate("confirmed violation of the empirical reading (suspected only)",
            at(RunClass::kViolatesCertified) + at(RunClass::kViolatesEmpiricalOnly));
+  // Runs outside the theorem (an implementation): how many diverged, how many stayed within the
+  // bound (34) the continuous loop would have (ratio_certified <= 1), with exact one-sided
+  // Clopper-Pearson bounds; never a verdict about Theorem 1.
+  {
+    const std::uint64_t outside = at(RunClass::kOutsideTheorem);
+    std::uint64_t diverged = 0, within = 0;
+    const std::vector<double> div = m.samples.ReadDataset("diverged");
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!std::isfinite(cls[i]) || static_cast<int>(cls[i]) != static_cast<int>(RunClass::kOutsideTheorem)) continue;
+      if (div[i] == 1.0) ++diverged;
+      if (div[i] == 0.0 && ratio[i] <= 1.0) ++within;
+    }
+    // The fixed effects, then the uncertain ones with their distributions.
+    std::string effects = spec.base.implementation.Describe();
+    for (const UncertainParameter& p : spec.parameters) {
+      if (p.key.rfind("implementation.", 0) == 0) {
+        effects += (effects.empty() ? "" : ", ") + p.name + " " + Describe(p.distribution);
+      }
+    }
+    nlohmann::json o = {{"runs", outside}, {"implementation", effects}};
+    if (outside > 0) {
+      o["diverged"] = {{"count", diverged},
+                       {"rate", static_cast<double>(diverged) / static_cast<double>(outside)},
+                       {"clopper_pearson_upper_95", ClopperPearsonUpper(diverged, outside, 0.95)}};
+      o["within_bound"] = {{"count", within},
+                           {"rate", static_cast<double>(within) / static_cast<double>(outside)},
+                           {"clopper_pearson_lower_95", 1.0 - ClopperPearsonUpper(outside - within, outside, 0.95)}};
+    }
+    s["outside_theorem"] = o;
+  }
   // Statistics per class group.
-  for (int grp = 0; grp < 3; ++grp) {
+  for (int grp = 0; grp < kNumClassGroups; ++grp) {
     nlohmann::json gj;
     std::uint64_t members = 0;
     for (int c = 0; c < kNumRunClasses; ++c) {
@@ -615,7 +656,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
       gj["quantiles"][metric.name] = QuantileJson(std::move(mine));
     }
     nlohmann::json w = nlohmann::json::array();
-    if (grp == static_cast<int>(ClassGroup::kTheoremApplies)) {
+    if (grp == traced_group) {
       w = worst_json;
     } else {
       for (std::uint64_t i : worst_of(grp, keep)) w.push_back(sample_json(i));
@@ -706,6 +747,14 @@ std::string FormatStudySummary(const nlohmann::json& s) {
   }
   for (const char* reading : {"certified", "empirical"}) {
     os << "  " << reading << ": " << s["violations"][reading]["statement"].get<std::string>() << "\n";
+  }
+  if (s.contains("outside_theorem") && s["outside_theorem"].value("runs", 0) > 0) {
+    const nlohmann::json& o = s["outside_theorem"];
+    os << "  outside the theorem (" << o["implementation"].get<std::string>() << "): " << o["runs"]
+       << " runs; diverged " << o["diverged"]["count"] << " (rate below " << num(o["diverged"]["clopper_pearson_upper_95"])
+       << " with 95% confidence); within the bound (34) of the continuous loop " << o["within_bound"]["count"]
+       << " (rate above " << num(o["within_bound"]["clopper_pearson_lower_95"])
+       << " with 95% confidence, exact one-sided Clopper-Pearson)\n";
   }
   os << "  first runs (theorem applies) breaking an invariant: " << s["first_runs_with_invariant_break"]
      << "; with d0_empirical > d0_certified: " << s["first_runs_with_d0_empirical_above_certified"];

@@ -651,6 +651,7 @@ STUDY_CLASSES = (
     ("numerical_failure", "black", "X"),
     ("inaccurate", "#9467bd", "p"),
     ("inconclusive", "#8c564b", "h"),
+    ("outside_theorem", "#7f7f7f", "D"),
 )
 # The class groups of the summary's "groups": key, text, class codes, colour. Theorem 1 speaks
 # only of the first; the others are kept apart in every study figure.
@@ -658,6 +659,7 @@ CLASS_GROUPS = (
     ("theorem_applies", "theorem applies", (0, 1, 2), "tab:blue"),
     ("assumptions_not_met", "assumptions not met", (3,), "tab:orange"),
     ("undecided", "undecided", (4, 5, 6), "tab:purple"),
+    ("outside_theorem", "outside the theorem (implementation)", (7,), "tab:gray"),
 )
 DEFAULT_TRANSIENT = 1.0     # s: [simulation] transient when the study does not set it
 SCATTER_MAX_POINTS = 5000   # points per scatter panel; every run not in class 0 is always drawn
@@ -939,7 +941,12 @@ def fig_study_envelope(study):
     e_units = text(units_of.attrs.get("units", "")) if units_of is not None else ""
     groups = study.groups()
     theorem = groups[0]
-    outside = [g for g in groups[1:] if g[2].size] if per_sample else []
+    # A study whose runs all have an implementation: those runs take panel (a), against the bound
+    # (34) of the continuous loop, for comparison only (the worst runs traced are theirs).
+    implementation = not theorem[2].size and any(g[0] == "outside_theorem" and g[2].size for g in groups)
+    if implementation:
+        theorem = next(g for g in groups if g[0] == "outside_theorem")
+    outside = [g for g in groups if g is not theorem and g[2].size] if per_sample else []
     stray = study.stray_rows()
     two = bool(outside) or (per_sample and stray.size > 0)
     height = FIGSIZE[1] * (1.85 if two else 1.0)
@@ -994,8 +1001,13 @@ def fig_study_envelope(study):
         drawn.append(b_nominal)
     ax.set_ylabel(with_units("||e(t)||", e_units))
     ax.grid(True, which="minor", alpha=0.15)
+    if implementation and not two:
+        ax.set_title(f"{theorem[1]}: against the bound (34) of the continuous loop, for comparison only",
+                     fontsize="medium")
     if two:
-        ax.set_title(f"(a) {theorem[1]}: the runs Theorem 1 speaks of", fontsize="medium")
+        ax.set_title(f"(a) {theorem[1]}: " + ("against the bound (34) of the continuous loop, for comparison only"
+                                                if implementation else "the runs Theorem 1 speaks of"),
+                     fontsize="medium")
         ax2 = axes[1, 0]
         horizon = t[-1]
         for _, label, rows, colour in outside:
@@ -1023,7 +1035,8 @@ def fig_study_envelope(study):
                          label=f"{bound_label.replace('these runs', theorem[1])}, as in (a)")
         ax2.set_ylabel(with_units("||e(t)||", e_units))
         ax2.grid(True, which="minor", alpha=0.15)
-        ax2.set_title("(b) outside the theorem: assumptions not met, and undecided runs",
+        ax2.set_title("(b) the other groups" if implementation else
+                      "(b) outside the theorem: assumptions not met, undecided runs, implementations",
                       fontsize="medium")
     set_log_range(ax, drawn)
     for i, a in enumerate(axes[:, 0]):

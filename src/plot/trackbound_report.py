@@ -73,6 +73,7 @@ p.sub { color: #555; margin-top: 0; }
 #verdict.violated { background: #fdeaea; border-color: #c62828; }
 #verdict.undecided { background: #fff6e0; border-color: #b26a00; }
 #verdict.tuned { background: #e8f0fa; border-color: #1f5fa8; }
+#verdict.outside { background: #f0f0f0; border-color: #555555; }
 table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
 th, td { border: 1px solid #d0d0d0; padding: 0.25em 0.55em; text-align: right; vertical-align: top;
          white-space: nowrap; }
@@ -216,6 +217,20 @@ def study_verdict(s, study):
         where = (f" The worst certified ratio max ||e(t)||/B(t) is {num(worst.get('ratio_certified'))}"
                  f" (sample {sample}" + (f", reached at t = {num(t_max)} s" if t_max is not None else "")
                  + f"; {num(worst.get('ratio_certified_after_transient'))} after the transient).")
+    outside = s.get("outside_theorem") or {}
+    outside_text = ""
+    if outside.get("runs"):
+        div, within = outside.get("diverged", {}), outside.get("within_bound", {})
+        outside_text = (f" {tp.count_text(int(outside['runs']))} runs have an implementation "
+                        f"({outside.get('implementation', '')}), which Theorem 1 does not cover: "
+                        f"{tp.count_text(int(div.get('count', 0)))} diverged (rate below "
+                        f"{num(div.get('clopper_pearson_upper_95'), 3)} with 95% confidence), and "
+                        f"{tp.count_text(int(within.get('count', 0)))} stayed within the bound (34) of the "
+                        f"continuous loop (rate above {num(within.get('clopper_pearson_lower_95'), 3)} with 95% "
+                        "confidence, exact one-sided Clopper-Pearson).")
+    if conclusive == 0 and outside_text:
+        return "outside", (f"No run of study {name} is a test of Theorem 1." + outside_text +
+                           where.replace("The worst certified ratio", "For comparison, the largest ratio"))
     if conclusive == 0:
         return "undecided", (f"No run of study {name} was conclusive ({excluded_text}): the study "
                              "says nothing about Theorem 1's bound (34).")
@@ -238,7 +253,7 @@ def study_verdict(s, study):
         sentence += (f" {tp.count_text(emp_only)} runs break only the empirical reading (d0 measured "
                      "along the run): suspected violations, not counterexamples.")
     css = "holds" if not emp_only and n_excluded == 0 else ("violated" if emp_only else "undecided")
-    return css, sentence + where
+    return css, sentence + where + outside_text
 
 
 def classes_html(s):

@@ -3,6 +3,7 @@ add_library(trackbound_sim
   hysteresis_demo.cpp
   integrator.cpp
   ndf.cpp
+  sampled.cpp
   simulate.cpp
   trajectory.cpp)
 target_link_libraries(trackbound_sim

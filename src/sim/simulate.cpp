@@ -1,5 +1,7 @@
 #include "sim/simulate.hpp"
 
+#include "sim/sampled.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -54,8 +56,6 @@ std::vector<std::size_t> EnvelopeIndices(std::size_t grid_size, int points) {
   return idx;
 }
 
-namespace {
-// Minus the least-squares slope of log(suffix max of e) against t, over t ≥ t0.
 double DecayRate(const std::vector<double>& t, const std::vector<double>& e, double t0) {
   std::vector<double> env(e.size());
   double running = 0.0;
@@ -77,6 +77,8 @@ double DecayRate(const std::vector<double>& t, const std::vector<double>& e, dou
   if (n < 3 || !(den > 0.0)) return kNaN;
   return -(n * sty - st * sy) / den;
 }
+
+namespace {
 }  // namespace
 
 void RunSummary::DropGrids() {
@@ -236,6 +238,11 @@ class SimulationObserver : public StepObserver {
 
 RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
                     const SimulationOptions& options, Trace* trace) {
+  if (loop.config().implementation.Active()) {
+    // A digital controller with its implementation: outside Theorem 1 (sim/sampled.hpp).
+    if (trace != nullptr) *trace = Trace{};
+    return SimulateSampled(loop, bound, options, trace);
+  }
   RunSummary sum;
   if (trace != nullptr) {
     *trace = Trace{};
@@ -261,6 +268,8 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
   sum.grid_t = grid;
   sum.e_norm_final = sum.trajectory.e_norm_last;
   sum.theta_hat_final = sum.trajectory.theta_hat_last;
+  const Eigen::VectorXd z0 = loop.InitialState();
+  sum.e_norm_initial = z0.head(loop.order()).norm();
   sum.itae = observer.int_te;
   sum.v2_integral = observer.int_v2;
   const double t_last = observer.last_output_time();

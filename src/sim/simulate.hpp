@@ -42,6 +42,7 @@ struct RunSummary {
   SimStats stats;
   double e_norm_final = kNaN;     // ‖e(t_reached)‖, at the last accepted step
   double theta_hat_final = kNaN;  // θ̂(t_reached)
+  double e_norm_initial = kNaN;   // ‖e(0)‖
   TrajectoryRecord trajectory;
   double itae = 0.0;            // ∫ t ‖e‖ dt (trapezoid on the output grid)
   double rms = 0.0;             // sqrt(∫ ‖e‖² dt / t) up to the last output time reached
@@ -86,6 +87,9 @@ SimulationOptions ConfirmationOptions(const SimulationOptions& options);
 std::vector<double> OutputGrid(double horizon, double dt);
 // The indices of `points` output times spread evenly over a grid of `grid_size` times.
 std::vector<std::size_t> EnvelopeIndices(std::size_t grid_size, int points);
+// The empirical decay rate of RunSummary::decay_rate: minus the least-squares slope of the log of
+// the suffix maximum of e (‖e‖ on the grid t) against t, over t ≥ t0; NaN with fewer than 3 points.
+double DecayRate(const std::vector<double>& t, const std::vector<double>& e, double t0);
 
 // A loop as an OdeSystem for Integrate(). It keeps the time terms of the last time it was asked
 // about (ClosedLoop::TimeTerms), so it belongs to one simulation and one thread; the loop itself

@@ -81,5 +81,6 @@ inline constexpr std::uint32_t kStreamDesign = 0;
 inline constexpr std::uint32_t kStreamDisturbance = 1;
 inline constexpr std::uint32_t kStreamLhsPermutation = 2;
 inline constexpr std::uint32_t kStreamSobolShift = 3;
+inline constexpr std::uint32_t kStreamMeasurementNoise = 4;
 
 }  // namespace trackbound

@@ -79,6 +79,14 @@ const std::vector<Metric> kMetrics = {
     {"e_norm_max_after_transient", "x", "max over t >= transient of ||e(t)||",
      [](const SampleResult& r) { return r.summary.e_norm_max_after_transient(); }, true},
     {"e_norm_final", "x", "||e|| at the last step", [](const SampleResult& r) { return r.summary.e_norm_final; }, true},
+    {"diverged", "0/1",
+     "1 if the loop diverged: the state became non-finite or ||e|| grew past 1e6 max(1, ||e(0)||) (status non_finite_state), or the run ended (at the horizon or earlier) farther from the reference than it started (||e|| at its last step > ||e(0)||)",
+     [](const SampleResult& r) {
+       const RunSummary& s = r.summary;
+       const bool blown = s.status.code == SimStatusCode::kNonFiniteState;
+       const bool away = s.e_norm_final > s.e_norm_initial;
+       return Code(blown || away ? 1 : 0);
+     }, false},
     {"rms", "x", "RMS of ||e|| over the run (output grid)", [](const SampleResult& r) { return r.summary.rms; }, true},
     {"itae", "x s^2", "integral of t ||e(t)|| dt (output grid)", [](const SampleResult& r) { return r.summary.itae; }, true},
     {"v2_integral", "v^2 s", "integral of v^2 dt, control effort (output grid)",

@@ -83,7 +83,8 @@ void PutSummary(Packer& p, const RunSummary& s) {
   p.PutString(t.broken_message);
   p.Put(t.points);
   p.Put(t.refinements);
-  for (double v : {s.e_norm_final, s.theta_hat_final, s.itae, s.rms, s.v2_integral, s.decay_rate, s.t_switching}) {
+  for (double v : {s.e_norm_final, s.theta_hat_final, s.e_norm_initial, s.itae, s.rms, s.v2_integral, s.decay_rate,
+                   s.t_switching}) {
     p.Put(v);
   }
   p.PutDoubles(s.envelope);
@@ -114,8 +115,8 @@ RunSummary GetSummary(Unpacker& u) {
   t.broken_message = u.GetString();
   t.points = u.Get<long>();
   t.refinements = u.Get<long>();
-  for (double* v : {&s.e_norm_final, &s.theta_hat_final, &s.itae, &s.rms, &s.v2_integral, &s.decay_rate,
-                    &s.t_switching}) {
+  for (double* v : {&s.e_norm_final, &s.theta_hat_final, &s.e_norm_initial, &s.itae, &s.rms, &s.v2_integral,
+                    &s.decay_rate, &s.t_switching}) {
     *v = u.Get<double>();
   }
   s.envelope = u.GetDoubles();
@@ -220,6 +221,15 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
     options.envelope_points = spec.envelope_points;
     r.summary = Simulate(loop, bound, options, trace);
     r.checks = CheckRun(loop, r.summary, d0, assumptions);
+    if (config.implementation.Active()) {
+      // Outside Theorem 1: the readings of (34) are kept for comparison, the class says so, and
+      // nothing is rerun (there is no verdict to confirm).
+      r.checks.cls = RunClass::kOutsideTheorem;
+      r.cls = RunClass::kOutsideTheorem;
+      r.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      if (!keep_grids && trace == nullptr) r.summary.DropGrids();
+      return r;
+    }
     if (spec.inject) spec.inject(index, 0, r.summary, r.checks);
     r.cls = r.checks.cls;
     if (r.cls == RunClass::kHolds) r.decision = DecisionRow::kHolds;

@@ -32,6 +32,22 @@ ClosedLoopConfig Build(const StudySpec& spec, std::uint64_t sample, const double
     p.apply(c, v);
     if (values != nullptr) values->push_back(v);
   }
+  // Measurement noise of the implementation: its phases from the sample's own stream.
+  Implementation& im = c.implementation;
+  im.noise.clear();
+  if (im.noise_rms > 0.0) {
+    const int M = im.noise_components;
+    const double A = im.noise_rms * std::sqrt(2.0 / M);
+    for (int i = 0; i < c.plant.order; ++i) {
+      std::vector<Sinusoid> terms;
+      for (int k = 0; k < M; ++k) {
+        const double phase = 2.0 * M_PI * StreamUniform(spec.seed, sample, kStreamMeasurementNoise,
+                                                        static_cast<std::uint64_t>(i * M + k));
+        terms.push_back(Sinusoid{.amplitude = A, .omega = im.noise_bandwidth * (k + 0.5) / M, .phase = phase});
+      }
+      im.noise.push_back(std::move(terms));
+    }
+  }
   if (spec.noise.components > 0) {
     double rms = 0.0;
     if (IsFixed(spec.noise.rms)) {

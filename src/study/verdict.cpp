@@ -14,6 +14,7 @@ std::string ToString(RunClass c) {
     case RunClass::kNumericalFailure: return "numerical_failure";
     case RunClass::kInaccurate: return "inaccurate";
     case RunClass::kInconclusive: return "inconclusive";
+    case RunClass::kOutsideTheorem: return "outside_theorem";
   }
   return "?";
 }
@@ -24,6 +25,7 @@ ClassGroup GroupOf(RunClass c) {
     case RunClass::kViolatesCertified:
     case RunClass::kViolatesEmpiricalOnly: return ClassGroup::kTheoremApplies;
     case RunClass::kAssumptionNotMet: return ClassGroup::kAssumptionsNotMet;
+    case RunClass::kOutsideTheorem: return ClassGroup::kOutsideTheorem;
     default: return ClassGroup::kUndecided;
   }
 }
@@ -33,6 +35,7 @@ std::string ToString(ClassGroup g) {
     case ClassGroup::kTheoremApplies: return "theorem_applies";
     case ClassGroup::kAssumptionsNotMet: return "assumptions_not_met";
     case ClassGroup::kUndecided: return "undecided";
+    case ClassGroup::kOutsideTheorem: return "outside_theorem";
   }
   return "?";
 }

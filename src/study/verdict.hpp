@@ -23,14 +23,18 @@ enum class RunClass : int {
   kInaccurate = 5,             // broke an invariant a correct simulation cannot break
   kInconclusive = 6,           // (34) could not be decided: below the resolution of the
                                // simulation, or a rerun that could not check a violation
+  kOutsideTheorem = 7,         // simulated with an [implementation] (sampling, delay, ...):
+                               // Theorem 1 says nothing; its metrics are reported, never a verdict
 };
-inline constexpr int kNumRunClasses = 7;
+inline constexpr int kNumRunClasses = 8;
 std::string ToString(RunClass c);  // "holds", "violates_certified", ...
 // The three groups the summary reports apart: the runs the theorem covers and that were decided
 // (holds, violates_*), those it does not cover (assumption_not_met), and the rest.
-enum class ClassGroup : int { kTheoremApplies = 0, kAssumptionsNotMet = 1, kUndecided = 2 };
+// Runs with an implementation are a fourth group of their own.
+enum class ClassGroup : int { kTheoremApplies = 0, kAssumptionsNotMet = 1, kUndecided = 2, kOutsideTheorem = 3 };
+inline constexpr int kNumClassGroups = 4;
 ClassGroup GroupOf(RunClass c);
-std::string ToString(ClassGroup g);  // "theorem_applies", "assumptions_not_met", "undecided"
+std::string ToString(ClassGroup g);  // "theorem_applies", "assumptions_not_met", "undecided", "outside_theorem"
 
 // One reading of (34): ‖e(t)‖ ≤ B(0) e^{−σ1 t} with B(0) = sqrt(C / λmin(P)).
 enum class Judgement { kHolds, kViolates, kUnresolved };

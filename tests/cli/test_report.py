@@ -29,7 +29,7 @@ STUDIES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "
 
 # The verdict box's background per verdict (the page's style sheet), as RGB in 0-255.
 VERDICT_COLOURS = {"holds": (0xe8, 0xf4, 0xea), "violated": (0xfd, 0xea, 0xea),
-                   "undecided": (0xff, 0xf6, 0xe0), "tuned": (0xe8, 0xf0, 0xfa)}
+                   "undecided": (0xff, 0xf6, 0xe0), "tuned": (0xe8, 0xf0, 0xfa), "outside": (0xf0, 0xf0, 0xf0)}
 
 
 def run(*args, cwd=None):
