@@ -17,7 +17,7 @@ const std::vector<Metric> kMetrics = {
     {"index", "1", "sample index", [](const SampleResult& r) { return static_cast<double>(r.index); }, false},
     {"class", "code",
      "the sample's class from the decision table: 0 holds, 1 violates_certified, 2 violates_empirical_only, "
-     "3 assumption_not_met, 4 numerical_failure, 5 inaccurate, 6 inconclusive",
+     "3 assumption_not_met, 4 numerical_failure, 5 inaccurate, 6 inconclusive, 7 outside_theorem",
      [](const SampleResult& r) { return Code(static_cast<int>(r.cls)); }, false},
     {"first_class", "code", "class of the first run alone (codes as class)",
      [](const SampleResult& r) { return Code(static_cast<int>(r.checks.cls)); }, false},

@@ -1070,7 +1070,7 @@ class ExportAndSnippetTest(unittest.TestCase):
                 self.assertEqual(s[name].dtype, np.int64, name)
             self.assertEqual(list(s["class"].attrs["codes"]),
                              ["holds", "violates_certified", "violates_empirical_only", "assumption_not_met",
-                              "numerical_failure", "inaccurate", "inconclusive"])
+                              "numerical_failure", "inaccurate", "inconclusive", "outside_theorem"])
             self.assertEqual(list(s["status"].attrs["codes"])[0], "reached_end")
             self.assertEqual(list(s["invariant_break"].attrs["codes"])[0], "none")
             self.assertEqual(s["ratio_certified"].dtype, np.float64)
