@@ -498,6 +498,17 @@ class ReliabilityTest(unittest.TestCase):
                 if proc.returncode == 0:  # finished before the kill: nothing to test at this point
                     same_samples(self, self.full, out)
                     continue
+                if not os.path.exists(out + ".partial"):
+                    p = run("run", self.study, "--resume", out, "-q", "--batch", "100")
+                    if os.path.exists(out):
+                        # Killed before its first rows were safe (a slow build): only the new
+                        # file was there, and the resume started over.
+                        self.assertEqual(p.returncode, 0, p.stderr)
+                        same_samples(self, self.full, out)
+                    else:  # killed before it wrote anything: nothing to resume, said so
+                        self.assertEqual(p.returncode, 2)
+                        self.assertIn("not found", p.stderr)
+                    continue
                 # The killed file is readable (SWMR read) and holds a finished prefix of rows.
                 with h5py.File(out + ".partial", "r", swmr=True) as f:
                     idx = f["samples/index"][:]
@@ -533,14 +544,13 @@ class ReliabilityTest(unittest.TestCase):
         same_samples(self, self.full, out)
 
     def test_resume_of_another_study_is_refused(self):
-        import signal
-        import time
+        from kill_helper import kill_once_rows_are_written
         out = os.path.join(WORK, "other.h5")
-        proc = self.start(out)
-        time.sleep(0.3)
-        proc.send_signal(signal.SIGKILL)
-        proc.communicate()
-        if proc.returncode == 0:
+        # Killed once rows are on disk: before that there is nothing to resume and a resume starts
+        # over (a fixed sleep killed it that early under the sanitizers).
+        code, _ = kill_once_rows_are_written([EXE, "run", self.study, "-o", out, "-q", "--batch", "100"],
+                                             out + ".partial", 100, WORK)
+        if code == 0:
             self.skipTest("finished before the kill")
         other = os.path.join(WORK, "other_study.toml")
         with open(self.study) as f:
