@@ -33,6 +33,16 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   std::vector<std::vector<double>> warm;
   try {
     spec = ApplyOverrides(io::LoadStudyFile(args.study), args.overrides, args.study);
+    // A falsification reports its best point as a counterexample (or a suspected or a falsified
+    // point) of (34); a run with an implementation is none of these. Until falsify has a measure
+    // for such runs, it refuses them rather than name one wrongly.
+    bool implementation = spec.base.implementation.Active();
+    for (const UncertainParameter& p : spec.parameters) implementation = implementation || p.key.rfind("implementation.", 0) == 0;
+    if (implementation) {
+      throw InvalidInput(args.study + ": [implementation]: its runs are outside Theorem 1, and falsify reports "
+                         "points against (34); search such a box with a study (run) or tune the design for it "
+                         "(tune) instead");
+    }
     falsify = io::ParseFalsify(spec, args.study);
     if (!args.measure.empty()) {
       const std::optional<Measure> m = ParseMeasure(args.measure);

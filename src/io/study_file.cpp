@@ -839,7 +839,11 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
           [](ClosedLoopConfig& c, double x) { c.implementation.noise_rms = x; });
     }
     try {
-      spec.base.implementation.Validate();
+      // The fixed values, with an uncertain sample period at its smallest (each sample's own
+      // values are checked again when its loop is built).
+      Implementation check = spec.base.implementation;
+      if (check.sample_period == 0.0) check.sample_period = shortest;
+      check.Validate();
     } catch (const InvalidInput& e) {
       r.Fail(im, "implementation", e.what());
     }

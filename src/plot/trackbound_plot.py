@@ -1756,25 +1756,56 @@ def level_edges(values, log):
     return np.exp(mids) if log else mids
 
 
+def implementation_study(study):
+    """True when every finished run has an implementation (class outside_theorem): its grid
+    shows the worst error after the transient and the share of diverged runs instead."""
+    cls = float_values(study.samples["class"]).reshape(-1)
+    done = cls[np.isfinite(cls)]
+    return bool(done.size) and bool(np.all(done == OUTSIDE_CODE))
+
+
+OUTSIDE_CODE = 7  # samples/class of a run outside the theorem
+IMPLEMENTATION_METRICS = (
+    ("e_norm_max_after_transient", "max$_{t \\geq T}$ ||e(t)||"),
+    ("diverged", "share of the point's runs that diverged"),
+)
+
+
 def grid_cells(study, layout, shown, metric):
     """Per cell of the map over the axes `shown`: the max of samples/<metric> over its
     conclusive runs (class 0-2) with a finite value (NaN if none: a run that failed or was not
     decided has no value to trust, only a mark), runs finished, runs not conclusive (class not
-    0-2), runs that violate (class 1 or 2). Arrays of the map's shape."""
+    0-2), runs that violate (class 1 or 2). Arrays of the map's shape.
+    In a study of implementations (every run outside_theorem) every finished run counts, the
+    metric "diverged" is the share of diverged runs, and the runs "not conclusive" are the
+    diverged ones (hatched)."""
     shape = tuple(layout.levels[j] for j in shown)
     cell = layout.cell_of_run(shown)
     size = int(np.prod(shape))
     cls = float_values(study.samples["class"]).reshape(-1)
     done = np.isfinite(cls)
+    implementation = implementation_study(study)
+    usable = (OUTSIDE_CODE,) if implementation else (0, 1, 2)
     worst = np.full(size, np.nan)
     ds = study.samples.get(metric)
+    finished = np.bincount(cell[done], minlength=size)
     if isinstance(ds, h5py.Dataset) and ds.shape == (study.total,):
         values = float_values(ds)
-        ok = np.isfinite(values) & np.isin(cls, (0, 1, 2))
-        np.fmax.at(worst, cell[ok], values[ok])
-    finished = np.bincount(cell[done], minlength=size)
-    not_conclusive = np.bincount(cell[done & ~np.isin(cls, (0, 1, 2))], minlength=size)
-    violating = np.bincount(cell[np.isin(cls, (1, 2))], minlength=size)
+        ok = np.isfinite(values) & np.isin(cls, usable)
+        if implementation and metric == "diverged":
+            hits = np.bincount(cell[ok], weights=values[ok], minlength=size)
+            counted = np.bincount(cell[ok], minlength=size)
+            worst = np.where(counted > 0, hits / np.maximum(counted, 1), np.nan)
+        else:
+            np.fmax.at(worst, cell[ok], values[ok])
+    if implementation:
+        div = study.samples.get("diverged")
+        diverged = (float_values(div) == 1.0) if isinstance(div, h5py.Dataset) else np.zeros(cls.size, bool)
+        not_conclusive = np.bincount(cell[done & diverged], minlength=size)
+        violating = np.zeros(size, dtype=int)
+    else:
+        not_conclusive = np.bincount(cell[done & ~np.isin(cls, (0, 1, 2))], minlength=size)
+        violating = np.bincount(cell[np.isin(cls, (1, 2))], minlength=size)
     return (worst.reshape(shape), finished.reshape(shape), not_conclusive.reshape(shape),
             violating.reshape(shape))
 
@@ -1812,7 +1843,7 @@ def grid_heat_panel(ax, fig, study, layout, shown, metric):
     jy, jx = shown
     ex = level_edges(layout.values[jx], layout.log[jx])
     ey = level_edges(layout.values[jy], layout.log[jy])
-    norm = colour_norm(worst)
+    norm = matplotlib.colors.Normalize(0.0, 1.0) if metric == "diverged" else colour_norm(worst)
     cmap = plt.get_cmap("viridis").copy()
     cmap.set_bad("0.85")
     mesh = ax.pcolormesh(ex, ey, np.ma.masked_invalid(worst), cmap=cmap, norm=norm,
@@ -1860,7 +1891,8 @@ def grid_heat_panel(ax, fig, study, layout, shown, metric):
         bar.ax.set_visible(False)
         ax.text(0.5, 0.5, f"no run with a finite {metric}", transform=ax.transAxes, ha="center",
                 va="center", zorder=6, bbox=dict(facecolor="white", edgecolor="0.5", alpha=0.9))
-    bar.set_label(f"worst over the point's runs: {metric}", fontsize="small")
+    bar.set_label("share of the point's runs that diverged" if metric == "diverged"
+                  else f"worst over the point's runs: {metric}", fontsize="small")
     if metric == "ratio_certified" and norm.vmin <= 1.0 <= norm.vmax:
         bar.ax.axhline(1.0, color="red", lw=2.0)
     ax.set_xlabel(layout.label(jx, study), fontsize="small")
@@ -1958,15 +1990,18 @@ def fig_study_grid(study):
     the axes)."""
     layout = GridLayout(study)
     two = len(layout.axes) >= 2
-    fig, axes = plt.subplots(1, len(KEY_METRICS), figsize=(13.5 if two else 13.0, 6.0 if two else 5.2),
+    implementation = implementation_study(study)
+    metrics = IMPLEMENTATION_METRICS if implementation else KEY_METRICS
+    fig, axes = plt.subplots(1, len(metrics), figsize=(13.5 if two else 13.0, 6.0 if two else 5.2),
                              squeeze=False)
     flags = [False, False, False]
     lines = {}
-    for k, (ax, (metric, _)) in enumerate(zip(axes[0], KEY_METRICS)):
+    for k, (ax, (metric, _)) in enumerate(zip(axes[0], metrics)):
         if two:
             _, nc, vi, missing = grid_heat_panel(ax, fig, study, layout, [0, 1], metric)
             flags = [flags[0] or nc, flags[1] or vi, flags[2] or missing]
-            title = f"({chr(ord('a') + k)}) worst {metric_label(study, metric)}"
+            title = (f"({chr(ord('a') + k)}) share of runs that diverged" if metric == "diverged"
+                     else f"({chr(ord('a') + k)}) worst {metric_label(study, metric)}")
         else:
             for handle, label in grid_line_panel(ax, study, layout, metric):
                 lines.setdefault(label, handle)
@@ -1986,6 +2021,14 @@ def fig_study_grid(study):
                    bbox_to_anchor=(0.01, 0.0), fontsize="small", frameon=False, borderaxespad=0.3)
         rows = math.ceil(len(lines) / 2)
         return fig, (0, (0.15 + 0.22 * rows) / fig.get_figheight(), 1, 1)
+    if implementation:
+        legend = [(matplotlib.patches.Patch(facecolor="white", edgecolor="0.45", hatch="///"),
+                   "hatched, \u00d7k: k runs of the point diverged" + ("" if flags[0] else ": none")),
+                  (matplotlib.patches.Patch(facecolor="0.85", edgecolor="none"),
+                   "every run has an implementation: outside Theorem 1, (34) is not a verdict here")]
+        fig.legend(*zip(*legend), loc="lower left", bbox_to_anchor=(0.01, 0.0), fontsize="small",
+                   frameon=False, ncol=1, borderaxespad=0.3)
+        return fig, (0, (0.15 + 0.22 * len(legend)) / fig.get_figheight(), 1, 1)
     legend = [(matplotlib.patches.Patch(facecolor="white", edgecolor="0.45", hatch="///"),
                f"hatched, \u00d7k: k runs of the point not conclusive ({NOT_CONCLUSIVE_WORDS})"
                + ("; the max is over the conclusive runs only" if flags[0] else ": none")),

@@ -342,8 +342,10 @@ def worst_html(s, study, h5_path):
         nom = (f"<p>The nominal point: class <code>{esc(nominal.get('class'))}</code>, certified ratio "
                f"{num(nominal.get('ratio_certified'))}, after the transient "
                f"{num(nominal.get('ratio_certified_after_transient'))}.</p>")
-    return (f"<p>The {len(worst)} runs with the largest certified ratio among those the theorem "
-            "covers. Each replay command re-runs its sample exactly, with full traces.</p>\n"
+    among = ("the runs outside the theorem (an implementation; the ratio is a comparison with (34))"
+             if all(w.get("class") == "outside_theorem" for w in worst) else "those the theorem covers")
+    return (f"<p>The {len(worst)} runs with the largest certified ratio among {among}. "
+            "Each replay command re-runs its sample exactly, with full traces.</p>\n"
             '<div class="scroll">' + table(header, rows, left=3) + "</div>\n" + nom)
 
 

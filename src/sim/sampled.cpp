@@ -102,6 +102,7 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
   e_norm0 = std::sqrt(e_norm0);
   sum.e_norm_initial = e_norm0;
   const double diverged_at = kDivergedNorm * std::max(1.0, e_norm0);
+  const double theta_hat_limit = kDivergedThetaHat * std::max(1.0, c.controller.theta_hat0);
 
   const std::vector<double> grid = OutputGrid(horizon, options.output_dt);
   const std::size_t G = grid.size();
@@ -121,7 +122,7 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
     for (int i = 0; i < n; ++i) e2 += s[static_cast<std::size_t>(i)] * s[static_cast<std::size_t>(i)];
     const double e_norm = std::sqrt(e2);
     const bool finite = std::all_of(s.begin(), s.end(), [](double x) { return std::isfinite(x); });
-    if (!finite || !(e_norm <= diverged_at)) return false;
+    if (!finite || !(e_norm <= diverged_at) || !(theta_hat <= theta_hat_limit)) return false;
     ++tr.points;
     const double scaled = e_norm * std::exp(sigma1 * t);
     Raise(tr.e_scaled, scaled, t);
@@ -237,8 +238,7 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
       pending.pop_front();
     }
     if (!visit(t, y)) {
-      stop(SimStatusCode::kNonFiniteState, "diverged: ||e|| above " + std::to_string(kDivergedNorm) +
-                                               " max(1, ||e(0)||) or a state not finite at t = " + std::to_string(t));
+      stop(SimStatusCode::kNonFiniteState, "diverged: ||e|| above 1e3 max(1, ||e(0)||), theta_hat above 1e6 max(1, theta_hat(0)) or a state not finite at t = " + std::to_string(t));
       ok = false;
       break;
     }
@@ -286,8 +286,7 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
         break;
       }
       if (t < t_next && !visit(t, y)) {
-        stop(SimStatusCode::kNonFiniteState, "diverged: ||e|| above " + std::to_string(kDivergedNorm) +
-                                                 " max(1, ||e(0)||) or a state not finite at t = " + std::to_string(t));
+        stop(SimStatusCode::kNonFiniteState, "diverged: ||e|| above 1e3 max(1, ||e(0)||), theta_hat above 1e6 max(1, theta_hat(0)) or a state not finite at t = " + std::to_string(t));
         ok = false;
         break;
       }

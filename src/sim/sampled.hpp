@@ -32,13 +32,15 @@ struct SampledLog {
 //   - a value computed at t_k is applied at t_k + τ; before the first arrives v_a = 0;
 //   - without a lag, a jump of v_a moves the hysteresis (2) along its exact monotone solution
 //     (Lemma 1's closed form from the old value to the new one);
-//   - ‖e‖ > kDivergedNorm max(1, ‖e(0)‖) stops the run (non_finite_state, "diverged"), as does a
-//     state that is not finite; options.integrator.max_steps bounds the accepted steps.
+//   - ‖e‖ > kDivergedNorm max(1, ‖e(0)‖) or θ̂ > kDivergedThetaHat max(1, θ̂(0)) stops the run
+//     (non_finite_state, "diverged"), as does a state that is not finite: a diverging sampled
+//     loop otherwise grinds on to the step budget with θ̂ in the 1e13s; options.integrator.max_steps bounds the accepted steps.
 // Sups and the windows of (34) are taken over those points (not refined inside steps); the
 // floor is 0: (34) is drawn for comparison only.
 RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, const SimulationOptions& options,
                            Trace* trace = nullptr, SampledLog* log = nullptr);
 
-inline constexpr double kDivergedNorm = 1e6;
+inline constexpr double kDivergedNorm = 1e3;
+inline constexpr double kDivergedThetaHat = 1e6;
 
 }  // namespace trackbound

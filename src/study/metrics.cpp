@@ -80,7 +80,7 @@ const std::vector<Metric> kMetrics = {
      [](const SampleResult& r) { return r.summary.e_norm_max_after_transient(); }, true},
     {"e_norm_final", "x", "||e|| at the last step", [](const SampleResult& r) { return r.summary.e_norm_final; }, true},
     {"diverged", "0/1",
-     "1 if the loop diverged: the state became non-finite or ||e|| grew past 1e6 max(1, ||e(0)||) (status non_finite_state), or the run ended (at the horizon or earlier) farther from the reference than it started (||e|| at its last step > ||e(0)||)",
+     "1 if the loop diverged: the state became non-finite, ||e|| grew past 1e3 max(1, ||e(0)||) or theta_hat past 1e6 max(1, theta_hat(0)) (a run with an implementation is stopped there: status non_finite_state), or the run ended (at the horizon or earlier) farther from the reference than it started (||e|| at its last step > ||e(0)||)",
      [](const SampleResult& r) {
        const RunSummary& s = r.summary;
        const bool blown = s.status.code == SimStatusCode::kNonFiniteState;

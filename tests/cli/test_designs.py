@@ -253,6 +253,115 @@ class BadInputTest(unittest.TestCase):
         self.assertIn("at least 2 uncertain quantities", p.stderr)
 
 
+def write_implementation(name, implementation, study='samples = 12\ndesign = "sobol"'):
+    path = write_study(name, study)
+    with open(path, "a") as f:
+        f.write("\n[implementation]\n" + implementation + "\n")
+    return path
+
+
+class ImplementationTest(unittest.TestCase):
+    """[implementation]: runs outside the theorem, reproducible, and every bad value named."""
+
+    def test_runs_are_outside_the_theorem_reproducible_and_replayable(self):
+        study = write_implementation(
+            "impl", "sample_period = { uniform = [5e-4, 2e-3] }\ninput_delay = 1e-3\nsaturation = 200\n"
+                    "measurement_noise = { rms = { uniform = [0.0, 0.01] }, bandwidth = 300 }")
+        one, two = os.path.join(WORK, "impl1.h5"), os.path.join(WORK, "impl2.h5")
+        p = run("run", study, "-o", one, "-q", "--threads", "1", "--json")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        s = json.loads(p.stdout)
+        self.assertEqual(s["classes"]["outside_theorem"], 12)
+        self.assertEqual(s["conclusive_runs"], 0)
+        self.assertEqual(s["reruns"], 0)
+        o = s["outside_theorem"]
+        self.assertEqual(o["runs"], 12)
+        self.assertIn("input_delay 0.001 s", o["implementation"])
+        self.assertIn("sample_period uniform", o["implementation"])
+        self.assertIn("measurement_noise_rms uniform", o["implementation"])
+        self.assertEqual(o["diverged"]["count"] + 0, o["diverged"]["count"])
+        self.assertGreaterEqual(o["within_bound"]["clopper_pearson_lower_95"], 0.0)
+        self.assertEqual(run("run", study, "-o", two, "-q", "--threads", "2").returncode, 0)
+        with h5py.File(one, "r") as f, h5py.File(two, "r") as g:
+            for name in f["samples"]:
+                np.testing.assert_array_equal(f["samples"][name][:], g["samples"][name][:], err_msg=name)
+            self.assertEqual(list(f["samples/class"][:]), [7] * 12)
+            for name in ("sample_period", "measurement_noise_rms", "diverged"):
+                self.assertIn(name, f["samples"])
+            self.assertEqual(f["samples/sample_period"].attrs["role"], "parameter")
+        p = run("replay", one, "--sample", "3", "--no-output")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertIn("bit for bit", p.stdout)
+        p = run("summary", one)
+        self.assertIn("outside the theorem (", p.stdout)
+        # Noise of rms 0 is no noise, bit for bit.
+        quiet = write_implementation("quiet", "sample_period = 1e-3\nmeasurement_noise = { rms = 0.0, bandwidth = 300 }")
+        none = write_implementation("none", "sample_period = 1e-3")
+        for path in (quiet, none):
+            self.assertEqual(run("run", path, "-o", path[:-5] + ".h5", "-q").returncode, 0)
+        with h5py.File(quiet[:-5] + ".h5", "r") as f, h5py.File(none[:-5] + ".h5", "r") as g:
+            for name in g["samples"]:
+                np.testing.assert_array_equal(f["samples"][name][:], g["samples"][name][:], err_msg=name)
+
+    def test_a_grid_over_sample_period_and_delay_draws_its_heat_map(self):
+        study = write_implementation(
+            "impl_grid", 'sample_period = { grid = [1e-3, 1e-2], levels = 2, scale = "log" }\n'
+                         "input_delay = { grid = [0.0, 0.01], levels = 2 }",
+            study='samples = 3\ndesign = "grid"')
+        out = os.path.join(WORK, "impl_grid.h5")
+        p = run("run", study, "-o", out, "-q", "--json")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertEqual(json.loads(p.stdout)["outside_theorem"]["runs"], 12)
+        with h5py.File(out, "r") as f:
+            self.assertEqual(f.attrs["grid_axes"], "sample_period,input_delay")
+            self.assertEqual(sorted(set(f["samples/input_delay"][:])), [0.0, 0.01])
+        p = run("plot", out, "-o", os.path.join(WORK, "impl_grid_figures"))
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertTrue(any(w.endswith("_grid.png") for w in p.stdout.split()), p.stdout)
+
+    def test_tune_designs_for_an_implementation_and_falsify_refuses_it(self):
+        study = write_implementation("impl_tune", "sample_period = 1e-3\ninput_delay = 2e-3")
+        with open(study, "a") as f:
+            f.write('\n[tune]\nvariables = ["gamma"]\ngamma = [0.5, 20]\nscenarios = 2\nmax_evaluations = 4\n')
+        out = os.path.join(WORK, "impl_tune.h5")
+        p = run("tune", study, "-o", out, "-q")
+        self.assertIn(p.returncode, (0, 1), p.stderr)
+        with h5py.File(out, "r") as f:
+            self.assertIn("input_delay = 2e-3", f.attrs["study_text"])
+        p = run("falsify", study, "--budget", "4", "--repeat", "1", "-o", os.path.join(WORK, "impl_f.h5"))
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("outside Theorem 1", p.stderr)
+        self.assertFalse(os.path.exists(os.path.join(WORK, "impl_f.h5")))
+
+    def test_bad_values_are_named_and_nothing_is_written(self):
+        cases = [
+            ("input_delay = 1e-3", "implementation.sample_period"),
+            ("sample_period = 0", "implementation.sample_period"),
+            ("sample_period = { uniform = [0.0, 1e-3] }", "implementation.sample_period"),
+            ("sample_period = 1e-9", "simulation.max_steps"),
+            ("sample_period = 1e-3\ninput_delay = -1e-3", "implementation.input_delay"),
+            ("sample_period = 1e-3\nsaturation = 0", "implementation.saturation"),
+            ("sample_period = 1e-3\nrate_limit = -5", "implementation.rate_limit"),
+            ("sample_period = 1e-3\nactuator_lag = { normal = [0.0, 1.0] }", "implementation.actuator_lag"),
+            ("sample_period = 1e-3\nmeasurement_noise = 0.1", "implementation.measurement_noise"),
+            ("sample_period = 1e-3\nmeasurement_noise = { rms = 0.1 }", "implementation.measurement_noise"),
+            ("sample_period = 1e-3\nmeasurement_noise = { rms = 0.1, bandwidth = 0 }",
+             "implementation.measurement_noise.bandwidth"),
+            ("sample_period = 1e-3\nmeasurement_noise = { rms = -0.1, bandwidth = 10 }",
+             "implementation.measurement_noise.rms"),
+            ("sample_period = 1e-3\nclock = 5", "implementation.clock"),
+        ]
+        for i, (text, key) in enumerate(cases):
+            with self.subTest(key=key, text=text):
+                study = write_implementation(f"bad_impl{i}", text)
+                out = os.path.join(WORK, f"bad_impl{i}.h5")
+                p = run("run", study, "-o", out, "-q")
+                self.assertEqual(p.returncode, 2, p.stdout + p.stderr)
+                self.assertIn(key, p.stderr)
+                self.assertFalse(os.path.exists(out))
+                self.assertFalse(os.path.exists(out + ".partial"))
+
+
 if __name__ == "__main__":
     EXE = os.path.abspath(sys.argv[1])
     WORK = os.path.abspath(sys.argv[2])
