@@ -214,9 +214,11 @@ def study_verdict(s, study):
     if worst is not None:
         sample = int(worst["sample"])
         t_max = sample_value(study, "ratio_certified_argmax_t", sample)
+        after = worst.get("ratio_certified_after_transient")
         where = (f" The worst certified ratio max ||e(t)||/B(t) is {num(worst.get('ratio_certified'))}"
                  f" (sample {sample}" + (f", reached at t = {num(t_max)} s" if t_max is not None else "")
-                 + f"; {num(worst.get('ratio_certified_after_transient'))} after the transient).")
+                 + (f"; {num(after)} after the transient)." if after is not None
+                    else "; the run ended before the transient).")
     outside = s.get("outside_theorem") or {}
     outside_text = ""
     if outside.get("runs"):
