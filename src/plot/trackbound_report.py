@@ -218,7 +218,7 @@ def study_verdict(s, study):
         where = (f" The worst certified ratio max ||e(t)||/B(t) is {num(worst.get('ratio_certified'))}"
                  f" (sample {sample}" + (f", reached at t = {num(t_max)} s" if t_max is not None else "")
                  + (f"; {num(after)} after the transient)." if after is not None
-                    else "; the run ended before the transient).")
+                    else "; the run ended before the transient)."))
     outside = s.get("outside_theorem") or {}
     outside_text = ""
     if outside.get("runs"):

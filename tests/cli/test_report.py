@@ -73,6 +73,12 @@ class ReportTest(unittest.TestCase):
         cls.files["tune"] = os.path.join(WORK, "quick_tune.h5")
         p = run("tune", tune, "-o", cls.files["tune"], "-q")
         assert p.returncode in (0, 1), p.stderr
+        implementation = os.path.join(WORK, "quick_impl.toml")
+        with open(implementation, "w") as f:
+            f.write(text + "\n[implementation]\nsample_period = 1e-3\n")
+        cls.files["implementation"] = os.path.join(WORK, "quick_impl.h5")
+        p = run("run", implementation, "-o", cls.files["implementation"], "-q")
+        assert p.returncode == 0, p.stderr
         cls.files["falsify"] = os.path.join(WORK, "planted.h5")
         p = run("falsify", os.path.join(STUDIES, "falsify_planted.toml"), "--repeat", "2", "-o",
                 cls.files["falsify"], "-q")
@@ -138,7 +144,7 @@ class ReportTest(unittest.TestCase):
         # Provenance: the study text as run, the versions and the machine.
         with h5py.File(path, "r") as h5:
             self.assertEqual(facts["study_text"], h5.attrs["study_text"])
-            for key in ("git_revision", "library_versions" if kind in ("study", "sensitivity") else "tool_version",
+            for key in ("git_revision", "library_versions" if kind in ("study", "sensitivity", "implementation") else "tool_version",
                         "machine"):
                 self.assertIn(str(h5.attrs[key]), facts["provenance"], key)
         # The screenshot shows the page, its verdict box in the verdict's colour.
@@ -203,6 +209,15 @@ class ReportTest(unittest.TestCase):
         self.assertEqual(facts["verdict_class"], "violated")
         self.assertIn("planted bound (not a counterexample to the paper)", facts["verdict"])
         self.assertIn("reproduced by a second, independent integration", facts["verdict"])
+
+    def test_implementation_page_says_outside_the_theorem(self):
+        page, facts, urls, url = self.render("implementation")
+        self.check_page("implementation", facts, urls, url)
+        self.assertEqual(facts["verdict_class"], "outside")
+        self.assertIn("is a test of Theorem 1", facts["verdict"])
+        self.assertIn("sample_period 0.001 s", facts["verdict"])
+        self.assertIn("diverged", facts["verdict"])
+        self.assertNotIn("held in all", facts["verdict"])
 
     def test_output_rules_and_bad_input(self):
         study = self.files["tune"]
