@@ -526,15 +526,15 @@ class ReliabilityTest(unittest.TestCase):
 
     def test_sigint_stops_cleanly_and_says_how_to_resume(self):
         import signal
-        import time
+        from kill_helper import signal_once_rows_are_written
         out = os.path.join(WORK, "interrupted.h5")
-        proc = self.start(out)
-        time.sleep(0.4)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate()
-        if proc.returncode == 0:
+        # Interrupted once rows are on disk: a fixed 0.4 s interrupted the ASan build before its
+        # handler was installed, and SIGINT then killed it outright.
+        code, _, err = signal_once_rows_are_written(
+            [EXE, "run", self.study, "-o", out, "-q", "--batch", "100"], out + ".partial", 100, WORK, signal.SIGINT)
+        if code == 0:
             self.skipTest("the study finished before the interrupt")
-        self.assertEqual(proc.returncode, 130, err)
+        self.assertEqual(code, 130, err)
         self.assertIn("interrupted (SIGINT) after", err)
         self.assertIn("--resume " + out, err)
         with h5py.File(out + ".partial", "r") as f:  # closed cleanly: a plain open works
