@@ -19,8 +19,10 @@ cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_R
 cmake --build build-asan
 # The fault-injection suite runs here on every 60th point (the Release run takes every 4th): the
 # error paths of a killed, full or damaged run are exactly where memory errors hide.
+# TRACKBOUND_SANITIZED=1: the report test runs its 10 000-sample study with 1 000 samples here.
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-  LSAN_OPTIONS="suppressions=$PWD/tests/lsan.supp" TRACKBOUND_FAULT_STRIDE=60 ctest --test-dir build-asan --output-on-failure -j "$jobs"
+  LSAN_OPTIONS="suppressions=$PWD/tests/lsan.supp" TRACKBOUND_FAULT_STRIDE=60 TRACKBOUND_SANITIZED=1 \
+  ctest --test-dir build-asan --output-on-failure -j "$jobs"
 
 echo "== ThreadSanitizer: the parallel runner"
 cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_FLAGS_RELEASE=-O1 \

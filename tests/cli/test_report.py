@@ -57,9 +57,11 @@ class ReportTest(unittest.TestCase):
         cls.chrome = chromium.find_chromium()
         quick = os.path.join(STUDIES, "quick.toml")
         cls.files = {}
-        # The acceptance file: the shipped Example 2 study, 10 000 samples.
+        # The acceptance file: the shipped Example 2 study, 10 000 samples (1 000 under the
+        # sanitizers, where each run is about ten times slower and the page is the same code).
         cls.files["study"] = os.path.join(WORK, "example2_uncertain.h5")
-        p = run("run", os.path.join(STUDIES, "example2_uncertain.toml"), "-o", cls.files["study"], "-q")
+        fewer = ["--samples", "1000"] if os.environ.get("TRACKBOUND_SANITIZED") else []
+        p = run("run", os.path.join(STUDIES, "example2_uncertain.toml"), "-o", cls.files["study"], "-q", *fewer)
         assert p.returncode == 0, p.stderr
         cls.files["sensitivity"] = os.path.join(WORK, "quick_sens.h5")
         p = run("sensitivity", quick, "-o", cls.files["sensitivity"], "-q")
