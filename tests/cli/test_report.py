@@ -168,7 +168,10 @@ class ReportTest(unittest.TestCase):
         self.assertIn(f"all {summary['conclusive_runs']:,}".replace(",", " "), verdict)
         self.assertIn("Clopper-Pearson", verdict)
         upper = summary["violations"]["certified"]["clopper_pearson_upper_95"]
-        self.assertIn(f"below {upper:.2e}", verdict)
+        # As the page writes it: 4 significant digits, exponent form below 1e-3 (3.00e-04 at
+        # 10 000 runs, 0.00299 at the sanitizer stage's 1 000).
+        shown = f"{upper:.2e}" if upper < 1e-3 else f"{upper:.3g}"
+        self.assertIn(f"below {shown}", verdict)
         self.assertIn(f"{worst['ratio_certified']:.4g} (sample {worst['sample']}", verdict)
         self.assertIn(f"t = {t_max:.4g} s" if t_max >= 1e-3 else f"t = {t_max:.3e} s", verdict)
         for section in ("classes", "decision-table", "statistics", "worst-runs", "figures", "provenance"):
