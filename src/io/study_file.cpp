@@ -789,21 +789,23 @@ StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
                  "Violated constraint: horizon / sample_period <= simulation.max_steps (" +
                  std::to_string(spec.simulation.integrator.max_steps) + ")");
     }
-    if (const toml::node* v = im->get("input_delay")) {
-      quantity(*v, "implementation.input_delay", 0.0, false, "input_delay >= 0 (s)",
-               [](ClosedLoopConfig& c, double x) { c.implementation.input_delay = x; });
-    }
-    if (const toml::node* v = im->get("saturation")) {
-      quantity(*v, "implementation.saturation", 0.0, true, "saturation > 0 (the largest |v|)",
-               [](ClosedLoopConfig& c, double x) { c.implementation.saturation = x; });
-    }
-    if (const toml::node* v = im->get("rate_limit")) {
-      quantity(*v, "implementation.rate_limit", 0.0, true, "rate_limit > 0 (the largest |dv/dt|, per s)",
-               [](ClosedLoopConfig& c, double x) { c.implementation.rate_limit = x; });
-    }
-    if (const toml::node* v = im->get("actuator_lag")) {
-      quantity(*v, "implementation.actuator_lag", 0.0, false, "actuator_lag >= 0 (s)",
-               [](ClosedLoopConfig& c, double x) { c.implementation.actuator_lag = x; });
+    // The optional effects: key, whether it must be strictly above 0, the constraint, the field.
+    struct Effect {
+      const char* key;
+      bool strict;
+      const char* constraint;
+      double Implementation::*field;
+    };
+    for (const Effect& e : {Effect{"input_delay", false, "input_delay >= 0 (s)", &Implementation::input_delay},
+                            Effect{"saturation", true, "saturation > 0 (the largest |v|)", &Implementation::saturation},
+                            Effect{"rate_limit", true, "rate_limit > 0 (the largest |dv/dt|, per s)",
+                                   &Implementation::rate_limit},
+                            Effect{"actuator_lag", false, "actuator_lag >= 0 (s)", &Implementation::actuator_lag}}) {
+      if (const toml::node* v = im->get(e.key)) {
+        const auto field = e.field;
+        quantity(*v, std::string("implementation.") + e.key, 0.0, e.strict, e.constraint,
+                 [field](ClosedLoopConfig& c, double x) { c.implementation.*field = x; });
+      }
     }
     if (const toml::node* v = im->get("measurement_noise")) {
       const toml::table* nt = v->as_table();
