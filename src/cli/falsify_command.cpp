@@ -33,16 +33,6 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   std::vector<std::vector<double>> warm;
   try {
     spec = ApplyOverrides(io::LoadStudyFile(args.study), args.overrides, args.study);
-    // A falsification reports its best point as a counterexample (or a suspected or a falsified
-    // point) of (34); a run with an implementation is none of these. Until falsify has a measure
-    // for such runs, it refuses them rather than name one wrongly.
-    bool implementation = spec.base.implementation.Active();
-    for (const UncertainParameter& p : spec.parameters) implementation = implementation || p.key.rfind("implementation.", 0) == 0;
-    if (implementation) {
-      throw InvalidInput(args.study + ": [implementation]: its runs are outside Theorem 1, and falsify reports "
-                         "points against (34); search such a box with a study (run) or tune the design for it "
-                         "(tune) instead");
-    }
     falsify = io::ParseFalsify(spec, args.study);
     if (!args.measure.empty()) {
       const std::optional<Measure> m = ParseMeasure(args.measure);
@@ -72,8 +62,10 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   const std::string stem = (std::filesystem::path(output).parent_path() /
                             std::filesystem::path(output).stem()).string();
   // A confirmed falsifying point is written under the name of what it is (FalsifiedKind): only
-  // a certified reading of (34) at bound_scale 1 gives a "counterexample" to Theorem 1.
-  const std::string kind = FalsifiedKind(falsify.measure, falsify.bound_scale);
+  // a certified reading of (34) at bound_scale 1 gives a "counterexample" to Theorem 1, and a
+  // study with an [implementation] never does (its runs are outside the theorem).
+  const bool outside = HasImplementation(spec);
+  const std::string kind = FalsifiedKind(falsify.measure, falsify.bound_scale, outside);
   const std::string falsified_file = stem + "_" + kind + ".toml";
   const std::string worst_file = stem + "_worst.toml";
   std::error_code ec;
@@ -91,9 +83,10 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   FalsifyOutcome outcome;
   nlohmann::json j;
-  const std::string what = kind == "counterexample" ? "counterexample to Theorem 1"
-                           : kind == "suspected"    ? "suspected violation (empirical d0)"
-                                                    : "falsifying point";
+  const std::string what = kind == "counterexample"    ? "counterexample to Theorem 1"
+                           : kind == "suspected"       ? "suspected violation (empirical d0)"
+                           : kind == "outside_theorem" ? "falsifying point of the implemented loop (outside Theorem 1)"
+                                                       : "falsifying point";
   try {
     Progress progress(0, "simulations", args.quiet || Distributed());
     outcome = Falsify(spec, falsify, warm, threads, Dist(), [&](long done, long total) { progress.Update(done, total); });
@@ -105,6 +98,7 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
     const std::string worst_note =
         std::string(outcome.best.confirmed ? "The confirmed " + what : "Not a confirmed " + what) +
         ": the largest " + ToString(falsify.measure) + " found, " + FormatValue(outcome.best.measure) +
+        (outcome.best.diverged ? " (the loop diverged)" : "") +
         " (threshold " + FormatValue(falsify.threshold) + "); ratio_certified = " +
         FormatValue(outcome.best.ratio_certified) + ", ratio_certified_after_transient = " +
         FormatValue(outcome.best.ratio_certified_after_transient) + ", ratio_empirical = " +
@@ -114,8 +108,8 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
     std::string falsified_text;
     if (outcome.best.confirmed) {
       const std::string note =
-          "A " + what + ": " + ToString(falsify.measure) + " = " + FormatValue(outcome.best.measure) + " > " +
-          FormatValue(falsify.threshold) +
+          "A " + what + ": " + ToString(falsify.measure) + " = " + FormatValue(outcome.best.measure) +
+          (outcome.best.diverged ? " (the loop diverged)" : "") + " > " + FormatValue(falsify.threshold) +
           (falsify.bound_scale != 1.0 ? " against bound_scale " + FormatValue(falsify.bound_scale) + " x B" : "") +
           ", reproduced by a second integration at 100x tighter tolerances (" +
           FormatValue(outcome.best.confirm_measure) + "); ratio_certified = " +
@@ -148,12 +142,16 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   std::printf("  threshold %s%s; %zu warm start(s)\n", FormatValue(falsify.threshold).c_str(),
               falsify.bound_scale != 1.0 ? (", bounds scaled by " + FormatValue(falsify.bound_scale)).c_str() : "",
               warm.size());
+  if (outside) {
+    std::printf("  outside Theorem 1 (implementation: %s): a diverging loop falsifies too; no point is a counterexample\n",
+                DescribeImplementation(spec).c_str());
+  }
   std::printf("  search: %s\n", Describe(j["search"]).c_str());
   if (j.contains("random")) std::printf("  random: %s\n", Describe(j["random"]).c_str());
   const FalsifyEvaluation& b = outcome.best;
-  std::printf("  best (%s): %s = %s; ratio_certified %s, ratio_certified_after_transient %s, ratio_empirical %s; class %s\n",
+  std::printf("  best (%s): %s = %s%s; ratio_certified %s, ratio_certified_after_transient %s, ratio_empirical %s; class %s\n",
               outcome.best_method.c_str(), ToString(falsify.measure).c_str(), FormatValue(b.measure).c_str(),
-              FormatValue(b.ratio_certified).c_str(), FormatValue(b.ratio_certified_after_transient).c_str(),
+              b.diverged ? " (diverged)" : "", FormatValue(b.ratio_certified).c_str(), FormatValue(b.ratio_certified_after_transient).c_str(),
               FormatValue(b.ratio_empirical).c_str(), ToString(b.cls).c_str());
   std::string params;
   for (std::size_t i = 0; i < outcome.box.names.size(); ++i) {

@@ -53,6 +53,9 @@ double Value(const FalsifySpec& spec, const SampleResult& r) {
   return std::isfinite(v) ? v : 0.0;
 }
 
+// A run of SimulateSampled stopped by its divergence test (or a state that was not finite).
+bool Diverged(const RunSummary& run) { return run.status.code == SimStatusCode::kNonFiniteState; }
+
 bool Certified(Measure m) {
   return m == Measure::kRatioCertified || m == Measure::kRatioCertifiedAfterTransient;
 }
@@ -95,7 +98,8 @@ bool IsBoundRatio(Measure m) {
   return IsReadingOf34(m) || m == Measure::kThetaTildeRatio || m == Measure::kVRatio;
 }
 
-std::string FalsifiedKind(Measure m, double bound_scale) {
+std::string FalsifiedKind(Measure m, double bound_scale, bool outside_theorem) {
+  if (outside_theorem) return "outside_theorem";
   if (bound_scale != 1.0 || !IsReadingOf34(m)) return "falsified";
   return Certified(m) ? "counterexample" : "suspected";
 }
@@ -142,10 +146,14 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
   e.ratio_empirical = r.checks.empirical.ratio;
   e.cls = r.cls;
   e.measure = Value(spec, r);
+  // Outside Theorem 1 (an implementation): there is no verdict to take from the decision table,
+  // and a loop the simulation stopped as diverging falsifies any requirement.
+  const bool outside = r.cls == RunClass::kOutsideTheorem;
+  e.diverged = outside && Diverged(r.summary);
   confirmation_simulations[0] += (r.rerun ? 1 : 0) + (r.third ? 1 : 0);
-  e.candidate = r.checks.cls != RunClass::kAssumptionNotMet && e.measure > spec.threshold;
+  e.candidate = r.checks.cls != RunClass::kAssumptionNotMet && (e.measure > spec.threshold || e.diverged);
   if (!e.candidate) return e;
-  if (spec.bound_scale == 1.0 &&
+  if (!outside && spec.bound_scale == 1.0 &&
       (spec.measure == Measure::kRatioCertified || spec.measure == Measure::kRatioEmpirical)) {
     // Exactly the study's verdict: the decision table's class.
     e.confirmed = spec.measure == Measure::kRatioCertified
@@ -169,7 +177,11 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
     second.checks = c.checks;
   }
   e.confirm_measure = Value(spec, second);
-  if (IsReadingOf34(spec.measure)) {
+  if (outside) {
+    // Both integrations show it: the bound (34) is a comparison here (no floor, no invariants),
+    // so the measure itself is compared, or both runs diverged.
+    e.confirmed = e.confirm_measure > spec.threshold || Diverged(second.summary);
+  } else if (IsReadingOf34(spec.measure)) {
     const double sigma1 = ConfigAt(s, x).controller.sigma1;
     e.confirmed = Violates(s, sigma1, spec, r.summary, r.checks, nullptr) &&
                   Violates(s, sigma1, spec, second.summary, second.checks, &r.summary.grid_e_norm);
@@ -183,15 +195,20 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
 
 namespace {
 
+// The better of two points: a confirmed one before any unconfirmed, then a diverged loop before
+// one that did not diverge, then the larger measure.
+bool Better(const FalsifyEvaluation& e, const FalsifyEvaluation& b) {
+  if (e.confirmed != b.confirmed) return e.confirmed;
+  if (e.diverged != b.diverged) return e.diverged;
+  return e.measure > b.measure;
+}
+
 void Finish(FalsifyRun& run) {
   run.simulations = static_cast<long>(run.history.size());
   run.best = 0;
   for (std::size_t i = 0; i < run.history.size(); ++i) {
     if (!run.simulations_to_falsify && run.history[i].confirmed) run.simulations_to_falsify = static_cast<long>(i) + 1;
-    // The best: a confirmed counterexample before any unconfirmed value, then the largest measure.
-    const FalsifyEvaluation& e = run.history[i];
-    const FalsifyEvaluation& b = run.history[run.best];
-    if ((e.confirmed && !b.confirmed) || (e.confirmed == b.confirmed && e.measure > b.measure)) run.best = i;
+    if (Better(run.history[i], run.history[run.best])) run.best = i;
   }
 }
 
@@ -358,6 +375,7 @@ std::string PackRun(const FalsifyRun& r) {
       p.Put(v);
     }
     p.Put(static_cast<int>(e.cls));
+    p.Put(e.diverged);
     p.Put(e.candidate);
     p.Put(e.confirmed);
     p.PutString(e.phase);
@@ -386,6 +404,7 @@ FalsifyRun UnpackRun(const std::string& bytes) {
       *v = u.Get<double>();
     }
     e.cls = static_cast<RunClass>(u.Get<int>());
+    e.diverged = u.Get<bool>();
     e.candidate = u.Get<bool>();
     e.confirmed = u.Get<bool>();
     e.phase = u.GetString();
@@ -446,9 +465,8 @@ FalsifyOutcome Falsify(const StudySpec& study, const FalsifySpec& spec,
     for (const FalsifyRun& r : runs) {
       if (r.history.empty()) continue;
       const FalsifyEvaluation& e = r.history[r.best];
-      // A confirmed counterexample beats any unconfirmed value.
-      const bool better = !have || (e.confirmed && !out.best.confirmed) ||
-                          (e.confirmed == out.best.confirmed && e.measure > out.best.measure);
+      // A confirmed point beats any unconfirmed one (Better); the search is preferred on ties.
+      const bool better = !have || Better(e, out.best);
       if (better) {
         out.best = e;
         out.best_method = method;

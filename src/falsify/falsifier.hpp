@@ -44,10 +44,14 @@ std::string MeasureNames();  // "ratio_certified, ..., u_abs_max", for messages
 bool IsBoundRatio(Measure m);  // a falsifying value is > 1 (the bound broken)
 bool IsReadingOf34(Measure m);  // one of the four readings of (34)
 // What a confirmed falsifying point is, and the name of the study file written for it:
-//   "counterexample"  a certified reading of (34) at bound_scale 1: it contradicts Theorem 1;
-//   "suspected"       an empirical reading at bound_scale 1: d0 was only estimated;
-//   "falsified"       anything else (a planted bound, (35), (36), a run metric's threshold).
-std::string FalsifiedKind(Measure m, double bound_scale);
+//   "counterexample"   a certified reading of (34) at bound_scale 1: it contradicts Theorem 1;
+//   "suspected"        an empirical reading at bound_scale 1: d0 was only estimated;
+//   "outside_theorem"  any point of a study with an [implementation] (HasImplementation): its
+//                      runs are outside Theorem 1, so a point beyond the threshold (or a loop
+//                      that diverged) says how the implemented loop fares, never that the
+//                      theorem fails;
+//   "falsified"        anything else (a planted bound, (35), (36), a run metric's threshold).
+std::string FalsifiedKind(Measure m, double bound_scale, bool outside_theorem = false);
 
 // CRS2 (seeded, so repeats differ) then Sbplx with 60% of the budget: on the planted problem of
 // docs/falsification.md this found the violation in 20 of 20 repeats, 0.3 in 19.
@@ -81,11 +85,18 @@ struct FalsifyEvaluation {
   double ratio_certified = kNaN, ratio_certified_after_transient = kNaN;  // unscaled
   double ratio_empirical = kNaN;
   RunClass cls = RunClass::kHolds;  // the point's class, as a study sample's
-  bool candidate = false;      // measure > threshold with Theorem 1's assumptions met
+  // The loop diverged (a run with an implementation stopped by SimulateSampled's divergence
+  // test): it falsifies whatever the threshold, and its measure is the value up to that point.
+  bool diverged = false;
+  // measure > threshold, or diverged, with Theorem 1's assumptions met (outside_theorem: the
+  // loop well posed)
+  bool candidate = false;
   // and confirmed by a second integration at 100x tighter tolerances: for a reading of (34) both
   // runs violate bound_scale · B beyond their resolution floors (the study's decision table at
   // bound_scale 1 for the whole-horizon readings); otherwise the rerun exceeds the threshold too;
-  // never when either run broke an invariant.
+  // never when either run broke an invariant. With an implementation the second run integrates
+  // the plant side with another method too (SampledMethod), and a divergence must be reproduced
+  // by it, or its measure exceed the threshold.
   bool confirmed = false;
   double confirm_measure = kNaN;
   std::string phase;           // "warm", "global", "local" or "random"

@@ -27,6 +27,7 @@ nlohmann::json PointJson(const SearchBox& box, const FalsifyEvaluation& e) {
           {"ratio_certified_after_transient", Finite(e.ratio_certified_after_transient)},
           {"ratio_empirical", Finite(e.ratio_empirical)},
           {"class", ToString(e.cls)},
+          {"diverged", e.diverged},
           {"candidate", e.candidate},
           {"confirmed", e.confirmed},
           {"confirm_measure", Finite(e.confirm_measure)},
@@ -65,7 +66,7 @@ int PhaseCode(const std::string& phase) {
 }
 
 void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<FalsifyRun>& runs) {
-  std::vector<double> repeat, simulation, phase, measure, rc, rct, rp, cls, candidate, confirmed, cm, best;
+  std::vector<double> repeat, simulation, phase, measure, rc, rct, rp, cls, diverged, candidate, confirmed, cm, best;
   std::vector<std::vector<double>> x(box.names.size());
   for (const FalsifyRun& r : runs) {
     double running = -std::numeric_limits<double>::infinity();
@@ -79,6 +80,7 @@ void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<Falsi
       rct.push_back(e.ratio_certified_after_transient);
       rp.push_back(e.ratio_empirical);
       cls.push_back(static_cast<int>(e.cls));
+      diverged.push_back(e.diverged ? 1.0 : 0.0);
       candidate.push_back(e.candidate ? 1.0 : 0.0);
       confirmed.push_back(e.confirmed ? 1.0 : 0.0);
       cm.push_back(e.confirm_measure);
@@ -95,8 +97,9 @@ void WriteRuns(const h5::Group& g, const SearchBox& box, const std::vector<Falsi
   g.WriteDataset("ratio_certified", rc, "1", "max over the trajectory of ||e||/B, (34) with the certified d0");
   g.WriteDataset("ratio_certified_after_transient", rct, "1", "the same over t >= transient");
   g.WriteDataset("ratio_empirical", rp, "1", "max over the trajectory of ||e||/B, (34) with the empirical d0 (a lower estimate of (18)'s)");
-  g.WriteDataset("class", cls, "code", "class of the point as a study sample's: 0 holds, 1 violates_certified, 2 violates_empirical_only, 3 assumption_not_met, 4 numerical_failure, 5 inaccurate, 6 inconclusive");
-  g.WriteDataset("candidate", candidate, "0/1", "measure > threshold with the assumptions met");
+  g.WriteDataset("class", cls, "code", "class of the point as a study sample's: 0 holds, 1 violates_certified, 2 violates_empirical_only, 3 assumption_not_met, 4 numerical_failure, 5 inaccurate, 6 inconclusive, 7 outside_theorem");
+  g.WriteDataset("diverged", diverged, "0/1", "the loop of a study with an [implementation] diverged (the simulation stopped it)");
+  g.WriteDataset("candidate", candidate, "0/1", "measure > threshold (or diverged) with the assumptions met");
   g.WriteDataset("confirmed", confirmed, "0/1", "reproduced by a second integration at 100x tighter tolerances (docs/falsification.md)");
   g.WriteDataset("confirm_measure", cm, "", "the measure of the confirmation run (NaN: none)");
   for (std::size_t j = 0; j < x.size(); ++j) {
@@ -173,7 +176,8 @@ nlohmann::json FalsifyJson(const StudySpec& study, const FalsifySpec& spec, cons
   j["best_method"] = o.best_method;
   j["best"] = PointJson(o.box, o.best);
   j["best_confirmed"] = o.best.confirmed;
-  j["falsified_kind"] = FalsifiedKind(spec.measure, spec.bound_scale);
+  j["falsified_kind"] = FalsifiedKind(spec.measure, spec.bound_scale, HasImplementation(study));
+  if (HasImplementation(study)) j["outside_theorem"] = DescribeImplementation(study);
   long sims = 0, confirm = 0;
   for (const auto* runs : {&o.search, &o.random}) {
     for (const FalsifyRun& r : *runs) {

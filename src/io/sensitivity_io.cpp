@@ -44,12 +44,20 @@ nlohmann::json WriteSensitivity(const h5::File& file, const h5::Group& samples, 
   const std::vector<double> status = samples.ReadDataset("status");
   const std::vector<double> cls = samples.ReadDataset("class");
   const double failure = static_cast<double>(static_cast<int>(RunClass::kNumericalFailure));
-  std::vector<bool> counts(status.size());
+  const double stopped = static_cast<double>(static_cast<int>(SimStatusCode::kNonFiniteState));
+  // A run counts when it reached the end; for the divergence indicator of an implementation
+  // study (below) a run the simulation stopped as diverging counts too: its 1 is its outcome.
+  std::vector<bool> counts(status.size()), counts_diverged(status.size());
   std::uint64_t excluded = 0;
   for (std::size_t i = 0; i < status.size(); ++i) {
     counts[i] = status[i] == 0.0 && cls[i] != failure;
+    counts_diverged[i] = (status[i] == 0.0 || status[i] == stopped) && cls[i] != failure;
     excluded += counts[i] ? 0 : 1;
   }
+  // With an [implementation] a diverging loop is an outcome, not a failed run: the Sobol' indices
+  // (or Morris effects) of `diverged` say which quantity decides whether the loop survives.
+  std::vector<std::string> names = SensitivityMetrics();
+  if (HasImplementation(spec)) names.push_back("diverged");
   const bool saltelli = spec.design == DesignKind::kSaltelli;
   const h5::Group g = file.CreateGroup("sensitivity");
   g.SetAttribute("method", saltelli ? "saltelli" : "morris");
@@ -78,10 +86,11 @@ nlohmann::json WriteSensitivity(const h5::File& file, const h5::Group& samples, 
     out["levels"] = spec.layout.morris_levels;
   }
   nlohmann::json metrics = nlohmann::json::object();
-  for (const std::string& name : SensitivityMetrics()) {
+  for (const std::string& name : names) {
     std::vector<double> y = samples.ReadDataset(name);
+    const std::vector<bool>& use = name == "diverged" ? counts_diverged : counts;
     for (std::size_t i = 0; i < y.size(); ++i) {
-      if (!counts[i]) y[i] = std::nan("");
+      if (!use[i]) y[i] = std::nan("");
     }
     const h5::Group mg = g.CreateGroup(name);
     nlohmann::json j;

@@ -617,14 +617,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
       if (div[i] == 1.0) ++diverged;
       if (div[i] == 0.0 && ratio[i] <= 1.0) ++within;
     }
-    // The fixed effects, then the uncertain ones with their distributions.
-    std::string effects = spec.base.implementation.Describe();
-    for (const UncertainParameter& p : spec.parameters) {
-      if (p.key.rfind("implementation.", 0) == 0) {
-        effects += (effects.empty() ? "" : ", ") + p.name + " " + Describe(p.distribution);
-      }
-    }
-    nlohmann::json o = {{"runs", outside}, {"implementation", effects}};
+    nlohmann::json o = {{"runs", outside}, {"implementation", DescribeImplementation(spec)}};
     if (outside > 0) {
       o["diverged"] = {{"count", diverged},
                        {"rate", static_cast<double>(diverged) / static_cast<double>(outside)},

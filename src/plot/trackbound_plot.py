@@ -2192,6 +2192,7 @@ FALSIFIED_KINDS = {
     "counterexample": "first confirmed counterexample",
     "suspected": "first confirmed suspected violation",
     "falsified": "first confirmed falsified point",
+    "outside_theorem": "first confirmed point of the implemented loop (outside Theorem 1)",
 }
 
 
@@ -2256,7 +2257,9 @@ def fig_falsification(h5):
     ax.legend(fontsize="small", loc="best")
     fig.suptitle(f"{summary.get('study', '')}: falsification with {summary.get('algorithm')} + "
                  f"{summary.get('local')} against random sampling, budget {summary.get('budget')} "
-                 f"simulations per run", fontsize="medium")
+                 f"simulations per run"
+                 + ("\nevery run outside Theorem 1: " + summary["outside_theorem"] if summary.get("outside_theorem") else ""),
+                 fontsize="medium")
     return fig
 
 

@@ -454,7 +454,10 @@ def tune_body(h5, h5_path):
 KIND_TEXT = {
     "counterexample": "a counterexample to Theorem 1 (the paper's bound (34) with the certified d0)",
     "suspected": "a suspected violation (the empirical reading of (34), not the theorem's)",
-    "falsified": "a falsified point of a scaled, planted bound (not a counterexample to the paper)",
+    "falsified": "a falsified point (of a scaled, planted bound or a threshold on a run metric; "
+                 "not a counterexample to the paper)",
+    "outside_theorem": "a point where the implemented loop, outside Theorem 1, exceeds the threshold "
+                       "or diverges (not a counterexample to the paper)",
 }
 
 
@@ -466,17 +469,23 @@ def falsify_body(h5, h5_path):
     threshold = s.get("threshold", 1.0)
     what = f"{measure}" + (f" / {num(scale)}" if scale != 1.0 else "")
     where = ", ".join(f"{k} = {num(v)}" for k, v in best.get("parameters", {}).items())
+    outside = s.get("outside_theorem")
+    diverged = " (the loop diverged)" if best.get("diverged") else ""
     if s.get("best_confirmed"):
         css = "violated"
+        second = "Fehlberg 7(8)" if outside else "CVODE"
         sentence = (f"The search over the box of study {s.get('study')} found {KIND_TEXT.get(s.get('falsified_kind'), 'a point above the threshold')}: "
-                    f"{what} = {num(best.get('measure'))} > {num(threshold)}, reproduced by a second, "
-                    f"independent integration (CVODE at 100x tighter tolerances: "
+                    f"{what} = {num(best.get('measure'))}{diverged} > {num(threshold)}, reproduced by a second, "
+                    f"independent integration ({second} at 100x tighter tolerances: "
                     f"{num(best.get('confirm_measure'))}), at {where}.")
     else:
         css = "holds"
         sentence = (f"No confirmed point with {what} above {num(threshold)} in {tp.count_text(int(s.get('simulations', 0)))} "
                     f"simulations over the box of study {s.get('study')}: the largest found is "
-                    f"{num(best.get('measure'))} (class {best.get('class')}), at {where}.")
+                    f"{num(best.get('measure'))}{diverged} (class {best.get('class')}), at {where}.")
+    if outside:
+        sentence += (f" Every run of this study is outside Theorem 1 (implementation: {outside}): "
+                     "the bound (34) is a yardstick here, not the theorem's claim.")
     rows = []
     for method in ("search", "random"):
         m = s.get(method)

@@ -79,6 +79,8 @@ void Raise(Sup& s, double value, double t) {
 
 }  // namespace
 
+std::string SampledMethod(Method method) { return method == Method::kCvode ? "rkf78" : "dopri5"; }
+
 RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, const SimulationOptions& options,
                            Trace* trace, SampledLog* log) {
   const auto start = std::chrono::steady_clock::now();
@@ -183,115 +185,128 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
     trace->epsilon.push_back(sig.epsilon);
   };
 
-  auto stepper = odeint::make_controlled<odeint::runge_kutta_dopri5<State>>(atol, rtol);
-  std::deque<SampledEvent> pending;
-  std::uint64_t k = 0;           // next sample index
-  std::size_t next_grid = 0;     // next output time
-  double v_last = 0.0;           // the last computed value (after saturation and rate limit)
-  double t = 0.0;
-  double dt = std::min({T, options.output_dt, horizon}) * 0.1;
-  const double h_min = IntegratorOptions::kRelativeMinStep * std::max(1.0, horizon);
   long steps = 0;
-  const auto sample_time = [&](std::uint64_t j) { return static_cast<double>(j) * T; };
-  const auto stop = [&](SimStatusCode code, const std::string& message) {
-    sum.status.code = code;
-    sum.status.message = message;
-  };
-  bool ok = true;
-  for (;;) {
-    // The events at t: the computer samples, values arrive, the output grid is recorded.
-    if (sample_time(k) == t) {
-      double z[kMaxOrder + 3] = {};
-      for (int i = 0; i < n; ++i) z[i] = y[static_cast<std::size_t>(i)] + im.Noise(i, t);  // measured X − X_d
-      z[n] = theta_hat;
-      const LoopSignals sig = loop.Evaluate(t, z);  // (21) and (22) at the measured point
-      double v = sig.v;
-      const double a = theta_hat * sig.f;
-      if (a > 0.0) Raise(tr.v_ratio, std::abs(v) / (a + kKappa * a * a), t);  // (36), as computed
-      if (std::isfinite(im.saturation)) v = std::clamp(v, -im.saturation, im.saturation);
-      // Only a step beyond the limit is changed (v_last + (v − v_last) is not v in floating point).
-      if (std::isfinite(im.rate_limit) && std::abs(v - v_last) > im.rate_limit * T) {
-        v = v_last + std::copysign(im.rate_limit * T, v - v_last);
-      }
-      v_last = v;
-      pending.push_back({t + tau, v});
-      if (log != nullptr) log->computed.push_back({t, v});
-      theta_hat += T * sig.theta_hat_rate;  // (22), forward Euler over the sample period
-      ++k;
-      if (!std::isfinite(v) || !std::isfinite(theta_hat)) {
-        stop(SimStatusCode::kNonFiniteState, "the controller's output or theta_hat is not finite at t = " + std::to_string(t));
-        ok = false;
-        break;
-      }
-    }
-    while (!pending.empty() && pending.front().t <= t) {
-      const double v_new = pending.front().v;
-      if (plant.ih() >= 0 && plant.ia() < 0 && v_new != plant.v_held) {
-        // A jump of the hysteresis' input: (2) along its monotone solution, Lemma 1's closed form.
-        BacklashHysteresis h = c.actuator.hysteresis;
-        const double w = y[static_cast<std::size_t>(plant.ih())];
-        h.u0 = h.c * plant.v_held + w;
-        y[static_cast<std::size_t>(plant.ih())] = h.ClosedFormMonotone(plant.v_held, v_new) - h.c * v_new;
-      }
-      plant.v_held = v_new;
-      if (log != nullptr) log->applied.push_back({t, v_new});
-      pending.pop_front();
-    }
-    if (!visit(t, y)) {
-      stop(SimStatusCode::kNonFiniteState, "diverged: ||e|| above 1e3 max(1, ||e(0)||), theta_hat above 1e6 max(1, theta_hat(0)) or a state not finite at t = " + std::to_string(t));
-      ok = false;
-      break;
-    }
-    if (next_grid < G && grid[next_grid] == t) {
-      const double e_norm = tr.e_norm_last;
-      sum.grid_e_norm[next_grid] = e_norm;
-      if (next_grid > 0 && std::isfinite(last_grid_e)) {
-        const double h = t - last_grid_t;
-        int_te += 0.5 * h * (last_grid_t * last_grid_e + t * e_norm);
-        int_e2 += 0.5 * h * (last_grid_e * last_grid_e + e_norm * e_norm);
-      }
-      last_grid_t = t;
-      last_grid_e = e_norm;
-      trace_row(t, y);
-      ++next_grid;
-      window = std::min(next_grid > 0 ? next_grid - 1 : 0, W);  // points from here on lie in [grid[g], grid[g + 1]]
-    }
-    if (t >= horizon) break;
-    // The next stop: a sample, an arrival, an output time or the end; no step crosses one.
-    double t_next = horizon;
-    if (sample_time(k) <= horizon) t_next = std::min(t_next, sample_time(k));
-    if (!pending.empty()) t_next = std::min(t_next, pending.front().t);
-    if (next_grid < G) t_next = std::min(t_next, grid[next_grid]);
-    stepper.reset();  // v_a or the state jumped: no first-same-as-last derivative across a stop
-    while (t < t_next) {
-      double h = std::min(dt, t_next - t);
-      if (t_next - (t + h) < h_min) h = t_next - t;
-      const bool cut = h < dt;  // shortened to land on the stop point: keep the longer proposal
-      if (stepper.try_step(std::ref(plant), y, t, h) == odeint::fail) {
-        dt = h;  // reduced by the stepper
-        if (dt < h_min) {
-          stop(SimStatusCode::kStepSizeUnderflow, "step size underflow at t = " + std::to_string(t));
+  // The integration from t = 0 to the horizon with one controlled stepper (SampledMethod).
+  const auto march = [&](auto stepper) {
+    std::deque<SampledEvent> pending;
+    std::uint64_t k = 0;           // next sample index
+    std::size_t next_grid = 0;     // next output time
+    double v_last = 0.0;           // the last computed value (after saturation and rate limit)
+    double t = 0.0;
+    double dt = std::min({T, options.output_dt, horizon}) * 0.1;
+    const double h_min = IntegratorOptions::kRelativeMinStep * std::max(1.0, horizon);
+    const auto sample_time = [&](std::uint64_t j) { return static_cast<double>(j) * T; };
+    const auto stop = [&](SimStatusCode code, const std::string& message) {
+      sum.status.code = code;
+      sum.status.message = message;
+    };
+    const auto diverged = [&](double at) {
+      stop(SimStatusCode::kNonFiniteState,
+           "diverged: ||e|| above 1e3 max(1, ||e(0)||), theta_hat above 1e6 max(1, theta_hat(0)) or a state not "
+           "finite at t = " + std::to_string(at));
+    };
+    bool ok = true;
+    for (;;) {
+      // The events at t: the computer samples, values arrive, the output grid is recorded.
+      if (sample_time(k) == t) {
+        double z[kMaxOrder + 3] = {};
+        for (int i = 0; i < n; ++i) z[i] = y[static_cast<std::size_t>(i)] + im.Noise(i, t);  // measured X − X_d
+        z[n] = theta_hat;
+        const LoopSignals sig = loop.Evaluate(t, z);  // (21) and (22) at the measured point
+        double v = sig.v;
+        const double a = theta_hat * sig.f;
+        if (a > 0.0) Raise(tr.v_ratio, std::abs(v) / (a + kKappa * a * a), t);  // (36), as computed
+        if (std::isfinite(im.saturation)) v = std::clamp(v, -im.saturation, im.saturation);
+        // Only a step beyond the limit is changed (v_last + (v − v_last) is not v in floating point).
+        if (std::isfinite(im.rate_limit) && std::abs(v - v_last) > im.rate_limit * T) {
+          v = v_last + std::copysign(im.rate_limit * T, v - v_last);
+        }
+        v_last = v;
+        pending.push_back({t + tau, v});
+        if (log != nullptr) log->computed.push_back({t, v});
+        theta_hat += T * sig.theta_hat_rate;  // (22), forward Euler over the sample period
+        ++k;
+        if (!std::isfinite(v) || !std::isfinite(theta_hat)) {
+          stop(SimStatusCode::kNonFiniteState, "the controller's output or theta_hat is not finite at t = " + std::to_string(t));
           ok = false;
           break;
         }
-        continue;
       }
-      dt = std::max(cut ? std::max(dt, h) : h, h_min);  // the stepper's proposal for the next step
-      if (t_next - t <= h_min || t >= t_next) t = t_next;  // exactly on the stop point
-      ++steps;
-      if (steps > options.integrator.max_steps || plant.evals() > options.integrator.max_rhs_evals) {
-        stop(SimStatusCode::kMaxStepsExceeded, "step budget max_steps = " + std::to_string(options.integrator.max_steps) +
-                                                   " (or max_rhs_evals) used up at t = " + std::to_string(t));
+      while (!pending.empty() && pending.front().t <= t) {
+        const double v_new = pending.front().v;
+        if (plant.ih() >= 0 && plant.ia() < 0 && v_new != plant.v_held) {
+          // A jump of the hysteresis' input: (2) along its monotone solution, Lemma 1's closed form.
+          BacklashHysteresis h = c.actuator.hysteresis;
+          const double w = y[static_cast<std::size_t>(plant.ih())];
+          h.u0 = h.c * plant.v_held + w;
+          y[static_cast<std::size_t>(plant.ih())] = h.ClosedFormMonotone(plant.v_held, v_new) - h.c * v_new;
+        }
+        plant.v_held = v_new;
+        if (log != nullptr) log->applied.push_back({t, v_new});
+        pending.pop_front();
+      }
+      if (!visit(t, y)) {
+        diverged(t);
         ok = false;
         break;
       }
-      if (t < t_next && !visit(t, y)) {
-        stop(SimStatusCode::kNonFiniteState, "diverged: ||e|| above 1e3 max(1, ||e(0)||), theta_hat above 1e6 max(1, theta_hat(0)) or a state not finite at t = " + std::to_string(t));
-        ok = false;
-        break;
+      if (next_grid < G && grid[next_grid] == t) {
+        const double e_norm = tr.e_norm_last;
+        sum.grid_e_norm[next_grid] = e_norm;
+        if (next_grid > 0 && std::isfinite(last_grid_e)) {
+          const double h = t - last_grid_t;
+          int_te += 0.5 * h * (last_grid_t * last_grid_e + t * e_norm);
+          int_e2 += 0.5 * h * (last_grid_e * last_grid_e + e_norm * e_norm);
+        }
+        last_grid_t = t;
+        last_grid_e = e_norm;
+        trace_row(t, y);
+        ++next_grid;
+        window = std::min(next_grid > 0 ? next_grid - 1 : 0, W);  // points from here on lie in [grid[g], grid[g + 1]]
       }
+      if (t >= horizon) break;
+      // The next stop: a sample, an arrival, an output time or the end; no step crosses one.
+      double t_next = horizon;
+      if (sample_time(k) <= horizon) t_next = std::min(t_next, sample_time(k));
+      if (!pending.empty()) t_next = std::min(t_next, pending.front().t);
+      if (next_grid < G) t_next = std::min(t_next, grid[next_grid]);
+      // v_a or the state jumped: no first-same-as-last derivative across a stop (Dormand–Prince).
+      if constexpr (requires { stepper.reset(); }) stepper.reset();
+      while (t < t_next) {
+        double h = std::min(dt, t_next - t);
+        if (t_next - (t + h) < h_min) h = t_next - t;
+        const bool cut = h < dt;  // shortened to land on the stop point: keep the longer proposal
+        if (stepper.try_step(std::ref(plant), y, t, h) == odeint::fail) {
+          dt = h;  // reduced by the stepper
+          if (dt < h_min) {
+            stop(SimStatusCode::kStepSizeUnderflow, "step size underflow at t = " + std::to_string(t));
+            ok = false;
+            break;
+          }
+          continue;
+        }
+        dt = std::max(cut ? std::max(dt, h) : h, h_min);  // the stepper's proposal for the next step
+        if (t_next - t <= h_min || t >= t_next) t = t_next;  // exactly on the stop point
+        ++steps;
+        if (steps > options.integrator.max_steps || plant.evals() > options.integrator.max_rhs_evals) {
+          stop(SimStatusCode::kMaxStepsExceeded, "step budget max_steps = " + std::to_string(options.integrator.max_steps) +
+                                                     " (or max_rhs_evals) used up at t = " + std::to_string(t));
+          ok = false;
+          break;
+        }
+        if (t < t_next && !visit(t, y)) {
+          diverged(t);
+          ok = false;
+          break;
+        }
+      }
+      if (!ok) break;
     }
-    if (!ok) break;
+  };
+  if (SampledMethod(options.integrator.method) == "rkf78") {
+    march(odeint::make_controlled<odeint::runge_kutta_fehlberg78<State>>(atol, rtol));
+  } else {
+    march(odeint::make_controlled<odeint::runge_kutta_dopri5<State>>(atol, rtol));
   }
   sum.stats.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   sum.status.t_reached = tr.t_last;

@@ -25,7 +25,8 @@ struct SampledLog {
 // horizon; the summary is filled as Simulate() fills it, from the sample instants, the delayed
 // application instants, the output times and every accepted step between them:
 //   - between stop points the state [e, w_h (hysteresis: u − c v_a), w_a (lag)] is integrated by
-//     Dormand–Prince 5(4) with the run's rtol and atol, v held; no step crosses a stop point;
+//     SampledMethod(options.integrator.method) with the run's rtol and atol, v held; no step
+//     crosses a stop point;
 //   - at t_k: X is measured with its noise, (21) gives v with θ̂_k and t_k, then saturation and
 //     the rate limit; θ̂_{k+1} = θ̂_k + T θ̂̇ with θ̂̇ of (22) at the same point (forward Euler, the
 //     controller's own rule);
@@ -37,6 +38,13 @@ struct SampledLog {
 //     loop otherwise grinds on to the step budget with θ̂ in the 1e13s; options.integrator.max_steps bounds the accepted steps.
 // Sups and the windows of (34) are taken over those points (not refined inside steps); the
 // floor is 0: (34) is drawn for comparison only.
+// The explicit pair that integrates the plant side between stop points (v is held there, so the
+// stiffness of (21)'s gain is not in it): "dopri5" (Dormand–Prince 5(4)) for the ndf and dopri5
+// methods, "rkf78" (Fehlberg 7(8)) for cvode, the method of every confirmation run
+// (ConfirmationOptions), so a confirmation of an implementation run is a second, independent
+// method too.
+std::string SampledMethod(Method method);
+
 RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, const SimulationOptions& options,
                            Trace* trace = nullptr, SampledLog* log = nullptr);
 

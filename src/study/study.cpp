@@ -89,4 +89,22 @@ std::vector<std::string> ParameterNames(const StudySpec& spec) {
   return names;
 }
 
+bool HasImplementation(const StudySpec& spec) {
+  if (spec.base.implementation.Active()) return true;
+  for (const UncertainParameter& p : spec.parameters) {
+    if (p.key.rfind("implementation.", 0) == 0) return true;
+  }
+  return false;
+}
+
+std::string DescribeImplementation(const StudySpec& spec) {
+  std::string effects = spec.base.implementation.Describe();
+  for (const UncertainParameter& p : spec.parameters) {
+    if (p.key.rfind("implementation.", 0) == 0) {
+      effects += (effects.empty() ? "" : ", ") + p.name + " " + Describe(p.distribution);
+    }
+  }
+  return effects;
+}
+
 }  // namespace trackbound

@@ -71,4 +71,11 @@ ClosedLoopConfig ConfigAt(const StudySpec& spec, const std::vector<double>& valu
 // Names of the per-sample parameter datasets, in the order of `values`.
 std::vector<std::string> ParameterNames(const StudySpec& spec);
 
+// Whether the study's runs have an [implementation] (fixed, or any of its quantities uncertain):
+// they are then all outside Theorem 1 (core/implementation.hpp).
+bool HasImplementation(const StudySpec& spec);
+// Its effects: the fixed ones, then the uncertain ones with their distributions
+// ("sample_period 0.001 s, input_delay uniform [0, 0.02]"); empty without an implementation.
+std::string DescribeImplementation(const StudySpec& spec);
+
 }  // namespace trackbound

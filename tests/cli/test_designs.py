@@ -87,6 +87,9 @@ class SensitivityTest(unittest.TestCase):
                 self.assertEqual(m.attrs["rows_used"] + m.attrs["rows_dropped"], 32)
                 self.assertTrue(np.all(m["total_lo"][:] <= m["total"][:] + 1e-12))
                 self.assertTrue(np.all(m["total"][:] <= m["total_hi"][:] + 1e-12))
+        # The divergence indicator is only analysed with an [implementation].
+        with h5py.File(outs[0], "r") as f:
+            self.assertNotIn("diverged", f["sensitivity"])
         # summary --json carries the same indices.
         j = json.loads(run("summary", outs[0], "--json").stdout)
         self.assertEqual(j["sensitivity"]["method"], "saltelli")
@@ -319,7 +322,27 @@ class ImplementationTest(unittest.TestCase):
         self.assertEqual(p.returncode, 0, p.stderr)
         self.assertTrue(any(w.endswith("_grid.png") for w in p.stdout.split()), p.stdout)
 
-    def test_tune_designs_for_an_implementation_and_falsify_refuses_it(self):
+    def test_morris_effects_of_divergence_rank_the_delay_first(self):
+        # Diverging runs are stopped early, so their other metrics are not outcomes and are
+        # dropped; the divergence indicator is one, and its effects say what decides survival.
+        study = write_implementation("impl_morris", "sample_period = { log_uniform = [2e-4, 2e-3] }\n"
+                                                    "input_delay = { uniform = [0.0, 0.004] }",
+                                     study='design = "morris"\nsamples = 10\nlevels = 4')
+        out = os.path.join(WORK, "impl_morris.h5")
+        p = run("run", study, "-o", out, "-q", "--json")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        s = json.loads(p.stdout)
+        diverged = s["outside_theorem"]["diverged"]["count"]
+        self.assertTrue(0 < diverged < 60, diverged)  # both outcomes occur
+        m = s["sensitivity"]["metrics"]["diverged"]
+        self.assertEqual(m["trajectories_used"], 10)
+        names = s["sensitivity"]["parameters"]
+        self.assertEqual(names[int(np.argmax(m["mu_star"]))], "input_delay")
+        with h5py.File(out, "r") as f:
+            self.assertIn("diverged", f["sensitivity"])
+            np.testing.assert_array_equal(f["sensitivity/diverged/mu_star"][:], m["mu_star"])
+
+    def test_tune_designs_for_an_implementation(self):
         study = write_implementation("impl_tune", "sample_period = 1e-3\ninput_delay = 2e-3")
         with open(study, "a") as f:
             f.write('\n[tune]\nvariables = ["gamma"]\ngamma = [0.5, 20]\nscenarios = 2\nmax_evaluations = 4\n')
@@ -328,10 +351,75 @@ class ImplementationTest(unittest.TestCase):
         self.assertIn(p.returncode, (0, 1), p.stderr)
         with h5py.File(out, "r") as f:
             self.assertIn("input_delay = 2e-3", f.attrs["study_text"])
-        p = run("falsify", study, "--budget", "4", "--repeat", "1", "-o", os.path.join(WORK, "impl_f.h5"))
-        self.assertEqual(p.returncode, 2)
-        self.assertIn("outside Theorem 1", p.stderr)
-        self.assertFalse(os.path.exists(os.path.join(WORK, "impl_f.h5")))
+
+    def test_falsify_searches_an_implementation_box_and_never_names_a_counterexample(self):
+        # Sample period and delay are dimensions of the box with the plant's b, m, x0_1; a long
+        # enough delay makes the loop diverge within the 5 s horizon, which falsifies.
+        study = write_implementation("impl_fals", "sample_period = { log_uniform = [1e-4, 1e-2] }\n"
+                                                  "input_delay = { uniform = [0.0, 0.02] }")
+        with open(study, "a") as f:
+            f.write('\n[falsify]\nbudget = 20\nrepeat = 1\n')
+        out = os.path.join(WORK, "impl_fals.h5")
+        p = run("falsify", study, "-o", out, "-q", "--json", "--threads", "2")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        j = json.loads(p.stdout)
+        self.assertEqual(j["falsified_kind"], "outside_theorem")
+        self.assertIn("sample_period log_uniform", j["outside_theorem"])
+        self.assertEqual([b["name"] for b in j["box"]][-2:], ["sample_period", "input_delay"])
+        self.assertTrue(j["best_confirmed"], j["best"])
+        self.assertEqual(j["best"]["class"], "outside_theorem")
+        self.assertTrue(j["best"]["diverged"] or j["best"]["measure"] > 1.0, j["best"])
+        point = os.path.join(WORK, "impl_fals_outside_theorem.toml")
+        self.assertEqual(j["falsified_file"], point)
+        self.assertFalse(os.path.exists(os.path.join(WORK, "impl_fals_counterexample.toml")))
+        self.assertFalse(os.path.exists(os.path.join(WORK, "impl_fals_suspected.toml")))
+        with h5py.File(out, "r") as f:
+            diverged = f["search/diverged"][:]
+            candidate = f["search/candidate"][:]
+            self.assertTrue(np.all(candidate[diverged == 1] == 1))
+            self.assertTrue(np.all(f["search/class"][:] == 7))
+        # The point file fixes the box's values, implementation included, and replays the point.
+        with open(point) as f:
+            text = f.read()
+        self.assertIn("[implementation]", text)
+        p = run("run", point, "-o", os.path.join(WORK, "impl_fals_point.h5"), "-q", "--json")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        s = json.loads(p.stdout)
+        self.assertEqual(s["classes"]["outside_theorem"], 1)
+        if j["best"]["diverged"]:
+            self.assertEqual(s["outside_theorem"]["diverged"]["count"], 1)
+        # The same search on 1 and 2 threads is the same search.
+        again = os.path.join(WORK, "impl_fals_t1.h5")
+        p = run("falsify", study, "-o", again, "-q", "--json", "--threads", "1", "--force")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        with h5py.File(out, "r") as f, h5py.File(again, "r") as g:
+            for name in f["search"]:
+                np.testing.assert_array_equal(f["search"][name][:], g["search"][name][:], err_msg=name)
+        # The report names it as outside the theorem.
+        page = os.path.join(WORK, "impl_fals.html")
+        p = run("report", out, "-o", page)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        with open(page) as f:
+            html = f.read()
+        self.assertIn("outside Theorem 1", html)
+        self.assertNotIn("a counterexample to Theorem 1", html)
+
+    def test_falsify_without_a_falsifying_point_in_an_implementation_box(self):
+        # A fast computer without delay over 5 s: no point is near the threshold.
+        study = write_implementation("impl_safe", "sample_period = { log_uniform = [1e-4, 2e-4] }")
+        with open(study, "a") as f:
+            f.write('\n[falsify]\nmeasure = "e_norm_max_after_transient"\nthreshold = 10\nbudget = 6\n'
+                    'repeat = 1\nrandom_baseline = false\n')
+        out = os.path.join(WORK, "impl_safe.h5")
+        p = run("falsify", study, "-o", out, "-q", "--json")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        j = json.loads(p.stdout)
+        self.assertFalse(j["best_confirmed"])
+        self.assertFalse(j["best"]["diverged"])
+        self.assertLess(j["best"]["measure"], 10)
+        self.assertIsNone(j["falsified_file"])
+        self.assertFalse(os.path.exists(os.path.join(WORK, "impl_safe_outside_theorem.toml")))
+        self.assertTrue(os.path.exists(os.path.join(WORK, "impl_safe_worst.toml")))
 
     def test_bad_values_are_named_and_nothing_is_written(self):
         cases = [
@@ -348,6 +436,8 @@ class ImplementationTest(unittest.TestCase):
             ("sample_period = 1e-3\nmeasurement_noise = { rms = 0.1, bandwidth = 0 }",
              "implementation.measurement_noise.bandwidth"),
             ("sample_period = 1e-3\nmeasurement_noise = { rms = -0.1, bandwidth = 10 }",
+             "implementation.measurement_noise.rms"),
+            ("sample_period = 1e-3\nmeasurement_noise = { rms = { normal = [0.1, 0.01] }, bandwidth = 10 }",
              "implementation.measurement_noise.rms"),
             ("sample_period = 1e-3\nclock = 5", "implementation.clock"),
         ]

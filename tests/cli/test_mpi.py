@@ -156,6 +156,36 @@ class MpiTest(unittest.TestCase):
                 for name in f[group]:
                     np.testing.assert_array_equal(f[group][name][:], g[group][name][:], err_msg=name)
 
+    def test_an_implementation_study_and_its_falsification_are_the_same_on_two_ranks(self):
+        # Runs outside the theorem (sampled, delayed, noisy measurements from each sample's own
+        # stream) are shared out by index like any other: ranks change nothing.
+        with open(os.path.join(STUDIES, "quick.toml")) as f:
+            text = f.read().replace("samples = 40", "samples = 24")
+        text += ("\n[implementation]\nsample_period = { log_uniform = [5e-4, 5e-3] }\n"
+                 "input_delay = { uniform = [0.0, 0.01] }\n"
+                 "measurement_noise = { rms = 0.01, bandwidth = 100 }\n"
+                 "\n[falsify]\nbudget = 12\nrepeat = 2\n")
+        study = os.path.join(WORK, "impl_study.toml")
+        with open(study, "w") as f:
+            f.write(text)
+        one, two = os.path.join(WORK, "impl_one.h5"), os.path.join(WORK, "impl_two.h5")
+        p = run("run", study, "-o", one, "-q", "--threads", "2", "--batch", "8")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        p = mpirun(2, "run", study, "-o", two, "-q", "--threads", "1", "--batch", "8")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        assert_same_samples(self, one, two)
+        with h5py.File(two, "r") as f:
+            self.assertTrue(np.all(f["samples/class"][:] == 7))  # outside_theorem
+        f1, f2 = os.path.join(WORK, "impl_fal1.h5"), os.path.join(WORK, "impl_fal2.h5")
+        p1 = run("falsify", study, "-o", f1, "--json", "--threads", "2")
+        p2 = mpirun(2, "falsify", study, "-o", f2, "--json", "--threads", "1")
+        self.assertEqual(p1.returncode, 0, p1.stderr)
+        self.assertEqual(p2.returncode, 0, p2.stderr)
+        a, b = json.loads(p1.stdout), json.loads(p2.stdout)
+        self.assertEqual(a["falsified_kind"], "outside_theorem")
+        for key in ("search", "random", "best", "falsified_kind"):
+            self.assertEqual(a[key], b[key], key)
+
     def test_other_commands_refuse_to_run_distributed(self):
         p = mpirun(2, "simulate", "--example", "2", "--no-output")
         self.assertNotEqual(p.returncode, 0)

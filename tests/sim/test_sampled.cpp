@@ -168,6 +168,32 @@ TEST_CASE("The step budget and divergence end a sampled run with their status", 
   CHECK(far.e_norm_final > far.e_norm_initial);
 }
 
+TEST_CASE("A confirmation run integrates the plant side with another method", "[sampled]") {
+  // The confirmation method (cvode, ConfirmationOptions) makes SimulateSampled use Fehlberg 7(8)
+  // instead of Dormand-Prince 5(4): the same sampled loop from an independent integration.
+  CHECK(SampledMethod(Method::kNdf) == "dopri5");
+  CHECK(SampledMethod(Method::kDopri5) == "dopri5");
+  CHECK(SampledMethod(Method::kCvode) == "rkf78");
+  ClosedLoopConfig c = Sampled(2, 1e-3);
+  c.implementation.input_delay = 5e-4;
+  const ClosedLoop loop(c);
+  SimulationOptions s;
+  s.horizon = 2.0;
+  const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+  const RunSummary a = SimulateSampled(loop, bound, s);
+  const RunSummary b = SimulateSampled(loop, bound, ConfirmationOptions(s));
+  REQUIRE(a.status.ok());
+  REQUIRE(b.status.ok());
+  CHECK(a.stats.rhs_evals != b.stats.rhs_evals);  // another method did run
+  // The sampled controller is the same computation in both; they differ by the plant-side error
+  // alone, and between two samples 1 ms apart the plant with v held is smooth and both pairs
+  // resolve it to round-off: measured 3.8e-16 relative in theta_hat(2) and 1.1e-14 in ||e(2)||
+  // (28 006 against 52 013 right-hand sides). The test allows 1e-9, far below the first run's
+  // rtol 1e-6: a wrong hold, delay or jump in either would show at the size of its effect.
+  CHECK(std::abs(a.theta_hat_final - b.theta_hat_final) < 1e-9 * b.theta_hat_final);
+  CHECK(std::abs(a.e_norm_final - b.e_norm_final) < 1e-9 * b.e_norm_final);
+}
+
 TEST_CASE("An implementation is validated field by field", "[sampled]") {
   ClosedLoopConfig c = ExampleByNumber(2);
   c.implementation.input_delay = 1e-3;  // without a sample period
