@@ -454,8 +454,8 @@ def tune_body(h5, h5_path):
 KIND_TEXT = {
     "counterexample": "a counterexample to Theorem 1 (the paper's bound (34) with the certified d0)",
     "suspected": "a suspected violation (the empirical reading of (34), not the theorem's)",
-    "falsified": "a falsified point (of a scaled, planted bound or a threshold on a run metric; "
-                 "not a counterexample to the paper)",
+    "falsified": "a falsified point of a scaled, planted bound (not a counterexample to the paper)",
+    "threshold": "a point beyond the threshold (not a counterexample to the paper)",
     "outside_theorem": "a point where the implemented loop, outside Theorem 1, exceeds the threshold "
                        "or diverges (not a counterexample to the paper)",
 }
@@ -474,7 +474,10 @@ def falsify_body(h5, h5_path):
     if s.get("best_confirmed"):
         css = "violated"
         second = "Fehlberg 7(8)" if outside else "CVODE"
-        sentence = (f"The search over the box of study {s.get('study')} found {KIND_TEXT.get(s.get('falsified_kind'), 'a point above the threshold')}: "
+        kind = s.get("falsified_kind")
+        if kind == "falsified" and scale == 1.0:
+            kind = "threshold"  # (35), (36) or a run metric's threshold, not a planted bound
+        sentence = (f"The search over the box of study {s.get('study')} found {KIND_TEXT.get(kind, 'a point above the threshold')}: "
                     f"{what} = {num(best.get('measure'))}{diverged} > {num(threshold)}, reproduced by a second, "
                     f"independent integration ({second} at 100x tighter tolerances: "
                     f"{num(best.get('confirm_measure'))}), at {where}.")

@@ -12,6 +12,7 @@
 #include "io/falsify_io.hpp"
 #include "io/study_file.hpp"
 #include "study/runner.hpp"
+#include "study/study.hpp"
 
 using namespace trackbound;
 using Catch::Matchers::Contains;
@@ -130,6 +131,40 @@ TEST_CASE("A falsifying point is confirmed only if it falsifies at 100x tighter 
   CHECK_FALSE(outside.candidate);
 }
 
+TEST_CASE("In an implementation box a diverging loop falsifies, confirmed by another method", "[falsify]") {
+  // kQuick with its sample period and delay as box dimensions (the last two of the point).
+  const std::string text = kQuick + "[implementation]\nsample_period = { log_uniform = [1e-3, 1e-2] }\n"
+                                    "input_delay = { uniform = [0.0, 0.05] }\n";
+  const StudySpec s = io::ParseStudy(text, "q.toml");
+  REQUIRE(HasImplementation(s));
+  FalsifySpec spec;
+  spec.measure = Measure::kENormMaxAfterTransient;
+  spec.threshold = 1e9;  // no finite value reaches it: only a divergence falsifies
+  long reruns = 0;
+  // 50 ms of delay at 100 Hz: the loop diverges within the 2 s horizon.
+  const FalsifyEvaluation far = EvaluatePoint(s, spec, {1.0, 1.0, 0.5, 0.5, -2.5, 1e-2, 0.05}, &reruns);
+  CHECK(far.cls == RunClass::kOutsideTheorem);
+  CHECK(far.diverged);
+  CHECK(far.measure < spec.threshold);
+  CHECK(far.candidate);
+  CHECK(far.confirmed);  // the rerun (Fehlberg 7(8), 100x tighter) diverges too
+  CHECK(reruns == 1);
+  // 1 kHz without delay over 2 s: tracks; nothing falsifies and nothing is rerun.
+  reruns = 0;
+  const FalsifyEvaluation near = EvaluatePoint(s, spec, {1.0, 1.0, 0.5, 0.5, -2.5, 1e-3, 0.0}, &reruns);
+  CHECK(near.cls == RunClass::kOutsideTheorem);
+  CHECK_FALSE(near.diverged);
+  CHECK_FALSE(near.candidate);
+  CHECK_FALSE(near.confirmed);
+  CHECK(reruns == 0);
+  // A threshold below the tracking loop's error: a candidate, confirmed by the second method.
+  spec.threshold = 0.5 * near.measure;
+  const FalsifyEvaluation low = EvaluatePoint(s, spec, {1.0, 1.0, 0.5, 0.5, -2.5, 1e-3, 0.0}, &reruns);
+  CHECK(low.candidate);
+  CHECK(low.confirmed);
+  CHECK(std::abs(low.confirm_measure - low.measure) < 1e-6 * low.measure);
+}
+
 TEST_CASE("The planted violation is found in every repeat, with fewer simulations than random sampling", "[falsify]") {
   const StudySpec s = Planted();
   FalsifySpec spec = io::ParseFalsify(s, "falsify_planted.toml");
@@ -235,6 +270,11 @@ TEST_CASE("A confirmed point is named for what it is", "[falsify]") {
   CHECK(FalsifiedKind(Measure::kRatioCertified, 0.38) == "falsified");  // a planted bound
   CHECK(FalsifiedKind(Measure::kVRatio, 1.0) == "falsified");
   CHECK(FalsifiedKind(Measure::kItae, 1.0) == "falsified");
+  // A run with an [implementation] is outside Theorem 1 whatever is searched.
+  CHECK(FalsifiedKind(Measure::kRatioCertified, 1.0, true) == "outside_theorem");
+  CHECK(FalsifiedKind(Measure::kRatioEmpirical, 1.0, true) == "outside_theorem");
+  CHECK(FalsifiedKind(Measure::kRatioCertified, 0.38, true) == "outside_theorem");
+  CHECK(FalsifiedKind(Measure::kENormMaxAfterTransient, 1.0, true) == "outside_theorem");
 }
 
 TEST_CASE("The point study file reproduces the point's ratio exactly", "[falsify]") {
