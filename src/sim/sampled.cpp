@@ -118,6 +118,17 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
   const double rho = loop.rho();
   std::size_t window = 0;  // the window the current point lies in (the later one at a grid time)
 
+  // The actuator's output, its deviation (Lemma 1's w or Lemma 2's N(v) − m v) and D of (9)/(10).
+  struct ActuatorSignals {
+    double u, deviation, D;
+  };
+  const auto actuator = [&](double t, const State& s) {
+    const double u = plant.U(s), va = plant.ActuatorInput(s);
+    double deviation = 0.0;
+    if (plant.ih() >= 0) deviation = s[static_cast<std::size_t>(plant.ih())];
+    else if (c.actuator.kind == ActuatorKind::kDeadZone) deviation = c.actuator.dead_zone.D2(va);
+    return ActuatorSignals{u, deviation, c.plant.b * u - rho * va + c.plant.disturbance(t, c.plant.constants.data())};
+  };
   double int_te = 0.0, int_e2 = 0.0, last_grid_t = 0.0, last_grid_e = kNaN;
   const auto visit = [&](double t, const State& s) -> bool {
     double e2 = 0.0;
@@ -132,17 +143,13 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
       Raise(tr.e_scaled_after_transient, scaled, t);
       Raise(tr.e_norm_after_transient, e_norm, t);
     }
-    const double u = plant.U(s), va = plant.ActuatorInput(s);
-    Raise(tr.u_abs, std::abs(u), t);
+    const ActuatorSignals a = actuator(t, s);
+    Raise(tr.u_abs, std::abs(a.u), t);
     Raise(tr.v_abs, std::abs(plant.v_held), t);
     double xd[kMaxOrder + 2] = {};
     c.reference.Derivatives(t, n, xd, c.plant.constants.data());
-    const double D = c.plant.b * u - rho * va + c.plant.disturbance(t, c.plant.constants.data());  // (9)/(10)
-    Raise(tr.d0, std::abs(D) + std::abs(xd[n]), t);
-    double deviation = 0.0;
-    if (plant.ih() >= 0) deviation = s[static_cast<std::size_t>(plant.ih())];
-    else if (c.actuator.kind == ActuatorKind::kDeadZone) deviation = c.actuator.dead_zone.D2(va);
-    tr.deviation_max = std::max(tr.deviation_max, std::abs(deviation));
+    Raise(tr.d0, std::abs(a.D) + std::abs(xd[n]), t);
+    tr.deviation_max = std::max(tr.deviation_max, std::abs(a.deviation));
     tr.theta_hat_min = std::isnan(tr.theta_hat_min) ? theta_hat : std::min(tr.theta_hat_min, theta_hat);
     tr.theta_hat_max = std::isnan(tr.theta_hat_max) ? theta_hat : std::max(tr.theta_hat_max, theta_hat);
     for (std::size_t w = window == 0 ? 0 : window - 1; w <= window + 1; ++w) {
@@ -175,12 +182,10 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
     trace->theta_hat.push_back(theta_hat);
     trace->v.push_back(plant.v_held);
     trace->v_rate.push_back(kNaN);  // the held value has no rate
-    const double u = plant.U(s), va = plant.ActuatorInput(s);
-    trace->u.push_back(u);
-    trace->deviation.push_back(plant.ih() >= 0 ? s[static_cast<std::size_t>(plant.ih())]
-                               : c.actuator.kind == ActuatorKind::kDeadZone ? c.actuator.dead_zone.D2(va)
-                                                                            : 0.0);
-    trace->D.push_back(c.plant.b * u - rho * va + c.plant.disturbance(t, c.plant.constants.data()));
+    const ActuatorSignals a = actuator(t, s);
+    trace->u.push_back(a.u);
+    trace->deviation.push_back(a.deviation);
+    trace->D.push_back(a.D);
     trace->bound.push_back(bound.ErrorBound(t));
     trace->epsilon.push_back(sig.epsilon);
   };
