@@ -2329,13 +2329,19 @@ def parse_dpi(text):
 
 
 class Parser(argparse.ArgumentParser):
+    """Bad arguments end with "NAME: error: ..." and the bad-input exit code, as the C++ CLI's."""
+
+    def __init__(self, name, **kwargs):
+        super().__init__(**kwargs)
+        self.tool = name
+
     def error(self, message):
-        print(f"trackbound_plot: error: {message}", file=sys.stderr)
+        print(f"{self.tool}: error: {message}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
 
 
 def main(argv):
-    parser = Parser(prog=os.path.basename(argv[0]), description="figures of a trackbound results file")
+    parser = Parser("trackbound_plot", prog=os.path.basename(argv[0]), description="figures of a trackbound results file")
     parser.add_argument("file")
     parser.add_argument("-o", "--output-dir", default=None, help="directory for the figures (default: beside FILE)")
     parser.add_argument("--format", choices=("png", "svg", "pdf"), default="png")

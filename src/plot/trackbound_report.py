@@ -19,7 +19,6 @@ failed report leaves nothing behind. Exit status: 0 on success, 2 when FILE.h5 i
 results file this script can report on or the page exists.
 """
 
-import argparse
 import html
 import io
 import json
@@ -592,14 +591,9 @@ def write_atomically(path, text_):
         raise
 
 
-class Parser(argparse.ArgumentParser):
-    def error(self, message):
-        print(f"trackbound_report: error: {message}", file=sys.stderr)
-        sys.exit(EXIT_BAD_INPUT)
-
-
 def main(argv):
-    parser = Parser(prog=os.path.basename(argv[0]), description="HTML report of a trackbound results file")
+    parser = tp.Parser("trackbound_report", prog=os.path.basename(argv[0]),
+                       description="HTML report of a trackbound results file")
     parser.add_argument("file")
     parser.add_argument("-o", "--output", default=None, help="the page (default: beside FILE, <stem>_report.html)")
     parser.add_argument("--force", action="store_true", help="replace an existing page")
