@@ -136,8 +136,12 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
               c.certified.ratio, c.certified.ratio_argmax_t, c.d0_certified);
   std::printf("                    ratio_certified_after_transient = %.4g at t = %.4g s\n",
               c.certified.ratio_after_transient, c.certified.ratio_after_transient_argmax_t);
+  // Outside Theorem 1 the bound is the continuous loop's, drawn for comparison: no judgement.
+  const std::string reading = r.cls != RunClass::kOutsideTheorem ? ToString(c.empirical.judgement)
+                              : c.empirical.ratio > 1.0 ? "above the continuous loop's bound (a comparison, not a verdict)"
+                                                        : "within the continuous loop's bound (a comparison, not a verdict)";
   std::printf("                    ratio_empirical = %.4f (d0_empirical = %.6g), %s\n", c.empirical.ratio,
-              c.d0_empirical, ToString(c.empirical.judgement).c_str());
+              c.d0_empirical, reading.c_str());
   std::printf("  bound (35), (36)  theta_tilde_ratio %.4f, v_ratio %.4f\n", c.theta_tilde_ratio, c.v_ratio);
   const TrajectoryRecord& tr = s.trajectory;
   if (std::isfinite(tr.deviation_band)) {

@@ -626,6 +626,41 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
                            {"rate", static_cast<double>(within) / static_cast<double>(outside)},
                            {"clopper_pearson_lower_95", 1.0 - ClopperPearsonUpper(outside - within, outside, 0.95)}};
     }
+    // A grid design: the same counts per grid point, the answer to "up to which sample period and
+    // delay": cell c holds runs [c base, (c + 1) base), its axes' values are its rows' own.
+    if (outside > 0 && spec.design == DesignKind::kGrid) {
+      const std::vector<std::string> parameter_names = ParameterNames(spec);
+      std::vector<std::pair<std::string, std::vector<double>>> axes;
+      for (std::size_t d = 0; d < spec.layout.grid_levels.size() && d < parameter_names.size(); ++d) {
+        if (spec.layout.grid_levels[d] > 0) axes.emplace_back(parameter_names[d], m.samples.ReadDataset(parameter_names[d]));
+      }
+      const std::size_t base = static_cast<std::size_t>(std::max<std::uint64_t>(spec.layout.base, 1));
+      nlohmann::json cells = nlohmann::json::array();
+      for (std::size_t first = 0; first < n; first += base) {
+        std::uint64_t runs = 0, cell_diverged = 0, cell_within = 0;
+        nlohmann::json point = nlohmann::json::object();
+        for (std::size_t i = first; i < std::min(n, first + base); ++i) {
+          if (!std::isfinite(cls[i]) || static_cast<int>(cls[i]) != static_cast<int>(RunClass::kOutsideTheorem)) continue;
+          if (runs == 0) {
+            for (const auto& [name, values] : axes) point[name] = values[i];
+          }
+          ++runs;
+          if (div[i] == 1.0) ++cell_diverged;
+          if (div[i] == 0.0 && ratio[i] <= 1.0) ++cell_within;
+        }
+        if (runs == 0) continue;
+        cells.push_back({{"at", point},
+                         {"runs", runs},
+                         {"diverged", cell_diverged},
+                         {"within_bound", cell_within},
+                         {"within_bound_clopper_pearson_lower_95",
+                          1.0 - ClopperPearsonUpper(runs - cell_within, runs, 0.95)}});
+      }
+      nlohmann::json axis_names = nlohmann::json::array();
+      for (const auto& axis : axes) axis_names.push_back(axis.first);
+      o["grid_axes"] = axis_names;  // the order of the grid, last fastest (the keys of "at" are sorted)
+      o["grid_points"] = cells;
+    }
     s["outside_theorem"] = o;
   }
   // Statistics per class group.
@@ -748,6 +783,17 @@ std::string FormatStudySummary(const nlohmann::json& s) {
        << " with 95% confidence); within the bound (34) of the continuous loop " << o["within_bound"]["count"]
        << " (rate above " << num(o["within_bound"]["clopper_pearson_lower_95"])
        << " with 95% confidence, exact one-sided Clopper-Pearson)\n";
+    if (o.contains("grid_points")) {
+      os << "    per grid point: runs, diverged, within (34), its Clopper-Pearson lower bound (95%)\n";
+      for (const nlohmann::json& c : o["grid_points"]) {
+        std::string at;
+        for (const nlohmann::json& name : o["grid_axes"]) {
+          at += (at.empty() ? "" : ", ") + name.get<std::string>() + " " + FormatValue(num(c["at"][name.get<std::string>()]));
+        }
+        os << "      " << at << ": " << c["runs"] << ", " << c["diverged"] << ", " << c["within_bound"] << ", "
+           << num(c["within_bound_clopper_pearson_lower_95"]) << "\n";
+      }
+    }
   }
   os << "  first runs (theorem applies) breaking an invariant: " << s["first_runs_with_invariant_break"]
      << "; with d0_empirical > d0_certified: " << s["first_runs_with_d0_empirical_above_certified"];

@@ -385,6 +385,22 @@ def sensitivity_html(h5):
     return "\n".join(out)
 
 
+def grid_points_html(s):
+    """Per grid point of a grid study with an implementation: runs, diverged, within (34)."""
+    o = s.get("outside_theorem") or {}
+    cells, axes = o.get("grid_points"), o.get("grid_axes")
+    if not cells or not axes:
+        return ""
+    rows = [[num(c["at"].get(a)) for a in axes] +
+            [num(int(c["runs"])), num(int(c["diverged"])), num(int(c["within_bound"])),
+             num(c.get("within_bound_clopper_pearson_lower_95"), 3)] for c in cells]
+    return ("<h2 id=\"grid-points\">Per grid point (outside the theorem)</h2>\n"
+            "<p>Runs that stayed within the bound (34) of the continuous loop and did not diverge, with "
+            "the exact one-sided 95% Clopper-Pearson lower bound on their share.</p>\n" +
+            table(list(axes) +
+                  ["runs", "diverged", "within (34)", "lower bound"], rows, left=len(axes)))
+
+
 def study_body(h5, h5_path):
     study = tp.Study(h5, h5_path)
     s = study.summary
@@ -392,7 +408,7 @@ def study_body(h5, h5_path):
         raise NotReported("the study in this file did not finish (no summary yet)")
     css, sentence = study_verdict(s, study)
     parts = [f'<div id="verdict" class="{css}">{esc(sentence)}</div>',
-             "<h2 id=\"classes\">Classes</h2>", classes_html(s), statements_html(s),
+             "<h2 id=\"classes\">Classes</h2>", classes_html(s), statements_html(s), grid_points_html(s),
              "<h2 id=\"decision-table\">Decision table</h2>", decision_html(s),
              "<h2 id=\"statistics\">Statistics per class group</h2>", statistics_html(s),
              "<h2 id=\"worst-runs\">Worst runs</h2>", worst_html(s, study, h5_path),

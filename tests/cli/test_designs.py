@@ -314,7 +314,29 @@ class ImplementationTest(unittest.TestCase):
         out = os.path.join(WORK, "impl_grid.h5")
         p = run("run", study, "-o", out, "-q", "--json")
         self.assertEqual(p.returncode, 0, p.stderr)
-        self.assertEqual(json.loads(p.stdout)["outside_theorem"]["runs"], 12)
+        o = json.loads(p.stdout)["outside_theorem"]
+        self.assertEqual(o["runs"], 12)
+        # Per grid point: its axes' values, its counts and its own Clopper-Pearson bound.
+        cells = o["grid_points"]
+        self.assertEqual([(c["at"]["sample_period"], c["at"]["input_delay"]) for c in cells],
+                         [(1e-3, 0.0), (1e-3, 0.01), (1e-2, 0.0), (1e-2, 0.01)])
+        with h5py.File(out, "r") as f:
+            div = f["samples/diverged"][:]
+            ratio = f["samples/ratio_certified"][:]
+        for k, c in enumerate(cells):
+            rows = slice(3 * k, 3 * k + 3)
+            self.assertEqual(c["runs"], 3)
+            self.assertEqual(c["diverged"], int(np.sum(div[rows] == 1)))
+            self.assertEqual(c["within_bound"], int(np.sum((div[rows] == 0) & (ratio[rows] <= 1))))
+            w = c["within_bound"]
+            # Exact one-sided bound: 0 without a success, 0.05^(1/3) when all 3 succeed.
+            expect = 0.0 if w == 0 else (0.05 ** (1 / 3) if w == 3 else None)
+            if expect is not None:
+                self.assertAlmostEqual(c["within_bound_clopper_pearson_lower_95"], expect, places=12)
+        self.assertEqual(sum(c["diverged"] for c in cells), o["diverged"]["count"])
+        p = run("summary", out)
+        self.assertIn("per grid point", p.stdout)
+        self.assertIn("sample_period 0.001, input_delay 0.01:", p.stdout)
         with h5py.File(out, "r") as f:
             self.assertEqual(f.attrs["grid_axes"], "sample_period,input_delay")
             self.assertEqual(sorted(set(f["samples/input_delay"][:])), [0.0, 0.01])
@@ -388,6 +410,12 @@ class ImplementationTest(unittest.TestCase):
         self.assertEqual(s["classes"]["outside_theorem"], 1)
         if j["best"]["diverged"]:
             self.assertEqual(s["outside_theorem"]["diverged"]["count"], 1)
+        # simulate names the bound a comparison, never a verdict, for such a run.
+        p = run("simulate", point, "--no-output")
+        self.assertIn(p.returncode, (0, 1), p.stderr)
+        self.assertIn("outside_theorem", p.stdout)
+        self.assertIn("a comparison, not a verdict", p.stdout)
+        self.assertNotIn("violates", p.stdout)
         # The same search on 1 and 2 threads is the same search.
         again = os.path.join(WORK, "impl_fals_t1.h5")
         p = run("falsify", study, "-o", again, "-q", "--json", "--threads", "1", "--force")

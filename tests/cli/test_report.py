@@ -77,7 +77,9 @@ class ReportTest(unittest.TestCase):
         assert p.returncode in (0, 1), p.stderr
         implementation = os.path.join(WORK, "quick_impl.toml")
         with open(implementation, "w") as f:
-            f.write(text + "\n[implementation]\nsample_period = 1e-3\n")
+            # A grid over the sample period, 10 runs per point: the page's per-point table.
+            f.write(text.replace('design = "lhs"', 'design = "grid"').replace("samples = 40", "samples = 10") +
+                    '\n[implementation]\nsample_period = { grid = [1e-3, 2e-3], levels = 2 }\n')
         cls.files["implementation"] = os.path.join(WORK, "quick_impl.h5")
         p = run("run", implementation, "-o", cls.files["implementation"], "-q")
         assert p.returncode == 0, p.stderr
@@ -118,6 +120,9 @@ class ReportTest(unittest.TestCase):
                 }),
                 replay: [...document.querySelectorAll('code.replay')].map(c => c.textContent),
                 sections: [...document.querySelectorAll('h2[id]')].map(h => h.id),
+                grid_rows: [...((document.getElementById('grid-points') || {nextElementSibling: null})
+                                 .nextElementSibling?.nextElementSibling?.querySelectorAll('tr') || [])]
+                           .map(r => [...r.children].map(c => c.textContent)),
                 study_text: (document.getElementById('study-text') || {}).textContent || null,
                 provenance: document.getElementById('provenance').nextElementSibling.textContent,
             })""")
@@ -220,7 +225,16 @@ class ReportTest(unittest.TestCase):
         self.check_page("implementation", facts, urls, url)
         self.assertEqual(facts["verdict_class"], "outside")
         self.assertIn("is a test of Theorem 1", facts["verdict"])
-        self.assertIn("sample_period 0.001 s", facts["verdict"])
+        self.assertIn("sample_period grid [0.001, 0.002]", facts["verdict"])
+        # One row per grid point, as in the summary, after the header.
+        with h5py.File(self.files["implementation"], "r") as f:
+            cells = json.loads(f.attrs["summary_json"])["outside_theorem"]["grid_points"]
+        rows = facts["grid_rows"]
+        self.assertEqual(rows[0], ["sample_period", "runs", "diverged", "within (34)", "lower bound"])
+        self.assertEqual(len(rows), 1 + len(cells))
+        for row, c in zip(rows[1:], cells):
+            self.assertEqual(float(row[0]), c["at"]["sample_period"])
+            self.assertEqual([int(x) for x in row[1:4]], [c["runs"], c["diverged"], c["within_bound"]])
         self.assertIn("diverged", facts["verdict"])
         self.assertNotIn("held in all", facts["verdict"])
 
