@@ -29,7 +29,8 @@ classes (ratio_vs_params). A sensitivity study (design "saltelli" or "morris",
 with a /sensitivity group) also gives <stem>_sensitivity.png: for ratio_certified
 and e_norm_max_after_transient, a panel each, the first-order and total Sobol'
 indices per parameter with their bootstrap intervals, ranked by the total index
-(Saltelli), or mu* and sigma of the elementary effects, ranked by mu* (Morris).
+(Saltelli), or mu* and sigma of the elementary effects, ranked by mu* (Morris);
+with an [implementation], a third panel for the divergence indicator.
 A grid study (design "grid") also gives <stem>_grid.png: the worst (largest)
 ratio_certified and e_norm_max_after_transient per grid point, as heat maps over
 the first two grid axes (the maximum over any further axes) or, with one axis,
@@ -1414,6 +1415,8 @@ KEY_METRICS = (
     ("ratio_certified", "max$_t$ ||e(t)|| / B(t)"),
     ("e_norm_max_after_transient", "max$_{t \\geq T}$ ||e(t)||"),
 )
+# The divergence indicator of a study with an [implementation] (outside the theorem).
+DIVERGED_TEXT = "1 if the loop diverged, else 0"
 SOBOL_COLOURS = ("#8fb8de", "#1f4e79")    # S1 (light), ST (dark)
 MORRIS_COLOURS = ("#1f4e79", "#f2a65a")   # mu* , sigma
 GRID_ANNOTATE_MAX_CELLS = 144             # cells of a heat map that get their value written in
@@ -1606,7 +1609,9 @@ def fig_study_sensitivity(study):
     attrs, params, metrics = read_sensitivity(study.h5)
     method = text(attrs.get("method", ""))
     d = len(params)
-    fig, axes = plt.subplots(1, len(KEY_METRICS), figsize=(13.0, 2.6 + 0.42 * max(d, 3)),
+    # With an [implementation], the divergence indicator too: often the one metric every run has.
+    panels = list(KEY_METRICS) + ([("diverged", DIVERGED_TEXT)] if "diverged" in metrics else [])
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 2.6 + 0.42 * max(d, 3)),
                              squeeze=False)
     confidence = attrs.get("confidence")
     resamples = int_attr(attrs, "bootstrap_resamples")
@@ -1618,8 +1623,10 @@ def fig_study_sensitivity(study):
     if resamples:
         interval_text += f" ({count_text(resamples)} resamples)"
     legend = {}
-    for k, (ax, (name, _)) in enumerate(zip(axes[0], KEY_METRICS)):
+    for k, (ax, (name, _)) in enumerate(zip(axes[0], panels)):
         title = f"({chr(ord('a') + k)}) {metric_label(study, name)}"
+        if name == "diverged":
+            title = f"({chr(ord('a') + k)}) diverged: {DIVERGED_TEXT}"
         if name not in metrics:
             ax.text(0.5, 0.5, f"no sensitivity/{name} in the file", transform=ax.transAxes,
                     ha="center", va="center")
@@ -1655,6 +1662,8 @@ def fig_study_sensitivity(study):
     if excluded is not None:
         counts += (f", {count_text(excluded)} of them excluded (not at the horizon, or "
                    "numerical failure)")
+        if "diverged" in metrics:
+            counts += "; a diverged run counts for its indicator"
     if not study.complete:
         counts += f"; incomplete: {count_text(study.n)} of {count_text(study.total)} finished"
     fig.suptitle(f"Study {study.name}: global sensitivity, {what}\n"

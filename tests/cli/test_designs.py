@@ -363,6 +363,13 @@ class ImplementationTest(unittest.TestCase):
         with h5py.File(out, "r") as f:
             self.assertIn("diverged", f["sensitivity"])
             np.testing.assert_array_equal(f["sensitivity/diverged/mu_star"][:], m["mu_star"])
+        # The sensitivity figure gets a panel for the indicator (its text is text in SVG).
+        figures = os.path.join(WORK, "impl_morris_figures")
+        p = run("plot", out, "-o", figures, "--format", "svg")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        with open(os.path.join(figures, "impl_morris_sensitivity.svg")) as f:
+            svg = f.read()
+        self.assertIn("(c) diverged: 1 if the loop diverged", svg)
 
     def test_tune_designs_for_an_implementation(self):
         study = write_implementation("impl_tune", "sample_period = 1e-3\ninput_delay = 2e-3")
