@@ -610,21 +610,34 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   // Clopper-Pearson bounds; never a verdict about Theorem 1.
   {
     const std::uint64_t outside = at(RunClass::kOutsideTheorem);
-    std::uint64_t diverged = 0, within = 0;
     const std::vector<double> div = m.samples.ReadDataset("diverged");
-    for (std::size_t i = 0; i < n; ++i) {
-      if (!std::isfinite(cls[i]) || static_cast<int>(cls[i]) != static_cast<int>(RunClass::kOutsideTheorem)) continue;
-      if (div[i] == 1.0) ++diverged;
-      if (div[i] == 0.0 && ratio[i] <= 1.0) ++within;
-    }
+    // Over rows [first, last): the runs outside the theorem, how many diverged, how many stayed
+    // within (34), and the first such row (n if none).
+    struct Counts {
+      std::uint64_t runs = 0, diverged = 0, within = 0;
+      std::size_t first_row = 0;
+    };
+    const auto count_rows = [&](std::size_t first, std::size_t last) {
+      Counts c;
+      c.first_row = n;
+      for (std::size_t i = first; i < last; ++i) {
+        if (!std::isfinite(cls[i]) || static_cast<int>(cls[i]) != static_cast<int>(RunClass::kOutsideTheorem)) continue;
+        if (c.runs++ == 0) c.first_row = i;
+        if (div[i] == 1.0) ++c.diverged;
+        if (div[i] == 0.0 && ratio[i] <= 1.0) ++c.within;
+      }
+      return c;
+    };
+    const auto within_lower = [](const Counts& c) { return 1.0 - ClopperPearsonUpper(c.runs - c.within, c.runs, 0.95); };
+    const Counts all = count_rows(0, n);
     nlohmann::json o = {{"runs", outside}, {"implementation", DescribeImplementation(spec)}};
     if (outside > 0) {
-      o["diverged"] = {{"count", diverged},
-                       {"rate", static_cast<double>(diverged) / static_cast<double>(outside)},
-                       {"clopper_pearson_upper_95", ClopperPearsonUpper(diverged, outside, 0.95)}};
-      o["within_bound"] = {{"count", within},
-                           {"rate", static_cast<double>(within) / static_cast<double>(outside)},
-                           {"clopper_pearson_lower_95", 1.0 - ClopperPearsonUpper(outside - within, outside, 0.95)}};
+      o["diverged"] = {{"count", all.diverged},
+                       {"rate", static_cast<double>(all.diverged) / static_cast<double>(outside)},
+                       {"clopper_pearson_upper_95", ClopperPearsonUpper(all.diverged, outside, 0.95)}};
+      o["within_bound"] = {{"count", all.within},
+                           {"rate", static_cast<double>(all.within) / static_cast<double>(outside)},
+                           {"clopper_pearson_lower_95", within_lower(all)}};
     }
     // A grid design: the same counts per grid point, the answer to "up to which sample period and
     // delay": cell c holds runs [c base, (c + 1) base), its axes' values are its rows' own.
@@ -637,24 +650,15 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
       const std::size_t base = static_cast<std::size_t>(std::max<std::uint64_t>(spec.layout.base, 1));
       nlohmann::json cells = nlohmann::json::array();
       for (std::size_t first = 0; first < n; first += base) {
-        std::uint64_t runs = 0, cell_diverged = 0, cell_within = 0;
+        const Counts c = count_rows(first, std::min(n, first + base));
+        if (c.runs == 0) continue;
         nlohmann::json point = nlohmann::json::object();
-        for (std::size_t i = first; i < std::min(n, first + base); ++i) {
-          if (!std::isfinite(cls[i]) || static_cast<int>(cls[i]) != static_cast<int>(RunClass::kOutsideTheorem)) continue;
-          if (runs == 0) {
-            for (const auto& [name, values] : axes) point[name] = values[i];
-          }
-          ++runs;
-          if (div[i] == 1.0) ++cell_diverged;
-          if (div[i] == 0.0 && ratio[i] <= 1.0) ++cell_within;
-        }
-        if (runs == 0) continue;
+        for (const auto& [name, values] : axes) point[name] = values[c.first_row];
         cells.push_back({{"at", point},
-                         {"runs", runs},
-                         {"diverged", cell_diverged},
-                         {"within_bound", cell_within},
-                         {"within_bound_clopper_pearson_lower_95",
-                          1.0 - ClopperPearsonUpper(runs - cell_within, runs, 0.95)}});
+                         {"runs", c.runs},
+                         {"diverged", c.diverged},
+                         {"within_bound", c.within},
+                         {"within_bound_clopper_pearson_lower_95", within_lower(c)}});
       }
       nlohmann::json axis_names = nlohmann::json::array();
       for (const auto& axis : axes) axis_names.push_back(axis.first);

@@ -1,5 +1,6 @@
 #include "study/study.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -89,18 +90,20 @@ std::vector<std::string> ParameterNames(const StudySpec& spec) {
   return names;
 }
 
+namespace {
+// An uncertain quantity of the [implementation] table (its study-file key).
+bool OfImplementation(const UncertainParameter& p) { return p.key.rfind("implementation.", 0) == 0; }
+}  // namespace
+
 bool HasImplementation(const StudySpec& spec) {
-  if (spec.base.implementation.Active()) return true;
-  for (const UncertainParameter& p : spec.parameters) {
-    if (p.key.rfind("implementation.", 0) == 0) return true;
-  }
-  return false;
+  return spec.base.implementation.Active() ||
+         std::any_of(spec.parameters.begin(), spec.parameters.end(), OfImplementation);
 }
 
 std::string DescribeImplementation(const StudySpec& spec) {
   std::string effects = spec.base.implementation.Describe();
   for (const UncertainParameter& p : spec.parameters) {
-    if (p.key.rfind("implementation.", 0) == 0) {
+    if (OfImplementation(p)) {
       effects += (effects.empty() ? "" : ", ") + p.name + " " + Describe(p.distribution);
     }
   }
