@@ -11,6 +11,7 @@
 
 #include "core/validate.hpp"
 #include "io/h5.hpp"
+#include "sim/sampled.hpp"
 #include "io/simulate_io.hpp"
 #include "io/study_file.hpp"
 
@@ -176,8 +177,14 @@ nlohmann::json FalsifyJson(const StudySpec& study, const FalsifySpec& spec, cons
   j["best_method"] = o.best_method;
   j["best"] = PointJson(o.box, o.best);
   j["best_confirmed"] = o.best.confirmed;
-  j["falsified_kind"] = FalsifiedKind(spec.measure, spec.bound_scale, HasImplementation(study));
-  if (HasImplementation(study)) j["outside_theorem"] = DescribeImplementation(study);
+  const bool outside = HasImplementation(study);
+  j["falsified_kind"] = FalsifiedKind(spec.measure, spec.bound_scale, outside);
+  if (outside) j["outside_theorem"] = DescribeImplementation(study);
+  // The second integration a candidate is rerun with (ConfirmationOptions; SampledMethod for the
+  // plant side of a loop with an implementation).
+  j["confirmation_method"] = outside && SampledMethod(Method::kCvode) == "rkf78"
+                                 ? "Fehlberg 7(8) (the plant side between samples)"
+                                 : "CVODE";
   long sims = 0, confirm = 0;
   for (const auto* runs : {&o.search, &o.random}) {
     for (const FalsifyRun& r : *runs) {

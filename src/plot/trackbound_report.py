@@ -488,7 +488,7 @@ def falsify_body(h5, h5_path):
     diverged = " (the loop diverged)" if best.get("diverged") else ""
     if s.get("best_confirmed"):
         css = "violated"
-        second = "Fehlberg 7(8)" if outside else "CVODE"
+        second = s.get("confirmation_method", "CVODE")
         kind = s.get("falsified_kind")
         if kind == "falsified" and scale == 1.0:
             kind = "threshold"  # (35), (36) or a run metric's threshold, not a planted bound

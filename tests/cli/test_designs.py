@@ -394,6 +394,7 @@ class ImplementationTest(unittest.TestCase):
         j = json.loads(p.stdout)
         self.assertEqual(j["falsified_kind"], "outside_theorem")
         self.assertIn("sample_period log_uniform", j["outside_theorem"])
+        self.assertIn("Fehlberg 7(8)", j["confirmation_method"])
         self.assertEqual([b["name"] for b in j["box"]][-2:], ["sample_period", "input_delay"])
         self.assertTrue(j["best_confirmed"], j["best"])
         self.assertEqual(j["best"]["class"], "outside_theorem")
@@ -438,6 +439,7 @@ class ImplementationTest(unittest.TestCase):
             html = f.read()
         self.assertIn("outside Theorem 1", html)
         self.assertNotIn("a counterexample to Theorem 1", html)
+        self.assertIn("Fehlberg 7(8) (the plant side between samples) at 100x tighter tolerances", html)
 
     def test_falsify_without_a_falsifying_point_in_an_implementation_box(self):
         # A fast computer without delay over 5 s: no point is near the threshold.

@@ -218,6 +218,7 @@ class ReportTest(unittest.TestCase):
         self.assertTrue(summary["best_confirmed"])
         self.assertEqual(facts["verdict_class"], "violated")
         self.assertIn("planted bound (not a counterexample to the paper)", facts["verdict"])
+        self.assertIn("independent integration (CVODE at 100x tighter tolerances", facts["verdict"])
         self.assertIn("reproduced by a second, independent integration", facts["verdict"])
 
     def test_implementation_page_says_outside_the_theorem(self):
