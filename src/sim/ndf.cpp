@@ -64,7 +64,6 @@ class Ndf final : public DenseOutput {
       : system_(system),
         n_(system.size()),
         o_(o),
-        lu_(n_),
         jac_buffer_(static_cast<std::size_t>(n_) * static_cast<std::size_t>(n_)) {
     for (auto& v : D_) v = Vec::Zero(n_);
     for (auto& v : dense_D_) v = Vec::Zero(n_);
@@ -72,6 +71,7 @@ class Ndf final : public DenseOutput {
       *v = Vec::Zero(n_);
     }
     J_ = Mat::Zero(n_, n_);
+    inverse_ = Mat::Zero(n_, n_);
     h_min_ = IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_end));
     // The Newton iteration stops when the estimated remaining correction is below this fraction
     // of the error tolerance (IntegratorOptions::newton_coefficient), but never asks for less
@@ -136,7 +136,7 @@ class Ndf final : public DenseOutput {
       int iterations = 0;
       bool converged = false;
       for (;;) {
-        if (!(lu_c_ == cc)) Factor(cc);
+        if (!(inverse_c_ == cc)) Factor(cc);
         converged = Newton(t_new, cc, &iterations);
         if (converged || jacobian_current_ || over_budget_) break;
         // The Jacobian is old: renew it where the step predicts the solution, and retry.
@@ -189,7 +189,7 @@ class Ndf final : public DenseOutput {
       // The dense output of this step: the interpolant through t_new, t_new − h, …
       for (int j = 0; j <= order_; ++j) dense_D_[j] = D_[j];
       dense_order_ = order_;
-      dense_h_ = h_abs;
+      dense_inv_h_ = 1.0 / h_abs;
       dense_t_ = t_new;
 
       if (n_equal_steps_ < order_ + 1) return StepOutcome::kAccepted;
@@ -258,14 +258,16 @@ class Ndf final : public DenseOutput {
   // The interpolant of the last accepted step and its derivative at t, in Newton's
   // backward-difference form: y(t) = Σ_j ∇^j y_{n+1} Π_{m<j} (t − t_{n+1} + m h)/((m + 1) h).
   void Interpolate(double t, Vec& z, Vec& z_dot) const {
+    // 1/j as constants: the same values as the divisions, without their latency.
+    static constexpr double kInverse[kMaxNdfOrder + 1] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5};
     z = dense_D_[0];
     z_dot = Vec::Zero(n_);
-    const double inv_h = 1.0 / dense_h_;
+    const double inv_h = dense_inv_h_;
     const double x0 = (t - dense_t_) * inv_h;  // (t − t_{n+1}) / h
     double p = 1.0, dp = 0.0;
     for (int j = 1; j <= dense_order_; ++j) {
       // x = (t − t_{n+1} + (j − 1) h) / (j h)
-      const double inv_j = 1.0 / j;
+      const double inv_j = kInverse[j];
       const double x = (x0 + (j - 1)) * inv_j;
       dp = dp * x + p * inv_j * inv_h;
       p *= x;
@@ -296,7 +298,7 @@ class Ndf final : public DenseOutput {
   bool Jacobian(double t, const Vec& y) {
     ++jacobian_evals_;
     jacobian_current_ = true;
-    lu_c_ = std::numeric_limits<double>::quiet_NaN();  // refactor with the new J
+    inverse_c_ = std::numeric_limits<double>::quiet_NaN();  // refactor with the new J
     if (system_.Jacobian(t, y.data(), jac_buffer_.data())) {
       for (int i = 0; i < n_; ++i) {
         for (int j = 0; j < n_; ++j) J_(i, j) = jac_buffer_[static_cast<std::size_t>(i * n_ + j)];
@@ -316,14 +318,47 @@ class Ndf final : public DenseOutput {
     return true;
   }
 
+  // inverse_ ← A⁻¹ by Gauss–Jordan elimination with partial pivoting (NaN if A is singular, which
+  // the Newton iteration then reports as a failure). Each Newton iteration is then one product
+  // with inverse_: on a 3×3 system the triangular solves' divisions were the corrector's largest
+  // cost. The converged d does not depend on how the correction is solved, only how fast it
+  // contracts: the residual is always F's own.
+  void Invert(Mat a) {
+    const int n = N == Eigen::Dynamic ? n_ : N;  // a constant for the fixed sizes: loops unrolled
+    inverse_.setIdentity(n, n);
+    for (int k = 0; k < n; ++k) {
+      int p = k;
+      for (int i = k + 1; i < n; ++i) {
+        if (std::abs(a(i, k)) > std::abs(a(p, k))) p = i;
+      }
+      if (!(a(p, k) != 0.0)) {
+        inverse_.setConstant(std::numeric_limits<double>::quiet_NaN());
+        return;
+      }
+      if (p != k) {
+        a.row(k).swap(a.row(p));
+        inverse_.row(k).swap(inverse_.row(p));
+      }
+      const double r = 1.0 / a(k, k);
+      a.row(k) *= r;
+      inverse_.row(k) *= r;
+      for (int i = 0; i < n; ++i) {
+        const double f = a(i, k);
+        if (i == k || f == 0.0) continue;
+        a.row(i) -= f * a.row(k);
+        inverse_.row(i) -= f * inverse_.row(k);
+      }
+    }
+  }
+
   void Factor(double cc) {
-    lu_.compute(Mat::Identity(n_, n_) - cc * J_);
-    lu_c_ = cc;
+    Invert(Mat::Identity(n_, n_) - cc * J_);
+    inverse_c_ = cc;
     have_rate_ = false;  // the contraction rate belongs to the factorization
   }
 
   // The corrector (Shampine & Reichelt): solve c F(t_new, y) − ψ − d = 0, d = y − y⁰, by modified
-  // Newton with the factored I − c J. The iteration has converged when the estimated remaining
+  // Newton with the inverted I − c J. The iteration has converged when the estimated remaining
   // correction ρ/(1 − ρ) ‖Δy‖ is below newton_tol_ in the error norm, ρ the contraction rate:
   // observed from the second iteration on, and carried over from the last steps solved with the
   // same factorization, so that a step whose predictor is already good takes one iteration
@@ -336,7 +371,7 @@ class Ndf final : public DenseOutput {
       *iterations = k + 1;
       if (!Eval(t_new, y_new_, f_)) return false;
       work_ = cc * f_ - psi_ - d_;
-      dy_ = lu_.solve(work_);
+      dy_.noalias() = inverse_ * work_;
       const double dy_norm = Norm(dy_);
       if (!std::isfinite(dy_norm)) return false;
       y_new_ += dy_;
@@ -381,12 +416,14 @@ class Ndf final : public DenseOutput {
     for (int i = 0; i <= order; ++i) {
       D_[i].setZero();
       for (int j = 0; j <= order; ++j) {
-        double ru = 0.0;  // (R U)[j][i]
-        for (int m = 0; m <= order; ++m) ru += R[j][m] * U[m][i];
+        // (R U)[j][i]. U[m][i] = 0 for m > i (one of its factors m − 1 − i vanishes), so those
+        // terms add exact zeros and are left out.
+        double ru = 0.0;
+        for (int m = 0; m <= i; ++m) ru += R[j][m] * U[m][i];
         D_[i] += ru * old[static_cast<std::size_t>(j)];
       }
     }
-    lu_c_ = std::numeric_limits<double>::quiet_NaN();
+    inverse_c_ = std::numeric_limits<double>::quiet_NaN();
   }
 
   // Hairer, Nørsett & Wanner's starting step (as SciPy's select_initial_step, order 1).
@@ -412,8 +449,8 @@ class Ndf final : public DenseOutput {
   Vec y_, y_pred_, y_new_, d_, dy_, f_, psi_, inv_scale_, work_;
   const double inv_n_ = 1.0 / n_;
   Mat J_;
-  Eigen::PartialPivLU<Mat> lu_;
-  double lu_c_ = std::numeric_limits<double>::quiet_NaN();  // the c that lu_ factors I − c J for
+  Mat inverse_;  // (I − c J)⁻¹ for c = inverse_c_
+  double inverse_c_ = std::numeric_limits<double>::quiet_NaN();  // the c that inverse_ inverts I − c J for
   double rate_ = 1.0;       // Newton's contraction rate with the current factorization
   bool have_rate_ = false;
   bool jacobian_current_ = false;  // J_ was computed for this step (no older J to retry with)
@@ -421,7 +458,7 @@ class Ndf final : public DenseOutput {
   // The dense output of the last accepted step.
   std::array<Vec, kMaxNdfOrder + 1> dense_D_;
   int dense_order_ = 0;
-  double dense_h_ = 0.0, dense_t_ = std::numeric_limits<double>::quiet_NaN();
+  double dense_inv_h_ = 0.0, dense_t_ = std::numeric_limits<double>::quiet_NaN();
   bool nonfinite_ = false, over_budget_ = false;
   long rhs_evals_ = 0, steps_ = 0, jacobian_evals_ = 0, error_test_failures_ = 0,
        nonlinear_failures_ = 0;

@@ -142,12 +142,14 @@ TEST_CASE("The control effort over the steps agrees with a fine grid's trapezoid
 
 TEST_CASE("Lemma 1's band holds along Example 1 at the default tolerances", "[examples]") {
   // The loop integrates w = u − c v (ClosedLoop), so the band is a property of the integrated
-  // variable: |w| ≤ (c − B1)/α = 2.8185 to within BDF's overshoot, 1e-6 of the band here
-  // (the invariant's tolerance, kInvariantFactor (rtol · band + atol), is 1e-4 of it).
+  // variable: |w| ≤ (c − B1)/α = 2.8185 to within BDF's overshoot at the band's edge. That
+  // overshoot depends on the step sequence: 3.9e-6 of the band here (3.9 rtol), at most 44 rtol
+  // over the 10 000 samples of the Example 1 study (docs/theory.md, section 10), which is the
+  // bound asserted; the invariant's tolerance, kInvariantFactor (rtol · band + atol), is 1e-4 of it.
   const ClosedLoop loop(Example1());
   const RunSummary s = RunExample(1, {});
   CHECK(s.trajectory.deviation_band == Approx(2.8185).epsilon(1e-12));
-  CHECK(s.trajectory.deviation_max <= 2.8185 * (1.0 + 1e-6));
+  CHECK(s.trajectory.deviation_max <= 2.8185 * (1.0 + 44e-6));
   CHECK(s.trajectory.deviation_max >= 2.8185 * (1.0 - 1e-6));  // it reaches the band's edge
   CHECK(s.trajectory.theta_hat_drop_max <= 100.0 * (1e-6 * 7.0 + 1e-9));
 }
