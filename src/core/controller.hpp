@@ -81,7 +81,7 @@ class Controller {
   // they depend on t alone, and the loop computes them once per time (ClosedLoop::TimeTerms).
   template <class T>
   T ControlV(const T& s, const T& a, const T& log_eps, const T& eps) const {
-    using std::exp, std::log, std::tanh, std::abs;
+    using std::exp, std::log, std::abs;
     const double sign = (params_.sign == ControlSign::kMinus) ? -1.0 : 1.0;
     if (Value(s) == 0.0 || Value(a) == 0.0) {
       // v vanishes; its derivative (needed by (2)) is that of the linear part −s a²/ε.
@@ -89,14 +89,14 @@ class Controller {
       return sign * s * a * a / eps;
     }
     if (Value(log_eps) > kLogEpsilonDirect) {
-      return sign * s * a * a / (s * tanh(s / eps) * a + eps);
+      return sign * s * a * a / (s * Tanh(s / eps) * a + eps);
     }
     // Switching regime: ε < 1e−261, far below the resolution of s.
     const double sgn_s = Value(s) > 0.0 ? 1.0 : -1.0;
     T log_y = log(abs(s)) - log_eps;
     if (Value(log_y) > 69.0) return sign * sgn_s * a;  // y > 1e30: R = 1 to 1e−30
     const T y = exp(log_y);
-    const T R = y * a / (y * tanh(y) * a + 1.0);
+    const T R = y * a / (y * Tanh(y) * a + 1.0);
     return sign * sgn_s * a * R;
   }
 
