@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <type_traits>
 
 #include "core/validate.hpp"
 
@@ -135,6 +136,11 @@ std::string CheckAssumptions(const ClosedLoopConfig& c) {
 }
 
 namespace {
+double SinOfTime(double, double, double sin_wt, double) { return sin_wt; }
+Dual SinOfTime(const Dual& t, double omega, double sin_wt, double cos_wt) {
+  return Dual(sin_wt, cos_wt * (omega * t.d));
+}
+
 ClosedLoopConfig Validated(ClosedLoopConfig c, bool enforce_assumptions) {
   c.Validate(enforce_assumptions);
   return c;
@@ -173,14 +179,25 @@ double ClosedLoop::DeviationBand() const {
 
 template <class T>
 T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, const T& log_eps, const T& eps,
-                      T* Y, T* s, T* f) const {
+                      T* Y, T* s, T* f, const TimeTerms* terms) const {
   const int n = order();
   const int r = static_cast<int>(config_.plant.regressors.size());
   const Eigen::VectorXd& PB = controller_.PB();
   *s = T(0.0);
   for (int i = 0; i < n; ++i) *s += PB[i] * e[i];  // s = eᵀ P B
   const double* constants = config_.plant.constants.data();
-  for (int i = 0; i < r; ++i) Y[i] = config_.plant.regressors[i].Evaluate(X, t, constants);
+  for (int i = 0; i < r; ++i) {
+    const Regressor& y = config_.plant.regressors[i];
+    if constexpr (std::is_same_v<T, double> || std::is_same_v<T, Dual>) {
+      if (terms != nullptr && y.kind == RegressorKind::kStateSinTime) {
+        // gain x_i sin(ω t) with sin(ω t) of the time terms: the same value and derivative, bit for
+        // bit, as Evaluate's (for Dual: cos(ω t) · (ω dt)), without a sine per evaluation.
+        Y[i] = y.gain * X[y.i] * SinOfTime(t, y.omega, terms->sin_wt[i], terms->cos_wt[i]);
+        continue;
+      }
+    }
+    Y[i] = y.Evaluate(X, t, constants);
+  }
   *f = controller_.F(Y, r, e, n);                                    // (17)
   return controller_.ControlV(*s, theta_hat * *f, log_eps, eps);  // (21)
 }
@@ -203,6 +220,13 @@ void ClosedLoop::FillTimeTerms(double t, TimeTerms* terms) const {
   terms->growth = exponent < 600.0 ? std::exp(exponent) : 0.0;
   terms->d = config_.plant.disturbance(t, constants);
   terms->d_rate = config_.plant.disturbance.Rate(t, constants);
+  const std::vector<Regressor>& regressors = config_.plant.regressors;
+  for (std::size_t i = 0; i < regressors.size(); ++i) {
+    if (regressors[i].kind != RegressorKind::kStateSinTime) continue;
+    const double wt = regressors[i].omega * t;  // as Regressor::Evaluate forms it
+    terms->sin_wt[i] = std::sin(wt);
+    terms->cos_wt[i] = std::cos(wt);
+  }
 }
 
 void ClosedLoop::Rhs(double t, const double* z, double* dz) const {
@@ -267,7 +291,7 @@ void ClosedLoop::Rhs(double t, const double* z, double* dz, TimeTerms* cache) co
     return;
   }
 
-  const double v = Control(z, X, theta_hat, t, tt.log_eps, tt.eps, Y, &s, &f);
+  const double v = Control(z, X, theta_hat, t, tt.log_eps, tt.eps, Y, &s, &f, &tt);
   const double u = act.kind == ActuatorKind::kDeadZone ? act.dead_zone.Apply(v) : v;  // (3)
   for (int i = 0; i + 1 < n; ++i) dz[i] = z[i + 1];
   dz[n - 1] = highest(u) - xd[n];
@@ -436,7 +460,7 @@ CheckPoint ClosedLoop::Check(double t, const double* z, const double* z_dot, Tim
   const Dual theta_hat(z[n], z_dot[n]);
   const double minus_two_sigma2 = -2.0 * config_.controller.sigma2;
   p.v = Control(e, X, theta_hat, Dual(t, 1.0), Dual(tt.log_eps, minus_two_sigma2),
-                Dual(tt.eps, minus_two_sigma2 * tt.eps), Y, &s, &f);
+                Dual(tt.eps, minus_two_sigma2 * tt.eps), Y, &s, &f, &tt);
   p.a = theta_hat * f;
   Dual e2(0.0);
   for (int i = 0; i < n; ++i) e2 += e[i] * e[i];

@@ -97,6 +97,8 @@ struct TimeTerms {
   double log_eps = 0.0, eps = 0.0;  // of (21): ε = l e^{−2σ2 t} (eps is 0 where it is not used)
   double growth = 0.0;             // e^{2σ1 t} of (22) (0 where it would overflow)
   double d = 0.0, d_rate = 0.0;    // d(t) and its rate
+  // sin(ω t) and cos(ω t) of each regressor of kind kStateSinTime (unset for the others).
+  double sin_wt[kMaxRegressors] = {}, cos_wt[kMaxRegressors] = {};
 };
 
 // Immutable after construction: Rhs and Evaluate are const and thread-safe, so one ClosedLoop
@@ -134,10 +136,11 @@ class ClosedLoop {
   // (21) at error e and state X = e + X_d (for the regressors); also returns Y, s = eᵀPB, f.
   template <class T>
   T Control(const T* e, const T* X, const T& theta_hat, const T& t, T* Y, T* s, T* f) const;
-  // With log ε and ε (time terms) given.
+  // With log ε and ε (time terms) given; with `terms` (of this t) the regressors' factors of t
+  // alone are taken from them (T = double and Dual).
   template <class T>
   T Control(const T* e, const T* X, const T& theta_hat, const T& t, const T& log_eps, const T& eps, T* Y,
-            T* s, T* f) const;
+            T* s, T* f, const TimeTerms* terms = nullptr) const;
 
   // Jacobian with K = state_size() derivative slots.
   template <int K>
