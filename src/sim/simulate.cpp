@@ -111,6 +111,7 @@ class SimulationObserver : public StepObserver {
     ts_.reserve(grid.size());
     es_.reserve(grid.size());
     pb_norm_ = loop.controller().PB().norm();
+    eps_horizon_ = loop.controller().BoundaryLayer(grid.back());
   }
 
   void OnStart(double t0, const double* z0) override {
@@ -191,7 +192,13 @@ class SimulationObserver : public StepObserver {
         const double a = options_.integrator.rtol * std::abs(p.e[k]) + options_.integrator.atol;
         allowance += a * a;
       }
-      if (loop_.controller().BoundaryLayer(t) < pb_norm_ * std::sqrt(allowance)) sum_.t_switching = t;
+      // ε(t) ≥ ε(horizon) for every t of the grid (ε decreases): where even ε(horizon) is above
+      // the square of the right side, ε(t) is too, and no exponential is needed to know it.
+      const double squared = pb_norm_ * pb_norm_ * allowance;
+      if (!(eps_horizon_ * eps_horizon_ > 1.000001 * squared) &&
+          loop_.controller().BoundaryLayer(t) < pb_norm_ * std::sqrt(allowance)) {
+        sum_.t_switching = t;
+      }
     }
     if (trace_ != nullptr) {
       const LoopSignals sig = loop_.Evaluate(t, z);
@@ -226,6 +233,7 @@ class SimulationObserver : public StepObserver {
   Trace* trace_;
   int n_;
   double pb_norm_ = 0.0;
+  double eps_horizon_ = 0.0;  // ε at the last output time, the smallest ε of the grid
   std::vector<double> z_, z_dot_;
   std::size_t next_ = 1;
   std::vector<double> ts_, es_;
