@@ -5,6 +5,7 @@
 //   build/bench_closed_loop [--quick]
 //   build/bench_closed_loop --breakdown [reps]
 //   build/bench_closed_loop --expressions [reps]
+//   build/bench_closed_loop --clusters
 //
 // --quick runs fewer repetitions and skips the slow explicit runs of Example 1.
 // --breakdown prints where one run's time goes, for ndf and cvode at the defaults: the
@@ -15,6 +16,10 @@
 // --expressions compares each example with its regressors written as expressions (as a study
 // file would: "sigmoid(x1)", "(x2^2 + 2*x1)*sin(x2)", "0.5*x1*sin(3*t)") against the built-in
 // kinds: time per run (interleaved, median and best of `reps`, default 300 and 60) and θ̂(20 s).
+// --clusters lists where Example 2's short steps (h < 1 ms) fall: clusters of them (gaps of more
+// than 0.05 s apart), and for each how many were taken where the loop's Jacobian has its fast
+// mode (an eigenvalue below −100 1/s: outside the dead zone, where (21) closes the loop) and how
+// many where it has not (docs/theory.md, "Where Example 2's steps go").
 
 #include <algorithm>
 #include <chrono>
@@ -24,6 +29,8 @@
 #include <cstring>
 #include <memory>
 #include <vector>
+
+#include <Eigen/Eigenvalues>
 
 #include "core/bounds.hpp"
 #include "core/examples.hpp"
@@ -109,6 +116,69 @@ int Breakdown(int reps_arg) {
   return 0;
 }
 
+class StepRecorder : public StepObserver {
+ public:
+  explicit StepRecorder(const ClosedLoop& loop) : loop_(loop) {}
+  void OnStart(double, const double*) override {}
+  void OnStep(double t_left, double t_right, const double* z, const DenseOutput&) override {
+    const int k = loop_.state_size();
+    std::vector<double> J(static_cast<std::size_t>(k * k));
+    TimeTerms terms;
+    loop_.Jacobian(t_right, z, J.data(), &terms);
+    const Eigen::MatrixXd M = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                                            Eigen::RowMajor>>(J.data(), k, k);
+    const double slowest_decay = Eigen::EigenSolver<Eigen::MatrixXd>(M, false).eigenvalues().real().minCoeff();
+    steps.push_back({t_right, t_right - t_left, slowest_decay < -100.0});
+  }
+  struct Step {
+    double t, h;
+    bool fast;
+  };
+  std::vector<Step> steps;
+
+ private:
+  const ClosedLoop& loop_;
+};
+
+int Clusters() {
+  const ClosedLoop loop(ExampleByNumber(2));
+  const ClosedLoopSystem system(loop);
+  StepRecorder recorder(loop);
+  const IntegratorOptions options;
+  const IntegrationResult r = IntegrateSteps(system, loop.InitialState(), 0.0, 20.0, options, recorder);
+  std::printf("example 2, ndf at the defaults: %ld steps, %ld error-test failures, %ld convergence failures\n",
+              r.stats.steps, r.stats.error_test_failures, r.stats.nonlinear_failures);
+  std::printf("%-8s %10s %8s %12s %12s\n", "cluster", "from_t", "steps", "fast_mode", "no_fast_mode");
+  int cluster = 0;
+  long in_clusters = 0, fast = 0, slow = 0, count = 0, count_fast = 0;
+  double last = -1.0, from = 0.0;
+  const auto flush = [&] {
+    if (count == 0) return;
+    std::printf("%-8d %10.3f %8ld %12ld %12ld\n", cluster, from, count, count_fast, count - count_fast);
+    in_clusters += count;
+    if (cluster > 1) {  // the first is the initial transient
+      fast += count_fast;
+      slow += count - count_fast;
+    }
+  };
+  for (const StepRecorder::Step& s : recorder.steps) {
+    if (!(s.h < 1e-3)) continue;
+    if (cluster == 0 || s.t - last > 0.05) {
+      flush();
+      ++cluster;
+      from = s.t;
+      count = count_fast = 0;
+    }
+    ++count;
+    if (s.fast) ++count_fast;
+    last = s.t;
+  }
+  flush();
+  std::printf("%ld steps shorter than 1 ms in %d clusters; after the first: %ld with the fast mode, %ld without\n",
+              in_clusters, cluster, fast, slow);
+  return 0;
+}
+
 int Expressions(int reps_arg) {
   std::printf("%-8s %-22s %10s %10s %18s %8s\n", "example", "regressors", "median_ms", "best_ms",
               "theta_hat(T)", "steps");
@@ -159,6 +229,7 @@ int main(int argc, char** argv) {
   if (argc > 1 && std::strcmp(argv[1], "--expressions") == 0) {
     return Expressions(argc > 2 ? std::atoi(argv[2]) : 0);
   }
+  if (argc > 1 && std::strcmp(argv[1], "--clusters") == 0) return Clusters();
   if (argc > 1 && std::strcmp(argv[1], "--breakdown") == 0) {
     return Breakdown(argc > 2 ? std::atoi(argv[2]) : 0);
   }

@@ -7,8 +7,10 @@
 // Why not CVODE for these loops: the paper's closed loops have 3 or 4 states, and on so small a
 // system most of CVODE's time is its bookkeeping (N_Vector operations through function pointers,
 // the generic dense linear solver), not the loop. Here the state is a fixed-size Eigen vector
-// (the size a template parameter, 1–10, a dynamic size above), the Newton matrix a fixed-size LU,
-// and nothing is allocated per step (docs/dependencies.md, docs/performance.md).
+// (the size a template parameter, 1–10, a dynamic size above), the Newton matrix inverted once
+// per factorization (Gauss–Jordan with partial pivoting, so each Newton iteration is one
+// fixed-size product), and nothing is allocated per step (docs/dependencies.md,
+// docs/performance.md).
 //
 // The method, in the difference form of Shampine & Reichelt (docs/theory.md, "The NDF
 // integrator"):
