@@ -20,6 +20,7 @@ struct Dual {
 };
 
 inline double Value(double x) { return x; }
+inline double Value(const Dual& x) { return x.v; }
 
 // tanh for the boundary layer of (21), whose argument s/ε is tiny for most of a run (|s| ≪ ε
 // once the loop tracks): below 2^-5 by its Taylor polynomial x − x³/3 + 2x⁵/15 − 17x⁷/315 +
@@ -34,7 +35,6 @@ inline double Tanh(double x) {
   }
   return std::tanh(x);
 }
-inline double Value(const Dual& x) { return x.v; }
 
 inline Dual operator+(Dual a, Dual b) { return {a.v + b.v, a.d + b.d}; }
 inline Dual operator-(Dual a, Dual b) { return {a.v - b.v, a.d - b.d}; }
@@ -62,7 +62,7 @@ inline Dual tanh(Dual a) {
   const double th = std::tanh(a.v);
   return {th, (1.0 - th * th) * a.d};
 }
-// tanh with Tanh's value: for double and Dual (the dual numbers' own tanh below uses it too).
+// Tanh in dual numbers: Tanh's value, (1 − tanh²) times the derivative (tanh above keeps libm's).
 inline Dual Tanh(Dual a) {
   const double th = Tanh(a.v);
   return {th, (1.0 - th * th) * a.d};
