@@ -11,9 +11,9 @@
 
 #include "core/validate.hpp"
 #include "io/h5.hpp"
-#include "sim/sampled.hpp"
 #include "io/simulate_io.hpp"
 #include "io/study_file.hpp"
+#include "sim/sampled.hpp"
 
 namespace trackbound::io {
 
