@@ -22,17 +22,25 @@ struct Dual {
 inline double Value(double x) { return x; }
 inline double Value(const Dual& x) { return x.v; }
 
-// tanh for the boundary layer of (21), whose argument s/ε is tiny for most of a run (|s| ≪ ε
-// once the loop tracks): below 2^-5 by its Taylor polynomial x − x³/3 + 2x⁵/15 − 17x⁷/315 +
-// 62x⁹/2835, whose first omitted term is below 1e−17 relative there, so the value is within
-// 0.57 ulp of the exact one (measured against long double; libm's own tanh is within 1.55 there),
-// where libm's tanh takes an expm1. At and above 2^-5, libm's.
+// tanh as the loop evaluates it: the boundary layer of (21), whose argument s/ε is tiny for
+// most of a run (|s| ≪ ε once the loop tracks), and the sigmoid regressor of (37)/(39),
+// tanh(x/2) with |x/2| mostly between 0.3 and 10. libm's tanh takes an expm1 on both ranges;
+//   - below 2^-5, the Taylor polynomial x − x³/3 + 2x⁵/15 − 17x⁷/315 + 62x⁹/2835, whose first
+//     omitted term is below 1e−17 relative there: within 0.57 ulp of the exact value (libm's:
+//     1.55);
+//   - from 0.35 to 22, 1 − 2/(e^{2|x|} + 1) with the sign of x: one exp and one division, within
+//     1.9 ulp (libm's: 2.1 on the same range); the subtraction loses at most a factor 2 of the
+//     quotient's relative error, since the quotient is at most 2/3 of the result there;
+//   - elsewhere (2^-5 to 0.35, above 22, NaN), libm's.
+// All three measured against long double (tests/core/test_controller.cpp).
 inline double Tanh(double x) {
   if (x == 0.0) return x;  // ±0 keeps its sign
-  if (std::abs(x) < 0.03125) {
+  const double a = std::abs(x);
+  if (a < 0.03125) {
     const double x2 = x * x;
     return x + x * x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0))));
   }
+  if (a >= 0.35 && a < 22.0) return std::copysign(1.0 - 2.0 / (std::exp(2.0 * a) + 1.0), x);
   return std::tanh(x);
 }
 
@@ -62,7 +70,7 @@ inline Dual tanh(Dual a) {
   const double th = std::tanh(a.v);
   return {th, (1.0 - th * th) * a.d};
 }
-// Tanh in dual numbers: Tanh's value, (1 − tanh²) times the derivative (tanh above keeps libm's).
+// Tanh in dual numbers: Tanh's value, (1 − tanh²) times the derivative (tanh below keeps libm's).
 inline Dual Tanh(Dual a) {
   const double th = Tanh(a.v);
   return {th, (1.0 - th * th) * a.d};

@@ -68,7 +68,7 @@ double Apply(Op op, double a, double b) {
     case Op::kLog: return std::log(a);
     case Op::kSqrt: return std::sqrt(a);
     case Op::kAbs: return std::abs(a);
-    case Op::kTanh: return std::tanh(a);
+    case Op::kTanh: return tanh_of(a);
     case Op::kSigmoid: return sigmoid_of(a);
     case Op::kSign: return sign_of(a);
     case Op::kMin: return b < a ? b : a;

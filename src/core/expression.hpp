@@ -95,7 +95,7 @@ class Expression {
 // branches of abs, min and max have derivative 0 and the chosen branch's derivative. A scalar
 // with its own overloads in namespace trackbound (Interval, core/taylor.hpp) is found by ADL.
 namespace expression_ops {
-using std::abs, std::cos, std::exp, std::log, std::sin, std::sqrt, std::tanh, std::tan;
+using std::abs, std::cos, std::exp, std::log, std::sin, std::sqrt, std::tan;
 inline double tan_of(double a) { return std::tan(a); }
 template <class T>
 T tan_of(const T& a) {
@@ -143,10 +143,15 @@ template <class T>
 T max_of(const T& a, const T& b) {
   return Value(b) > Value(a) ? b : a;
 }
+// tanh as the built-in regressors evaluate it (Tanh, core/dual.hpp), so that a regressor written
+// as an expression gives the built-in one's bits.
+template <class T>
+T tanh_of(const T& a) {
+  return Tanh(a);
+}
 template <class T>
 T sigmoid_of(const T& a) {
-  using std::tanh;
-  return tanh(a * 0.5);  // (1 − e^{−a}) / (1 + e^{−a}), overflow-free, as in (37)
+  return Tanh(a * 0.5);  // (1 − e^{−a}) / (1 + e^{−a}), overflow-free, as in (37)
 }
 }  // namespace expression_ops
 
@@ -175,7 +180,7 @@ T Expression::Evaluate(const T* x, const T& t, const double* constants) const {
       case Op::kLog: stack[top - 1] = log(stack[top - 1]); break;
       case Op::kSqrt: stack[top - 1] = sqrt(stack[top - 1]); break;
       case Op::kAbs: stack[top - 1] = abs(stack[top - 1]); break;
-      case Op::kTanh: stack[top - 1] = tanh(stack[top - 1]); break;
+      case Op::kTanh: stack[top - 1] = tanh_of(stack[top - 1]); break;
       case Op::kSigmoid: stack[top - 1] = sigmoid_of(stack[top - 1]); break;
       case Op::kSign: stack[top - 1] = sign_of(stack[top - 1]); break;
       case Op::kMin: --top; stack[top - 1] = min_of(stack[top - 1], stack[top]); break;

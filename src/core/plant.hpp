@@ -40,10 +40,10 @@ struct Regressor {
   // constants: the plant's named constants (Plant::constants), for kExpression.
   template <class T>
   T Evaluate(const T* X, const T& t, const double* constants = nullptr) const {
-    using std::abs, std::sin, std::tanh, std::pow;
+    using std::abs, std::sin, std::pow;
     switch (kind) {
       case RegressorKind::kSigmoid:
-        return tanh(X[i] * 0.5);  // overflow-free form of (1 − e^{−x})/(1 + e^{−x})
+        return Tanh(X[i] * 0.5);  // overflow-free form of (1 − e^{−x})/(1 + e^{−x}) (Tanh: core/dual.hpp)
       case RegressorKind::kQuadraticSine:
         return (X[j] * X[j] + 2.0 * X[i]) * sin(X[j]);
       case RegressorKind::kStateSinTime:

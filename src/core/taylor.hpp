@@ -74,6 +74,8 @@ inline Interval tanh(const Interval& a) {
   const Interval r = Outward(std::tanh(a.lo), std::tanh(a.hi));
   return {std::max(r.lo, -1.0), std::min(r.hi, 1.0)};
 }
+// Expressions call Tanh (core/dual.hpp) for the loop's fast tanh; an enclosure is an enclosure.
+inline Interval Tanh(const Interval& a) { return tanh(a); }
 inline Interval abs(const Interval& a) {
   if (a.lo >= 0.0) return a;
   if (a.hi <= 0.0) return -a;
@@ -267,6 +269,10 @@ Taylor<K, S> tanh(const Taylor<K, S>& a) {
     w.c[k] = -q;
   }
   return r;
+}
+template <int K, class S>
+Taylor<K, S> Tanh(const Taylor<K, S>& a) {
+  return tanh(a);
 }
 // |a| = sgn(a0) a away from a0 = 0 (a reference with |·| is refused: Assumption 1 wants it smooth).
 template <int K, class S>

@@ -185,17 +185,19 @@ TEST_CASE("dv/dt from forward-mode duals matches a central difference", "[contro
   }
 }
 
-TEST_CASE("Tanh, the boundary layer's tanh, is within an ulp of the exact value", "[controller]") {
-  // Below 2^-5 Tanh is its Taylor polynomial through x^9 (measured: at most 0.57 ulp off); at and
-  // above, libm's tanh itself. Against long double (64-bit mantissa, 11 more bits than double),
-  // an ulp taken at the exact value.
-  double worst = 0.0;
-  const auto check = [&](double x) {
+TEST_CASE("Tanh, the loop's tanh, is within two ulps of the exact value", "[controller]") {
+  // Below 2^-5 Tanh is its Taylor polynomial through x^9 (measured: at most 0.57 ulp off); from
+  // 0.35 to 22 it is 1 − 2/(e^{2|x|} + 1) (measured: at most 1.9 ulp, against libm's 2.1 on the
+  // same points); elsewhere libm's tanh itself. Against long double (64-bit mantissa, 11 more bits
+  // than double), an ulp taken at the exact value.
+  const auto error = [](double y, double x) {
     const long double exact = std::tanh(static_cast<long double>(x));
     const double magnitude = std::abs(static_cast<double>(exact));
     const double ulp = std::nextafter(magnitude, 2.0) - magnitude;
-    worst = std::max(worst, static_cast<double>(std::abs(static_cast<long double>(Tanh(x)) - exact)) / ulp);
+    return static_cast<double>(std::abs(static_cast<long double>(y) - exact)) / ulp;
   };
+  double worst = 0.0;
+  const auto check = [&](double x) { worst = std::max(worst, error(Tanh(x), x)); };
   for (int k = 1; k < 200000; ++k) {
     const double x = 0.03125 * (k / 200000.0);
     check(x);
@@ -204,11 +206,24 @@ TEST_CASE("Tanh, the boundary layer's tanh, is within an ulp of the exact value"
   for (double x = 1e-300; x < 0.03125; x *= 1.7) check(x);
   check(std::nextafter(0.03125, 0.0));
   CHECK(worst <= 1.0);
-  for (double x : {0.03125, 0.0625, 1.0, 20.0, 400.0, -0.5}) CHECK(Tanh(x) == std::tanh(x));
+  // The exponential's range, with libm's error on the same points for comparison.
+  worst = 0.0;
+  double worst_libm = 0.0;
+  for (int k = 0; k < 400000; ++k) {
+    const double x = 0.35 + (22.0 - 0.35) * (k / 400000.0);
+    check(x);
+    check(-x);
+    worst_libm = std::max(worst_libm, error(std::tanh(x), x));
+  }
+  check(std::nextafter(22.0, 0.0));
+  CHECK(worst <= 2.0);
+  CHECK(worst <= worst_libm);
+  for (double x : {0.03125, 0.0625, 0.3, -0.349, 22.0, 400.0}) CHECK(Tanh(x) == std::tanh(x));
   CHECK(Tanh(0.0) == 0.0);
   CHECK(std::signbit(Tanh(-0.0)));
   CHECK(std::isnan(Tanh(std::numeric_limits<double>::quiet_NaN())));
   CHECK(Tanh(std::numeric_limits<double>::infinity()) == 1.0);
+  CHECK(Tanh(-std::numeric_limits<double>::infinity()) == -1.0);
   // Its dual carries the same value and (1 - tanh²) dx.
   const Dual d = Tanh(Dual(0.01, 2.0));
   CHECK(d.v == Tanh(0.01));
