@@ -224,8 +224,7 @@ void ClosedLoop::FillTimeTerms(double t, TimeTerms* terms) const {
   for (std::size_t i = 0; i < regressors.size(); ++i) {
     if (regressors[i].kind != RegressorKind::kStateSinTime) continue;
     const double wt = regressors[i].omega * t;  // as Regressor::Evaluate forms it
-    terms->sin_wt[i] = std::sin(wt);
-    terms->cos_wt[i] = std::cos(wt);
+    SinCos(wt, &terms->sin_wt[i], &terms->cos_wt[i]);
   }
 }
 

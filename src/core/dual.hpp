@@ -8,6 +8,8 @@
 #include <cmath>
 #include <type_traits>
 
+#include "core/trig.hpp"
+
 namespace trackbound {
 
 struct Dual {
@@ -74,6 +76,18 @@ inline Dual tanh(Dual a) {
 inline Dual Tanh(Dual a) {
   const double th = Tanh(a.v);
   return {th, (1.0 - th * th) * a.d};
+}
+// sin and cos of core/trig.hpp in dual numbers, one reduction for both parts (sin and cos above
+// keep libm's).
+inline Dual Sin(Dual a) {
+  double s, c;
+  SinCos(a.v, &s, &c);
+  return {s, c * a.d};
+}
+inline Dual Cos(Dual a) {
+  double s, c;
+  SinCos(a.v, &s, &c);
+  return {c, -s * a.d};
 }
 // d|a|/dt = sgn(a) da/dt; at a = 0 we take the derivative of the branch a ≥ 0 (measure zero).
 inline Dual abs(Dual a) { return a.v < 0.0 ? -a : a; }
@@ -202,6 +216,26 @@ inline DualN<N, S> tanh(const DualN<N, S>& a) {
   using std::tanh;
   const S th = tanh(a.v);
   return Scaled(a, th, 1.0 - th * th);
+}
+// SinCos, Sin and Cos of core/trig.hpp for DualN, through the nested scalar S.
+template <int N, class S>
+inline void SinCos(const DualN<N, S>& a, DualN<N, S>* s, DualN<N, S>* c) {
+  S s0, c0;
+  SinCos(a.v, &s0, &c0);
+  *s = Scaled(a, s0, c0);
+  *c = Scaled(a, c0, -s0);
+}
+template <int N, class S>
+inline DualN<N, S> Sin(const DualN<N, S>& a) {
+  S s0, c0;
+  SinCos(a.v, &s0, &c0);
+  return Scaled(a, s0, c0);
+}
+template <int N, class S>
+inline DualN<N, S> Cos(const DualN<N, S>& a) {
+  S s0, c0;
+  SinCos(a.v, &s0, &c0);
+  return Scaled(a, c0, -s0);
 }
 template <int N, class S>
 inline DualN<N, S> Tanh(const DualN<N, S>& a) {

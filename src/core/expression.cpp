@@ -61,8 +61,8 @@ double Apply(Op op, double a, double b) {
     case Op::kMul: return a * b;
     case Op::kDiv: return a / b;
     case Op::kPow: return pow_of(a, b);
-    case Op::kSin: return std::sin(a);
-    case Op::kCos: return std::cos(a);
+    case Op::kSin: return sin_of(a);
+    case Op::kCos: return cos_of(a);
     case Op::kTan: return std::tan(a);
     case Op::kExp: return std::exp(a);
     case Op::kLog: return std::log(a);

@@ -95,12 +95,21 @@ class Expression {
 // branches of abs, min and max have derivative 0 and the chosen branch's derivative. A scalar
 // with its own overloads in namespace trackbound (Interval, core/taylor.hpp) is found by ADL.
 namespace expression_ops {
-using std::abs, std::cos, std::exp, std::log, std::sin, std::sqrt, std::tan;
+using std::abs, std::exp, std::log, std::sqrt, std::tan;
+// sin, cos and tanh as the built-in regressors evaluate them (Sin, Cos: core/trig.hpp; Tanh:
+// core/dual.hpp), so that a regressor written as an expression gives the built-in one's bits.
+template <class T>
+T sin_of(const T& a) {
+  return Sin(a);
+}
+template <class T>
+T cos_of(const T& a) {
+  return Cos(a);
+}
 inline double tan_of(double a) { return std::tan(a); }
 template <class T>
 T tan_of(const T& a) {
-  using std::cos, std::sin;
-  return sin(a) / cos(a);
+  return Sin(a) / Cos(a);
 }
 template <class T>
 T pow_of(const T& a, const T& b) {
@@ -143,8 +152,6 @@ template <class T>
 T max_of(const T& a, const T& b) {
   return Value(b) > Value(a) ? b : a;
 }
-// tanh as the built-in regressors evaluate it (Tanh, core/dual.hpp), so that a regressor written
-// as an expression gives the built-in one's bits.
 template <class T>
 T tanh_of(const T& a) {
   return Tanh(a);
@@ -173,8 +180,8 @@ T Expression::Evaluate(const T* x, const T& t, const double* constants) const {
       case Op::kDiv: --top; stack[top - 1] = stack[top - 1] / stack[top]; break;
       case Op::kPow: --top; stack[top - 1] = pow_of(stack[top - 1], stack[top]); break;
       case Op::kPowInt: stack[top - 1] = pow_int(stack[top - 1], in.index); break;
-      case Op::kSin: stack[top - 1] = sin(stack[top - 1]); break;
-      case Op::kCos: stack[top - 1] = cos(stack[top - 1]); break;
+      case Op::kSin: stack[top - 1] = sin_of(stack[top - 1]); break;
+      case Op::kCos: stack[top - 1] = cos_of(stack[top - 1]); break;
       case Op::kTan: stack[top - 1] = tan_of(stack[top - 1]); break;
       case Op::kExp: stack[top - 1] = exp(stack[top - 1]); break;
       case Op::kLog: stack[top - 1] = log(stack[top - 1]); break;

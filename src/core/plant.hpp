@@ -40,14 +40,14 @@ struct Regressor {
   // constants: the plant's named constants (Plant::constants), for kExpression.
   template <class T>
   T Evaluate(const T* X, const T& t, const double* constants = nullptr) const {
-    using std::abs, std::sin, std::pow;
+    using std::abs, std::pow;
     switch (kind) {
       case RegressorKind::kSigmoid:
         return Tanh(X[i] * 0.5);  // overflow-free form of (1 − e^{−x})/(1 + e^{−x}) (Tanh: core/dual.hpp)
       case RegressorKind::kQuadraticSine:
-        return (X[j] * X[j] + 2.0 * X[i]) * sin(X[j]);
+        return (X[j] * X[j] + 2.0 * X[i]) * Sin(X[j]);  // Sin: core/trig.hpp, core/dual.hpp
       case RegressorKind::kStateSinTime:
-        return gain * X[i] * sin(omega * t);
+        return gain * X[i] * Sin(omega * t);
       case RegressorKind::kState:
         return X[i];
       case RegressorKind::kPower:
@@ -55,7 +55,7 @@ struct Regressor {
       case RegressorKind::kAbsTimes:
         return abs(X[i]) * X[j];
       case RegressorKind::kSine:
-        return sin(X[i]);
+        return Sin(X[i]);
       case RegressorKind::kExpression:
         return expression->Evaluate(X, t, constants);
     }

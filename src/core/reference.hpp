@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/time_function.hpp"
+#include "core/trig.hpp"
 
 namespace trackbound {
 
@@ -52,7 +53,8 @@ struct Reference {
     for (int k = 0; k <= order; ++k) out[k] = (k == 0) ? offset : 0.0;
     for (const Sinusoid& s : terms) {
       const double arg = s.omega * t + s.phase;
-      const double sn = std::sin(arg), cs = std::cos(arg);
+      double sn, cs;
+      SinCos(arg, &sn, &cs);  // core/trig.hpp
       double scale = s.amplitude;
       // d^k/dt^k sin(ωt+φ) = ω^k sin(ωt+φ+kπ/2): cycles sin, cos, −sin, −cos.
       for (int k = 0; k <= order; ++k) {
@@ -103,14 +105,14 @@ struct Disturbance {
   // constants: Plant::constants (for a function).
   double operator()(double t, const double* constants = nullptr) const {
     double d = (step_amplitude != 0.0 && t >= step_time) ? step_amplitude : 0.0;
-    for (const Sinusoid& s : terms) d += s.amplitude * std::sin(s.omega * t + s.phase);
+    for (const Sinusoid& s : terms) d += s.amplitude * Sin(s.omega * t + s.phase);
     if (function) d += (*function)(t, constants);
     return d;
   }
   // dd/dt (the step contributes nothing away from its jump, nor sign() away from its).
   double Rate(double t, const double* constants = nullptr) const {
     double r = 0.0;
-    for (const Sinusoid& s : terms) r += s.amplitude * s.omega * std::cos(s.omega * t + s.phase);
+    for (const Sinusoid& s : terms) r += s.amplitude * s.omega * Cos(s.omega * t + s.phase);
     if (function) r += function->Rate(t, constants);
     return r;
   }

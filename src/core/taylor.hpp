@@ -13,6 +13,9 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <type_traits>
+
+#include "core/dual.hpp"
 
 namespace trackbound {
 
@@ -74,8 +77,6 @@ inline Interval tanh(const Interval& a) {
   const Interval r = Outward(std::tanh(a.lo), std::tanh(a.hi));
   return {std::max(r.lo, -1.0), std::min(r.hi, 1.0)};
 }
-// Expressions call Tanh (core/dual.hpp) for the loop's fast tanh; an enclosure is an enclosure.
-inline Interval Tanh(const Interval& a) { return tanh(a); }
 inline Interval abs(const Interval& a) {
   if (a.lo >= 0.0) return a;
   if (a.hi <= 0.0) return -a;
@@ -106,6 +107,11 @@ inline Interval sin(const Interval& a) {
   return {lo, hi};
 }
 inline Interval cos(const Interval& a) { return sin(a + Interval(0.5 * std::numbers::pi)); }
+// Expressions call Sin, Cos (core/trig.hpp) and Tanh (core/dual.hpp), the loop's own; on
+// intervals these are the enclosures above.
+inline Interval Sin(const Interval& a) { return sin(a); }
+inline Interval Cos(const Interval& a) { return cos(a); }
+inline Interval Tanh(const Interval& a) { return tanh(a); }
 
 // A truncated Taylor series in the time offset: c[k] = f^{(k)}(t0) / k!.
 template <int K, class S = double>
@@ -226,8 +232,12 @@ template <int K, class S>
 void SinCos(const Taylor<K, S>& a, Taylor<K, S>* s_out, Taylor<K, S>* c_out) {
   using std::cos, std::sin;
   Taylor<K, S> s, c;
-  s.c[0] = sin(a.c[0]);
-  c.c[0] = cos(a.c[0]);
+  if constexpr (std::is_same_v<S, double>) {
+    SinCos(a.c[0], &s.c[0], &c.c[0]);  // the loop's own (core/trig.hpp), as a sinusoid's x_d
+  } else {
+    s.c[0] = sin(a.c[0]);
+    c.c[0] = cos(a.c[0]);
+  }
   for (int k = 1; k < K; ++k) {
     S ss = S(0.0), cc = S(0.0);
     for (int j = 1; j <= k; ++j) {
@@ -258,7 +268,11 @@ template <int K, class S>
 Taylor<K, S> tanh(const Taylor<K, S>& a) {
   using std::tanh;
   Taylor<K, S> r, w;  // w = 1 − r²
-  r.c[0] = tanh(a.c[0]);
+  if constexpr (std::is_same_v<S, double>) {
+    r.c[0] = Tanh(a.c[0]);  // the loop's own (core/dual.hpp)
+  } else {
+    r.c[0] = tanh(a.c[0]);
+  }
   w.c[0] = S(1.0) - r.c[0] * r.c[0];
   for (int k = 1; k < K; ++k) {
     S s = S(0.0);
@@ -269,6 +283,14 @@ Taylor<K, S> tanh(const Taylor<K, S>& a) {
     w.c[k] = -q;
   }
   return r;
+}
+template <int K, class S>
+Taylor<K, S> Sin(const Taylor<K, S>& a) {
+  return sin(a);
+}
+template <int K, class S>
+Taylor<K, S> Cos(const Taylor<K, S>& a) {
+  return cos(a);
 }
 template <int K, class S>
 Taylor<K, S> Tanh(const Taylor<K, S>& a) {

@@ -1,12 +1,15 @@
 // Lyapunov equation (15), f (17), control law (21) and adaptive law (22).
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 #include "core/closed_loop.hpp"
 #include "core/controller.hpp"
 #include "core/examples.hpp"
+#include "core/trig.hpp"
 #include "core/validate.hpp"
 
 using namespace trackbound;
@@ -183,6 +186,62 @@ TEST_CASE("dv/dt from forward-mode duals matches a central difference", "[contro
     z2 << 2.5 * std::sin(t) - 0.02, 2.5 * std::cos(t) + 0.01, 12.0;
     CheckVRate(ex2, z2, t);
   }
+}
+
+TEST_CASE("Sin and Cos, the loop's sine and cosine, are within an ulp of the exact value", "[controller]") {
+  // One reduction by π/2 in 33-bit parts and fdlibm's kernels (core/trig.hpp); measured at most
+  // 0.78 ulp off (libm's: 0.52) on random arguments up to the reduction's limit 2^20 π/2 and
+  // exact to half an ulp next to multiples of π/2. Against long double, an ulp taken at the exact
+  // value (the smallest subnormal where that is 0).
+  const auto error = [](double y, long double exact) {
+    const double magnitude = std::abs(static_cast<double>(exact));
+    const double ulp = magnitude > 0.0 ? std::nextafter(magnitude, 2.0) - magnitude
+                                       : std::numeric_limits<double>::denorm_min();
+    return static_cast<double>(std::abs(static_cast<long double>(y) - exact)) / ulp;
+  };
+  double worst = 0.0;
+  bool consistent = true;  // SinCos gives Sin's and Cos's bits
+  const auto check = [&](double x) {
+    const long double xl = x;
+    const long double s = std::sin(xl), c = std::cos(xl);
+    double sv, cv;
+    SinCos(x, &sv, &cv);
+    worst = std::max({worst, error(sv, s), error(cv, c), error(Sin(x), s), error(Cos(x), c)});
+    consistent = consistent && sv == Sin(x) && cv == Cos(x);
+  };
+  for (int k = 0; k < 200000; ++k) {
+    const double x = 200.0 * (k / 200000.0) + 1e-7 * k;  // [0, 200.02], not on a lattice of π
+    check(x);
+    check(-x);
+  }
+  for (double x = 1e-300; x < kTrigReductionLimit; x *= 1.013) check(x);
+  for (int k = 1; k < 20000; ++k) {  // next to k π/2, where the reduction cancels most
+    const double x = k * (std::numbers::pi / 2);
+    check(x);
+    check(std::nextafter(x, 0.0));
+    check(std::nextafter(x, 1e300));
+  }
+  CHECK(worst <= 1.0);
+  CHECK(consistent);
+  // Signs, non-finite arguments and the range above the reduction's limit: libm's.
+  double s, c;
+  SinCos(-0.0, &s, &c);
+  CHECK((s == 0.0 && std::signbit(s) && c == 1.0));
+  CHECK(std::isnan(Sin(std::numeric_limits<double>::quiet_NaN())));
+  CHECK(std::isnan(Cos(std::numeric_limits<double>::infinity())));
+  CHECK(std::isnan(Sin(-std::numeric_limits<double>::infinity())));
+  for (double x : {kTrigReductionLimit, 1e7, -3e12}) {
+    CHECK(Sin(x) == std::sin(x));
+    CHECK(Cos(x) == std::cos(x));
+  }
+  // The duals: value and derivative from one reduction.
+  const Dual d = Sin(Dual(2.0, 3.0)), e = Cos(Dual(2.0, 3.0));
+  CHECK((d.v == Sin(2.0) && d.d == Cos(2.0) * 3.0));
+  CHECK((e.v == Cos(2.0) && e.d == -Sin(2.0) * 3.0));
+  DualN<2> x(2.0);
+  x.d[1] = 3.0;
+  const DualN<2> y = Sin(x);
+  CHECK((y.v == Sin(2.0) && y.d[0] == 0.0 && y.d[1] == Cos(2.0) * 3.0));
 }
 
 TEST_CASE("Tanh, the loop's tanh, is within two ulps of the exact value", "[controller]") {
