@@ -276,6 +276,12 @@ int RunTuneCommand(const TuneArgs& args) {
                 static_cast<unsigned long long>(outcome.out_of_sample_count),
                 static_cast<unsigned long long>(tune->out_of_sample_seed), oos["tuned_worst"].dump().c_str(),
                 oos["paper_worst"].dump().c_str(), oos["ratio_tuned_to_paper"].dump().c_str());
+    for (const char* who : {"tuned", "paper"}) {  // why a worst case is null
+      const std::string failure = oos[std::string(who) + "_failure"].get<std::string>();
+      if (oos[std::string(who) + "_failed"].get<bool>() && !failure.empty()) {
+        std::printf("  the %s design failed on a fresh scenario: %s\n", who, failure.c_str());
+      }
+    }
     std::printf("  written %s (%.1f s)\n", output.c_str(), outcome.wall_s);
   }
   return outcome.optimization.feasible ? kExitOk : kExitRunFailed;

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 
 #include "io/h5.hpp"
 #include "io/simulate_io.hpp"
@@ -37,17 +38,22 @@ nlohmann::json TuneJson(const StudySpec& study, const TuneSpec& spec, const Tune
   j["paper"] = {{"sigma1", study.base.controller.sigma1}, {"sigma2", study.base.controller.sigma2},
                 {"l", study.base.controller.l}, {"gamma", study.base.controller.gamma}};
   j["in_sample_worst"] = {{"tuned", NumberOrNull(o.in_sample_worst)}, {"paper", NumberOrNull(o.paper_in_sample_worst)}};
+  // A design that failed on a fresh scenario has no worst case there (the scenario's value is
+  // unknown), so neither has the ratio nor the gap.
+  const double kNaN = std::numeric_limits<double>::quiet_NaN();
+  const double tuned_worst = o.tuned_out_of_sample_failed ? kNaN : o.tuned_out_of_sample_worst;
+  const double paper_worst = o.paper_out_of_sample_failed ? kNaN : o.paper_out_of_sample_worst;
   j["out_of_sample"] = {
       {"scenarios", o.out_of_sample_count},
       {"seed", spec.out_of_sample_seed},
-      {"tuned_worst", o.tuned_out_of_sample_failed ? nlohmann::json(nullptr) : NumberOrNull(o.tuned_out_of_sample_worst)},
-      {"paper_worst", o.paper_out_of_sample_failed ? nlohmann::json(nullptr) : NumberOrNull(o.paper_out_of_sample_worst)},
+      {"tuned_worst", NumberOrNull(tuned_worst)},
+      {"paper_worst", NumberOrNull(paper_worst)},
       {"tuned_failed", o.tuned_out_of_sample_failed},
       {"paper_failed", o.paper_out_of_sample_failed},
       {"tuned_failure", o.tuned_out_of_sample_message},
       {"paper_failure", o.paper_out_of_sample_message},
-      {"ratio_tuned_to_paper", NumberOrNull(o.tuned_out_of_sample_worst / o.paper_out_of_sample_worst)},
-      {"gap_out_minus_in_sample", NumberOrNull(o.tuned_out_of_sample_worst - o.in_sample_worst)}};
+      {"ratio_tuned_to_paper", NumberOrNull(tuned_worst / paper_worst)},
+      {"gap_out_minus_in_sample", NumberOrNull(tuned_worst - o.in_sample_worst)}};
   j["wall_s"] = o.wall_s;
   return j;
 }

@@ -5,6 +5,7 @@
 
 #include "core/validate.hpp"
 #include "io/study_file.hpp"
+#include "io/tune_io.hpp"
 
 using namespace trackbound;
 using Catch::Matchers::Contains;
@@ -81,4 +82,29 @@ TEST_CASE("A scenario over its step budget makes the candidate infeasible, and i
   REQUIRE(ok.values.size() == 2);
   REQUIRE_THROWS_WITH(Tune("[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\nscenario_max_steps = 0\n"),
                       Contains("scenario_max_steps") && Contains("1 <= scenario_max_steps"));
+}
+
+TEST_CASE("A design that failed on a fresh scenario has no out-of-sample worst case, ratio or gap", "[tune_file]") {
+  const StudySpec s = io::ParseStudy(kBase + "[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\n", "t.toml");
+  const std::optional<TuneSpec> t = io::ParseTune(s, "t.toml");
+  REQUIRE(t.has_value());
+  TuneOutcome o;
+  o.in_sample_worst = 0.1;
+  o.tuned_out_of_sample_worst = 0.3;  // the largest value of the scenarios that completed
+  o.paper_out_of_sample_worst = 0.2;
+  const auto oos = [&] { return io::TuneJson(s, *t, o)["out_of_sample"]; };
+  CHECK(oos()["tuned_worst"].get<double>() == 0.3);
+  CHECK(oos()["ratio_tuned_to_paper"].get<double>() == Approx(1.5));
+  CHECK(oos()["gap_out_minus_in_sample"].get<double>() == Approx(0.2));
+  o.tuned_out_of_sample_failed = true;
+  o.tuned_out_of_sample_message = "inaccurate: Lemma 1";
+  CHECK(oos()["tuned_worst"].is_null());
+  CHECK(oos()["ratio_tuned_to_paper"].is_null());
+  CHECK(oos()["gap_out_minus_in_sample"].is_null());
+  CHECK(oos()["tuned_failure"] == "inaccurate: Lemma 1");
+  o.tuned_out_of_sample_failed = false;
+  o.paper_out_of_sample_failed = true;
+  CHECK(oos()["tuned_worst"].get<double>() == 0.3);
+  CHECK(oos()["paper_worst"].is_null());
+  CHECK(oos()["ratio_tuned_to_paper"].is_null());
 }
