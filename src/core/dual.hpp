@@ -25,24 +25,42 @@ inline double Value(double x) { return x; }
 inline double Value(const Dual& x) { return x.v; }
 
 // tanh as the loop evaluates it: the boundary layer of (21), whose argument s/ε is tiny for
-// most of a run (|s| ≪ ε once the loop tracks), and the sigmoid regressor of (37)/(39),
-// tanh(x/2) with |x/2| mostly between 0.3 and 10. libm's tanh takes an expm1 on both ranges;
-//   - below 2^-5, the Taylor polynomial x − x³/3 + 2x⁵/15 − 17x⁷/315 + 62x⁹/2835, whose first
-//     omitted term is below 1e−17 relative there: within 0.57 ulp of the exact value (libm's:
-//     1.55);
+// most of a run (|s| ≪ ε once the loop tracks) and otherwise mostly below 0.35, and the sigmoid
+// regressor of (37)/(39), tanh(x/2) with |x/2| mostly between 0.3 and 10. libm's tanh takes an
+// expm1 on all of that;
+//   - below 0.35, the Taylor polynomial x Σ_k c_k x^{2k} (c_k = 2^{2k+2}(2^{2k+2} − 1)
+//     B_{2k+2}/(2k+2)!): through x⁹ below 2^-5 (first omitted term below 1e−17 relative),
+//     through x²⁵ from 2^-5 to 0.35 (first omitted term below 1e−17 relative at 0.35, as the
+//     terms fall by (2x/π)² each); within 0.62 ulp of the exact value (libm's: 2.2 there);
 //   - from 0.35 to 22, 1 − 2/(e^{2|x|} + 1) with the sign of x: one exp and one division, within
 //     1.9 ulp (libm's: 2.1 on the same range); the subtraction loses at most a factor 2 of the
 //     quotient's relative error, since the quotient is at most 2/3 of the result there;
-//   - elsewhere (2^-5 to 0.35, above 22, NaN), libm's.
-// All three measured against long double (tests/core/test_controller.cpp).
+//   - elsewhere (above 22, NaN), libm's.
+// All measured against long double (tests/core/test_controller.cpp).
 inline double Tanh(double x) {
   if (x == 0.0) return x;  // ±0 keeps its sign
   const double a = std::abs(x);
+  const double x2 = x * x;
   if (a < 0.03125) {
-    const double x2 = x * x;
     return x + x * x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0 + x2 * (62.0 / 2835.0))));
   }
-  if (a >= 0.35 && a < 22.0) return std::copysign(1.0 - 2.0 / (std::exp(2.0 * a) + 1.0), x);
+  if (a < 0.35) {
+    const double q =
+        -0.3333333333333333 +
+        x2 * (0.13333333333333333 +
+              x2 * (-0.05396825396825397 +
+                    x2 * (0.021869488536155203 +
+                          x2 * (-0.008863235529902197 +
+                                x2 * (0.003592128036572481 +
+                                      x2 * (-0.0014558343870513183 +
+                                            x2 * (0.000590027440945586 +
+                                                  x2 * (-0.00023912911424355248 +
+                                                        x2 * (9.691537956929451e-05 +
+                                                              x2 * (-3.927832388331683e-05 +
+                                                                    x2 * 1.5918905069328964e-05))))))))));
+    return x + x * x2 * q;
+  }
+  if (a < 22.0) return std::copysign(1.0 - 2.0 / (std::exp(2.0 * a) + 1.0), x);
   return std::tanh(x);
 }
 

@@ -245,10 +245,11 @@ TEST_CASE("Sin and Cos, the loop's sine and cosine, are within an ulp of the exa
 }
 
 TEST_CASE("Tanh, the loop's tanh, is within two ulps of the exact value", "[controller]") {
-  // Below 2^-5 Tanh is its Taylor polynomial through x^9 (measured: at most 0.57 ulp off); from
-  // 0.35 to 22 it is 1 − 2/(e^{2|x|} + 1) (measured: at most 1.9 ulp, against libm's 2.1 on the
-  // same points); elsewhere libm's tanh itself. Against long double (64-bit mantissa, 11 more bits
-  // than double), an ulp taken at the exact value.
+  // Below 2^-5 Tanh is its Taylor polynomial through x^9 (measured: at most 0.57 ulp off), from
+  // 2^-5 to 0.35 through x^25 (at most 0.62 ulp, libm's 2.2); from 0.35 to 22 it is
+  // 1 − 2/(e^{2|x|} + 1) (at most 1.9 ulp, libm's 2.1 on the same points); above, libm's tanh
+  // itself. Against long double (64-bit mantissa, 11 more bits than double), an ulp taken at the
+  // exact value.
   const auto error = [](double y, double x) {
     const long double exact = std::tanh(static_cast<long double>(x));
     const double magnitude = std::abs(static_cast<double>(exact));
@@ -265,9 +266,21 @@ TEST_CASE("Tanh, the loop's tanh, is within two ulps of the exact value", "[cont
   for (double x = 1e-300; x < 0.03125; x *= 1.7) check(x);
   check(std::nextafter(0.03125, 0.0));
   CHECK(worst <= 1.0);
-  // The exponential's range, with libm's error on the same points for comparison.
+  // The longer polynomial's range, with libm's error on the same points for comparison.
   worst = 0.0;
   double worst_libm = 0.0;
+  for (int k = 0; k < 400000; ++k) {
+    const double x = 0.03125 + (0.35 - 0.03125) * (k / 400000.0);
+    check(x);
+    check(-x);
+    worst_libm = std::max(worst_libm, error(std::tanh(x), x));
+  }
+  check(std::nextafter(0.35, 0.0));
+  CHECK(worst <= 1.0);
+  CHECK(worst <= worst_libm);
+  // The exponential's range, likewise.
+  worst = 0.0;
+  worst_libm = 0.0;
   for (int k = 0; k < 400000; ++k) {
     const double x = 0.35 + (22.0 - 0.35) * (k / 400000.0);
     check(x);
@@ -277,7 +290,7 @@ TEST_CASE("Tanh, the loop's tanh, is within two ulps of the exact value", "[cont
   check(std::nextafter(22.0, 0.0));
   CHECK(worst <= 2.0);
   CHECK(worst <= worst_libm);
-  for (double x : {0.03125, 0.0625, 0.3, -0.349, 22.0, 400.0}) CHECK(Tanh(x) == std::tanh(x));
+  for (double x : {22.0, 400.0, -1e300}) CHECK(Tanh(x) == std::tanh(x));
   CHECK(Tanh(0.0) == 0.0);
   CHECK(std::signbit(Tanh(-0.0)));
   CHECK(std::isnan(Tanh(std::numeric_limits<double>::quiet_NaN())));
