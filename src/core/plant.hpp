@@ -43,9 +43,10 @@ struct Regressor {
     using std::abs, std::pow;
     switch (kind) {
       case RegressorKind::kSigmoid:
-        return Tanh(X[i] * 0.5);  // overflow-free form of (1 − e^{−x})/(1 + e^{−x}) (Tanh: core/dual.hpp)
+        // Overflow-free form of (1 − e^{−x})/(1 + e^{−x}); Tanh, Sin: core/dual.hpp, core/trig.hpp.
+        return Tanh(X[i] * 0.5);
       case RegressorKind::kQuadraticSine:
-        return (X[j] * X[j] + 2.0 * X[i]) * Sin(X[j]);  // Sin: core/trig.hpp, core/dual.hpp
+        return (X[j] * X[j] + 2.0 * X[i]) * Sin(X[j]);
       case RegressorKind::kStateSinTime:
         return gain * X[i] * Sin(omega * t);
       case RegressorKind::kState:

@@ -91,37 +91,19 @@ inline int ReducePiOver2(double x, double* y0, double* y1) {
 // Above this libm's sin and cos (fdlibm's limit for the three-part reduction).
 inline constexpr double kTrigReductionLimit = 1647099.3291652855;  // 2^20 π/2, rounded down
 
-// sin x and cos x from one reduction.
-inline void SinCos(double x, double* s, double* c) {
-  using namespace trig_detail;
-  const double a = std::abs(x);
-  if (a <= 0.7853981633974483) {  // |x| ≤ π/4: no reduction (±0 keeps its sign)
-    *s = KernelSin(x, 0.0);
-    *c = KernelCos(x, 0.0);
-    return;
+namespace trig_detail {
+// x = n π/2 + y0 + y1 with |y0 + y1| ≤ π/4 roughly, for |x| < kTrigReductionLimit; no reduction
+// (n = 0, y1 = 0) where |x| ≤ π/4 already, so ±0 keeps its sign.
+inline int Quadrant(double x, double* y0, double* y1) {
+  if (std::abs(x) <= 0.7853981633974483) {
+    *y0 = x;
+    *y1 = 0.0;
+    return 0;
   }
-  if (!(a < kTrigReductionLimit)) {  // NaN, ±∞, huge
-    *s = std::sin(x);
-    *c = std::cos(x);
-    return;
-  }
-  double y0, y1;
-  const int n = ReducePiOver2(x, &y0, &y1);
-  const double ks = KernelSin(y0, y1), kc = KernelCos(y0, y1);
-  switch (n & 3) {
-    case 0: *s = ks; *c = kc; break;
-    case 1: *s = kc; *c = -ks; break;
-    case 2: *s = -ks; *c = -kc; break;
-    default: *s = -kc; *c = ks; break;
-  }
+  return ReducePiOver2(x, y0, y1);
 }
-inline double Sin(double x) {
-  using namespace trig_detail;
-  const double a = std::abs(x);
-  if (a <= 0.7853981633974483) return KernelSin(x, 0.0);
-  if (!(a < kTrigReductionLimit)) return std::sin(x);
-  double y0, y1;
-  const int n = ReducePiOver2(x, &y0, &y1);
+// sin(x + q π/2) from the reduced argument of x in quadrant n: cos x is quadrant n + 1 of sin.
+inline double SinInQuadrant(int n, double y0, double y1) {
   switch (n & 3) {
     case 0: return KernelSin(y0, y1);
     case 1: return KernelCos(y0, y1);
@@ -129,19 +111,34 @@ inline double Sin(double x) {
     default: return -KernelCos(y0, y1);
   }
 }
+}  // namespace trig_detail
+
+// sin x and cos x from one reduction.
+inline void SinCos(double x, double* s, double* c) {
+  using namespace trig_detail;
+  if (!(std::abs(x) < kTrigReductionLimit)) {  // NaN, ±∞, huge
+    *s = std::sin(x);
+    *c = std::cos(x);
+    return;
+  }
+  double y0, y1;
+  const int n = Quadrant(x, &y0, &y1);
+  *s = SinInQuadrant(n, y0, y1);
+  *c = SinInQuadrant(n + 1, y0, y1);
+}
+inline double Sin(double x) {
+  using namespace trig_detail;
+  if (!(std::abs(x) < kTrigReductionLimit)) return std::sin(x);
+  double y0, y1;
+  const int n = Quadrant(x, &y0, &y1);
+  return SinInQuadrant(n, y0, y1);
+}
 inline double Cos(double x) {
   using namespace trig_detail;
-  const double a = std::abs(x);
-  if (a <= 0.7853981633974483) return KernelCos(x, 0.0);
-  if (!(a < kTrigReductionLimit)) return std::cos(x);
+  if (!(std::abs(x) < kTrigReductionLimit)) return std::cos(x);
   double y0, y1;
-  const int n = ReducePiOver2(x, &y0, &y1);
-  switch (n & 3) {
-    case 0: return KernelCos(y0, y1);
-    case 1: return -KernelSin(y0, y1);
-    case 2: return -KernelCos(y0, y1);
-    default: return KernelSin(y0, y1);
-  }
+  const int n = Quadrant(x, &y0, &y1);
+  return SinInQuadrant(n + 1, y0, y1);
 }
 
 }  // namespace trackbound

@@ -266,30 +266,23 @@ TEST_CASE("Tanh, the loop's tanh, is within two ulps of the exact value", "[cont
   for (double x = 1e-300; x < 0.03125; x *= 1.7) check(x);
   check(std::nextafter(0.03125, 0.0));
   CHECK(worst <= 1.0);
-  // The longer polynomial's range, with libm's error on the same points for comparison.
-  worst = 0.0;
-  double worst_libm = 0.0;
-  for (int k = 0; k < 400000; ++k) {
-    const double x = 0.03125 + (0.35 - 0.03125) * (k / 400000.0);
-    check(x);
-    check(-x);
-    worst_libm = std::max(worst_libm, error(std::tanh(x), x));
-  }
-  check(std::nextafter(0.35, 0.0));
-  CHECK(worst <= 1.0);
-  CHECK(worst <= worst_libm);
-  // The exponential's range, likewise.
-  worst = 0.0;
-  worst_libm = 0.0;
-  for (int k = 0; k < 400000; ++k) {
-    const double x = 0.35 + (22.0 - 0.35) * (k / 400000.0);
-    check(x);
-    check(-x);
-    worst_libm = std::max(worst_libm, error(std::tanh(x), x));
-  }
-  check(std::nextafter(22.0, 0.0));
-  CHECK(worst <= 2.0);
-  CHECK(worst <= worst_libm);
+  // The longer polynomial's range and the exponential's, each with libm's error on the same
+  // points for comparison.
+  const auto range = [&](double lo, double hi, double bound) {
+    worst = 0.0;
+    double worst_libm = 0.0;
+    for (int k = 0; k < 400000; ++k) {
+      const double x = lo + (hi - lo) * (k / 400000.0);
+      check(x);
+      check(-x);
+      worst_libm = std::max(worst_libm, error(std::tanh(x), x));
+    }
+    check(std::nextafter(hi, 0.0));
+    CHECK(worst <= bound);
+    CHECK(worst <= worst_libm);
+  };
+  range(0.03125, 0.35, 1.0);
+  range(0.35, 22.0, 2.0);
   for (double x : {22.0, 400.0, -1e300}) CHECK(Tanh(x) == std::tanh(x));
   CHECK(Tanh(0.0) == 0.0);
   CHECK(std::signbit(Tanh(-0.0)));
