@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <new>
 #include <type_traits>
 
 #include "core/validate.hpp"
@@ -210,6 +211,26 @@ T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, T*
   return Control(e, X, theta_hat, t, log_eps, eps, Y, s, f);
 }
 
+namespace {
+// Room for up to N values of T of which one evaluation uses the first n or r: unlike T[N] it does
+// not construct, that is zero, the others. The nested duals of the hysteresis' right-hand side and
+// Jacobian are 4 and 16 doubles each, and zeroing their arrays (34 entries) was about 6% of an
+// Example 1 run (callgrind; docs/performance.md). T is an implicit-lifetime type (its copy and
+// destructor are trivial), so the array of bytes provides its objects (C++20 [intro.object]).
+template <class T, int N>
+class Scratch {
+  static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
+
+ public:
+  Scratch() {}  // NOLINT: deliberately leaves the storage uninitialized
+  T* data() { return std::launder(reinterpret_cast<T*>(storage_)); }
+  T& operator[](int i) { return data()[i]; }
+
+ private:
+  alignas(T) unsigned char storage_[N * sizeof(T)];
+};
+}  // namespace
+
 void ClosedLoop::FillTimeTerms(double t, TimeTerms* terms) const {
   terms->t = t;
   const double* constants = config_.plant.constants.data();
@@ -258,7 +279,9 @@ void ClosedLoop::Rhs(double t, const double* z, double* dz, TimeTerms* cache) co
     // for i < n − 1, x_d^{(n)} in Ẋ_{n−1}, t ↦ 1), slot 1 along a unit ė_{n−1} (in e_{n−1} and
     // X_{n−1}), slot 2 along a unit θ̂̇.
     using D3 = DualN<3>;
-    D3 e3[kMaxOrder], X3[kMaxOrder], Y3[kMaxRegressors], s3, f3;
+    Scratch<D3, kMaxOrder> e3, X3;
+    Scratch<D3, kMaxRegressors> Y3;
+    D3 s3, f3;
     for (int i = 0; i < n; ++i) {
       e3[i] = D3(z[i]);
       X3[i] = D3(X[i]);
@@ -277,7 +300,7 @@ void ClosedLoop::Rhs(double t, const double* z, double* dz, TimeTerms* cache) co
     t3.d[0] = 1.0;
     log_eps3.d[0] = minus_two_sigma2;
     eps3.d[0] = minus_two_sigma2 * tt.eps;
-    const D3 v3 = Control(e3, X3, theta3, t3, log_eps3, eps3, Y3, &s3, &f3);
+    const D3 v3 = Control(e3.data(), X3.data(), theta3, t3, log_eps3, eps3, Y3.data(), &s3, &f3);
     const int r = static_cast<int>(plant.regressors.size());
     for (int i = 0; i < r; ++i) Y[i] = Y3[i].v;
     const double u = act.hysteresis.c * v3.v + z[n + 1];  // (4): u = c v + d1, with d1 = w the state
@@ -330,7 +353,9 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
     // seeds ė_i = e_{i+1} depend on z; slots 1 and 2 are multiplied by ė_{n−1} and θ̂̇, whose ∂/∂z
     // come from the same pass.
     using D3 = DualN<3, DK>;
-    D3 e3[kMaxOrder], X3[kMaxOrder], Y3[kMaxRegressors], s3, f3;
+    Scratch<D3, kMaxOrder> e3, X3;
+    Scratch<D3, kMaxRegressors> Y3;
+    D3 s3, f3;
     for (int i = 0; i < n; ++i) {
       e3[i] = D3(variable(z[i], i));
       X3[i] = D3(variable(z[i] + xd[i], i));
@@ -350,13 +375,13 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
     t3.d[0] = DK(1.0);
     log_eps3.d[0] = DK(minus_two_sigma2);
     eps3.d[0] = DK(minus_two_sigma2 * tt.eps);
-    const D3 v3 = Control(e3, X3, theta3, t3, log_eps3, eps3, Y3, &s3, &f3);  // (21)
+    const D3 v3 = Control(e3.data(), X3.data(), theta3, t3, log_eps3, eps3, Y3.data(), &s3, &f3);  // (21)
     const int r = static_cast<int>(plant.regressors.size());
-    DK Y[kMaxRegressors];
+    Scratch<DK, kMaxRegressors> Y;
     for (int i = 0; i < r; ++i) Y[i] = Y3[i].v;
     const DK w = variable(z[n + 1], n + 1);
     const DK u = act.hysteresis.c * v3.v + w;  // (4): u = c v + d1, with d1 = w the state
-    const DK e_rate = highest(u, Y) - xd[n];  // (13)
+    const DK e_rate = highest(u, Y.data()) - xd[n];  // (13)
     const DK theta_rate = controller_.ThetaHatRate(s3.v, f3.v, t, tt.growth);  // (22)
     const DK v_dot = v3.d[0] + v3.d[1] * e_rate + v3.d[2] * theta_rate;
     store(n - 1, e_rate);
@@ -365,14 +390,17 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
     return;
   }
 
-  DK e[kMaxOrder], X[kMaxOrder], Y[kMaxRegressors], s, f;
+  Scratch<DK, kMaxOrder> e, X;
+  Scratch<DK, kMaxRegressors> Y;
+  DK s, f;
   for (int i = 0; i < n; ++i) {
     e[i] = variable(z[i], i);
     X[i] = variable(z[i] + xd[i], i);
   }
-  const DK v = Control(e, X, variable(z[n], n), DK(t), DK(tt.log_eps), DK(tt.eps), Y, &s, &f);  // (21)
+  const DK v = Control(e.data(), X.data(), variable(z[n], n), DK(t), DK(tt.log_eps), DK(tt.eps), Y.data(), &s,
+                       &f);  // (21)
   const DK u = act.kind == ActuatorKind::kDeadZone ? act.dead_zone.Apply(v) : v;  // (3)
-  store(n - 1, highest(u, Y) - xd[n]);  // (13)
+  store(n - 1, highest(u, Y.data()) - xd[n]);  // (13)
   store(n, controller_.ThetaHatRate(s, f, t, tt.growth));  // (22)
 }
 
@@ -451,15 +479,17 @@ CheckPoint ClosedLoop::Check(double t, const double* z, const double* z_dot, Tim
   CheckPoint p;
   p.t = t;
   const double* xd = tt.x_d;
-  Dual e[kMaxOrder], X[kMaxOrder], Y[kMaxRegressors], s, f;
+  Scratch<Dual, kMaxOrder> e, X;
+  Scratch<Dual, kMaxRegressors> Y;
+  Dual s, f;
   for (int i = 0; i < n; ++i) {
     e[i] = Dual(z[i], z_dot[i]);
     X[i] = Dual(z[i] + xd[i], z_dot[i] + xd[i + 1]);
   }
   const Dual theta_hat(z[n], z_dot[n]);
   const double minus_two_sigma2 = -2.0 * config_.controller.sigma2;
-  p.v = Control(e, X, theta_hat, Dual(t, 1.0), Dual(tt.log_eps, minus_two_sigma2),
-                Dual(tt.eps, minus_two_sigma2 * tt.eps), Y, &s, &f, &tt);
+  p.v = Control(e.data(), X.data(), theta_hat, Dual(t, 1.0), Dual(tt.log_eps, minus_two_sigma2),
+                Dual(tt.eps, minus_two_sigma2 * tt.eps), Y.data(), &s, &f, &tt);
   p.a = theta_hat * f;
   Dual e2(0.0);
   for (int i = 0; i < n; ++i) e2 += e[i] * e[i];
