@@ -44,11 +44,13 @@ const Coefficients& Coef() {
 
 // R(k, ρ) of Shampine & Reichelt: the (k+1)×(k+1) matrix that re-interpolates backward
 // differences from spacing h to ρ h (R[i][j] = Π_{m=1}^{i} (m − 1 − ρ j)/m, R[0][j] = 1).
-void ComputeR(int order, double factor, double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1]) {
-  for (int j = 0; j <= order; ++j) R[0][j] = 1.0;
-  for (int i = 1; i <= order; ++i) {
+// K is the order k, fixed at compile time so that the loops unroll.
+template <int K>
+void ComputeR(double factor, double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1]) {
+  for (int j = 0; j <= K; ++j) R[0][j] = 1.0;
+  for (int i = 1; i <= K; ++i) {
     R[i][0] = 0.0;
-    for (int j = 1; j <= order; ++j) R[i][j] = R[i - 1][j] * (i - 1 - factor * j) / i;
+    for (int j = 1; j <= K; ++j) R[i][j] = R[i - 1][j] * (i - 1 - factor * j) / i;
   }
 }
 
@@ -98,8 +100,14 @@ class Ndf final : public DenseOutput {
 
   StepOutcome Step(double t_end) {
     const Coefficients& c = Coef();
+    // Ten units in the last place of t_, or h_min_ where that is larger: an ulp of t_ is at most
+    // |t_| 2⁻⁵², and rounding is monotone, so where 10 |t_| 2⁻⁵² ≤ h_min_ the answer is h_min_
+    // without the call to nextafter (about 40 instructions a step).
+    constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
     const double min_step =
-        std::max(h_min_, 10.0 * (std::nextafter(t_, std::numeric_limits<double>::infinity()) - t_));
+        10.0 * std::abs(t_) * kEpsilon <= h_min_
+            ? h_min_
+            : std::max(h_min_, 10.0 * (std::nextafter(t_, std::numeric_limits<double>::infinity()) - t_));
     double h_abs = h_abs_;
     if (o_.max_step > 0.0 && h_abs > o_.max_step) {
       Rescale(order_, o_.max_step / h_abs);
@@ -401,24 +409,38 @@ class Ndf final : public DenseOutput {
 
   // D_0..D_k ← (R(k, ρ) U)ᵀ D_0..D_k: the differences of the same interpolant on spacing ρ h.
   void Rescale(int order, double factor) {
+    switch (order) {
+      case 1: RescaleOrder<1>(factor); break;
+      case 2: RescaleOrder<2>(factor); break;
+      case 3: RescaleOrder<3>(factor); break;
+      case 4: RescaleOrder<4>(factor); break;
+      default: RescaleOrder<kMaxNdfOrder>(factor); break;
+    }
+    inverse_c_ = std::numeric_limits<double>::quiet_NaN();
+  }
+  // The same for order K known at compile time: the rescaling follows most steps, and with its
+  // loops unrolled it costs about half (docs/performance.md). The sums are taken in the same
+  // order as with a run-time order, so the result is the same to the bit.
+  template <int K>
+  void RescaleOrder(double factor) {
     // U = R(k, 1) does not depend on the step: its entries for order k are the leading block of
     // those for the highest order, computed once.
     static const auto U = [] {
       std::array<std::array<double, kMaxNdfOrder + 1>, kMaxNdfOrder + 1> u{};
       double r[kMaxNdfOrder + 1][kMaxNdfOrder + 1];
-      ComputeR(kMaxNdfOrder, 1.0, r);
+      ComputeR<kMaxNdfOrder>(1.0, r);
       for (int i = 0; i <= kMaxNdfOrder; ++i) {
         for (int j = 0; j <= kMaxNdfOrder; ++j) u[i][j] = r[i][j];
       }
       return u;
     }();
     double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1];
-    ComputeR(order, factor, R);
-    std::array<Vec, kMaxNdfOrder + 1> old;
-    for (int j = 0; j <= order; ++j) old[static_cast<std::size_t>(j)] = D_[j];
-    for (int i = 0; i <= order; ++i) {
+    ComputeR<K>(factor, R);
+    std::array<Vec, K + 1> old;
+    for (int j = 0; j <= K; ++j) old[static_cast<std::size_t>(j)] = D_[j];
+    for (int i = 0; i <= K; ++i) {
       D_[i].setZero();
-      for (int j = 0; j <= order; ++j) {
+      for (int j = 0; j <= K; ++j) {
         // (R U)[j][i]. U[m][i] = 0 for m > i (one of its factors m − 1 − i vanishes), so those
         // terms add exact zeros and are left out.
         double ru = 0.0;
@@ -426,7 +448,6 @@ class Ndf final : public DenseOutput {
         D_[i] += ru * old[static_cast<std::size_t>(j)];
       }
     }
-    inverse_c_ = std::numeric_limits<double>::quiet_NaN();
   }
 
   // Hairer, Nørsett & Wanner's starting step (as SciPy's select_initial_step, order 1).
