@@ -57,9 +57,9 @@ struct Reference {
       SinCos(arg, &sn, &cs);  // core/trig.hpp
       double scale = s.amplitude;
       // d^k/dt^k sin(ωt+φ) = ω^k sin(ωt+φ+kπ/2): cycles sin, cos, −sin, −cos.
+      const double cycle[4] = {sn, cs, -sn, -cs};
       for (int k = 0; k <= order; ++k) {
-        const double basis = (k % 4 == 0) ? sn : (k % 4 == 1) ? cs : (k % 4 == 2) ? -sn : -cs;
-        out[k] += scale * basis;
+        out[k] += scale * cycle[k & 3];
         scale *= s.omega;
       }
     }

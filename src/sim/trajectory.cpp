@@ -98,15 +98,13 @@ TrajectoryChecker::ControlValues TrajectoryChecker::PrepareControl(const CheckPo
 }
 
 Sup& TrajectoryChecker::SupOf(int q) {
-  switch (q) {
-    case kEScaled: return record_.e_scaled;
-    case kEScaledAfter: return record_.e_scaled_after_transient;
-    case kENormAfter: return record_.e_norm_after_transient;
-    case kVAbs: return record_.v_abs;
-    case kUAbs: return record_.u_abs;
-    case kD0: return record_.d0;
-    default: return record_.v_ratio;
-  }
+  // In the order of Quantity: one indexed load where a switch cost a chain of compares at every
+  // point (about 1% of a run).
+  static constexpr Sup TrajectoryRecord::*kSups[kCount] = {
+      &TrajectoryRecord::e_scaled, &TrajectoryRecord::e_scaled_after_transient,
+      &TrajectoryRecord::e_norm_after_transient, &TrajectoryRecord::v_abs, &TrajectoryRecord::u_abs,
+      &TrajectoryRecord::d0, &TrajectoryRecord::v_ratio};
+  return record_.*kSups[q];
 }
 
 void TrajectoryChecker::Raise(int q, double t, double value) {
