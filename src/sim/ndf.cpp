@@ -46,13 +46,26 @@ const Coefficients& Coef() {
 // differences from spacing h to ρ h (R[i][j] = Π_{m=1}^{i} (m − 1 − ρ j)/m, R[0][j] = 1).
 // K is the order k, fixed at compile time so that the loops unroll.
 template <int K>
-void ComputeR(double factor, double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1]) {
+constexpr void ComputeR(double factor, double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1]) {
   for (int j = 0; j <= K; ++j) R[0][j] = 1.0;
   for (int i = 1; i <= K; ++i) {
     R[i][0] = 0.0;
     for (int j = 1; j <= K; ++j) R[i][j] = R[i - 1][j] * (i - 1 - factor * j) / i;
   }
 }
+
+// U = R(k, 1), U[m][i] = (−1)^m C(i, m), does not depend on the step: its entries for order k are
+// the leading block of those for the highest order. As a constant the unrolled rescaling
+// multiplies by immediates (and by ±1 not at all: the products are exact, so the bits stay).
+constexpr auto kU = [] {
+  std::array<std::array<double, kMaxNdfOrder + 1>, kMaxNdfOrder + 1> u{};
+  double r[kMaxNdfOrder + 1][kMaxNdfOrder + 1] = {};
+  ComputeR<kMaxNdfOrder>(1.0, r);
+  for (int i = 0; i <= kMaxNdfOrder; ++i) {
+    for (int j = 0; j <= kMaxNdfOrder; ++j) u[i][j] = r[i][j];
+  }
+  return u;
+}();
 
 enum class StepOutcome { kAccepted, kUnderflow, kErrorFailures, kNonFinite, kOverBudget };
 
@@ -423,17 +436,6 @@ class Ndf final : public DenseOutput {
   // order as with a run-time order, so the result is the same to the bit.
   template <int K>
   void RescaleOrder(double factor) {
-    // U = R(k, 1) does not depend on the step: its entries for order k are the leading block of
-    // those for the highest order, computed once.
-    static const auto U = [] {
-      std::array<std::array<double, kMaxNdfOrder + 1>, kMaxNdfOrder + 1> u{};
-      double r[kMaxNdfOrder + 1][kMaxNdfOrder + 1];
-      ComputeR<kMaxNdfOrder>(1.0, r);
-      for (int i = 0; i <= kMaxNdfOrder; ++i) {
-        for (int j = 0; j <= kMaxNdfOrder; ++j) u[i][j] = r[i][j];
-      }
-      return u;
-    }();
     double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1];
     ComputeR<K>(factor, R);
     std::array<Vec, K + 1> old;
@@ -444,7 +446,7 @@ class Ndf final : public DenseOutput {
         // (R U)[j][i]. U[m][i] = 0 for m > i (one of its factors m − 1 − i vanishes), so those
         // terms add exact zeros and are left out.
         double ru = 0.0;
-        for (int m = 0; m <= i; ++m) ru += R[j][m] * U[m][i];
+        for (int m = 0; m <= i; ++m) ru += R[j][m] * kU[m][i];
         D_[i] += ru * old[static_cast<std::size_t>(j)];
       }
     }
