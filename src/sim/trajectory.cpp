@@ -76,14 +76,14 @@ bool TrajectoryChecker::Active(int q, double t) const {
   return (q != kEScaledAfter && q != kENormAfter) || t >= s_.transient;
 }
 
-TrajectoryChecker::ErrorValues TrajectoryChecker::PrepareError(const ErrorPoint& p) const {
-  ErrorValues x;
-  x.p = p;
-  const double growth = std::exp(s_.sigma1 * p.t);
-  x.q[kEScaled] = Dual(p.e_norm.v * growth, (p.e_norm.d + s_.sigma1 * p.e_norm.v) * growth);
-  x.q[kEScaledAfter] = x.q[kEScaled];
-  x.q[kENormAfter] = p.e_norm;
-  return x;
+void TrajectoryChecker::PrepareError(double t, const StateVector& e, const Dual& e_norm, ErrorValues* x) const {
+  x->p.t = t;
+  x->p.e = e;
+  x->p.e_norm = e_norm;
+  const double growth = std::exp(s_.sigma1 * t);
+  x->q[kEScaled] = Dual(e_norm.v * growth, (e_norm.d + s_.sigma1 * e_norm.v) * growth);
+  x->q[kEScaledAfter] = x->q[kEScaled];
+  x->q[kENormAfter] = e_norm;
 }
 
 TrajectoryChecker::ControlValues TrajectoryChecker::PrepareControl(const CheckPoint& p) {
@@ -157,21 +157,26 @@ void TrajectoryChecker::CountControl(const ControlValues& x) {
 
 void TrajectoryChecker::Start(const CheckPoint& p0) {
   record_.theta_hat_min = record_.theta_hat_max = p0.theta_hat;
-  last_error_ = PrepareError(ToErrorPoint(p0));
-  CountError(last_error_);
+  PrepareError(p0.t, p0.e, p0.e_norm, &error_[last_]);
+  CountError(error_[last_]);
   last_control_ = PrepareControl(p0);
   CountControl(last_control_);
   Invariants(p0);
 }
 
-void TrajectoryChecker::ErrorPiece(const ErrorValues& b, const ErrorAt& at) {
-  const ErrorValues a = last_error_;
-  last_error_ = b;
+// The piece from the last point to the one PrepareError put in the other slot, which becomes the
+// last point (two slots: no point is copied).
+void TrajectoryChecker::ErrorPiece(const ErrorAt& at) {
+  const ErrorValues& a = error_[last_];
+  last_ = 1 - last_;
+  const ErrorValues& b = error_[last_];
   CountError(b);
   if (!(b.p.t > a.p.t)) return;
   const auto eval = [&](int q) {
     return [this, q, &at](double t) {
-      const ErrorValues x = PrepareError(at(t));
+      const ErrorPoint p = at(t);
+      ErrorValues x;
+      PrepareError(p.t, p.e, p.e_norm, &x);
       ++record_.refinements;
       CountError(x);
       return x.q[q];
@@ -184,10 +189,14 @@ void TrajectoryChecker::ErrorPiece(const ErrorValues& b, const ErrorAt& at) {
   last_floor_ = floor_b;  // of b, not of the refinement points
 }
 
-void TrajectoryChecker::Cut(const ErrorPoint& b, const ErrorAt& at) { ErrorPiece(PrepareError(b), at); }
+void TrajectoryChecker::Cut(const ErrorPoint& b, const ErrorAt& at) {
+  PrepareError(b.t, b.e, b.e_norm, &error_[1 - last_]);
+  ErrorPiece(at);
+}
 
 void TrajectoryChecker::Step(const CheckPoint& b, const ErrorAt& at, const CheckAt& check) {
-  ErrorPiece(PrepareError(ToErrorPoint(b)), at);
+  PrepareError(b.t, b.e, b.e_norm, &error_[1 - last_]);
+  ErrorPiece(at);
   const ControlValues a = last_control_;
   last_control_ = PrepareControl(b);
   CountControl(last_control_);
