@@ -214,7 +214,7 @@ T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, T*
 namespace {
 // Room for up to N values of T of which one evaluation uses the first n or r: unlike T[N] it does
 // not construct, that is zero, the others. The nested duals of the hysteresis' right-hand side and
-// Jacobian are 4 and 16 doubles each, and zeroing their arrays (34 entries) was about 6% of an
+// Jacobian are 4 and 16 doubles each, and zeroing their arrays (34 entries) was about 8% of an
 // Example 1 run (callgrind; docs/performance.md). T is an implicit-lifetime type (its copy and
 // destructor are trivial), so the array of bytes provides its objects (C++20 [intro.object]).
 template <class T, int N>

@@ -431,9 +431,9 @@ class Ndf final : public DenseOutput {
     }
     inverse_c_ = std::numeric_limits<double>::quiet_NaN();
   }
-  // The same for order K known at compile time: the rescaling follows most steps, and with its
-  // loops unrolled it costs about half (docs/performance.md). The sums are taken in the same
-  // order as with a run-time order, so the result is the same to the bit.
+  // The same for order K known at compile time: the rescaling follows every change of step, and
+  // with its loops unrolled it costs about 30% less (docs/performance.md). The sums are taken in
+  // the same order as with a run-time order, so the result is the same to the bit.
   template <int K>
   void RescaleOrder(double factor) {
     double R[kMaxNdfOrder + 1][kMaxNdfOrder + 1];

@@ -76,7 +76,8 @@ bool TrajectoryChecker::Active(int q, double t) const {
   return (q != kEScaledAfter && q != kENormAfter) || t >= s_.transient;
 }
 
-void TrajectoryChecker::PrepareError(double t, const StateVector& e, const Dual& e_norm, ErrorValues* x) const {
+void TrajectoryChecker::PrepareError(double t, const StateVector& e, const Dual& e_norm,
+                                     ErrorValues* x) const {
   x->p.t = t;
   x->p.e = e;
   x->p.e_norm = e_norm;
