@@ -239,8 +239,7 @@ void ClosedLoop::FillTimeTerms(double t, TimeTerms* terms) const {
   terms->eps = terms->log_eps > Controller::kLogEpsilonDirect ? std::exp(terms->log_eps) : 0.0;
   const double exponent = 2.0 * config_.controller.sigma1 * t;
   terms->growth = exponent < 600.0 ? std::exp(exponent) : 0.0;
-  terms->d = config_.plant.disturbance(t, constants);
-  terms->d_rate = config_.plant.disturbance.Rate(t, constants);
+  config_.plant.disturbance.ValueAndRate(t, constants, &terms->d, &terms->d_rate);
   const std::vector<Regressor>& regressors = config_.plant.regressors;
   for (std::size_t i = 0; i < regressors.size(); ++i) {
     if (regressors[i].kind != RegressorKind::kStateSinTime) continue;

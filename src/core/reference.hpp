@@ -109,12 +109,24 @@ struct Disturbance {
     if (function) d += (*function)(t, constants);
     return d;
   }
-  // dd/dt (the step contributes nothing away from its jump, nor sign() away from its).
-  double Rate(double t, const double* constants = nullptr) const {
+  // d(t) as above and dd/dt (the step contributes nothing away from its jump, nor sign() away
+  // from its), with one reduction for the sine and cosine of each term: the loop's time terms
+  // need both at every new time (ClosedLoop::FillTimeTerms).
+  void ValueAndRate(double t, const double* constants, double* d, double* rate) const {
+    double value = (step_amplitude != 0.0 && t >= step_time) ? step_amplitude : 0.0;
     double r = 0.0;
-    for (const Sinusoid& s : terms) r += s.amplitude * s.omega * Cos(s.omega * t + s.phase);
-    if (function) r += function->Rate(t, constants);
-    return r;
+    for (const Sinusoid& s : terms) {
+      double sn, cs;
+      SinCos(s.omega * t + s.phase, &sn, &cs);  // Sin's and Cos's bits (core/trig.hpp)
+      value += s.amplitude * sn;
+      r += s.amplitude * s.omega * cs;
+    }
+    if (function) {
+      value += (*function)(t, constants);
+      r += function->Rate(t, constants);
+    }
+    *d = value;
+    *rate = r;
   }
   // Certified sup |d(t)| over 0 ≤ t ≤ horizon: Σ |A_j| + |step| (+ the function's).
   double Sup(double horizon = std::numeric_limits<double>::infinity(),
