@@ -24,6 +24,9 @@
 
 namespace trackbound {
 
+// Above this libm's sin and cos (fdlibm's limit for the three-part reduction).
+inline constexpr double kTrigReductionLimit = 1647099.3291652855;  // 2^20 π/2, rounded down
+
 namespace trig_detail {
 
 // fdlibm's kernels on |x| ≤ π/4 with tail y (x + y the reduced argument).
@@ -86,12 +89,6 @@ inline int ReducePiOver2(double x, double* y0, double* y1) {
   return n;
 }
 
-}  // namespace trig_detail
-
-// Above this libm's sin and cos (fdlibm's limit for the three-part reduction).
-inline constexpr double kTrigReductionLimit = 1647099.3291652855;  // 2^20 π/2, rounded down
-
-namespace trig_detail {
 // x = n π/2 + y0 + y1 with |y0 + y1| ≤ π/4 roughly, for |x| < kTrigReductionLimit; no reduction
 // (n = 0, y1 = 0) where |x| ≤ π/4 already, so ±0 keeps its sign.
 inline int Quadrant(double x, double* y0, double* y1) {
