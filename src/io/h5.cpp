@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <stdexcept>
 
@@ -420,11 +421,12 @@ std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* col
   return out;
 }
 
-File File::Create(const std::string& path) {
-  SilenceHdf5();
-  Point("create file", true);
-  // A small, fixed metadata cache: the default adapts up to 32 MB as the chunk index of a large
-  // study grows, which would make memory grow with the number of samples.
+namespace {
+// The access properties of a file trackbound writes. A small, fixed metadata cache: the default
+// adapts up to 32 MB as the chunk index of a large study grows, which would make memory grow with
+// the number of samples. The 1.10 file format indexes fixed-size chunked datasets with a compact
+// fixed array instead of v1 B-trees (h5py, pandas and HDFView 3 read it).
+hid_t WriteAccess() {
   const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
   H5AC_cache_config_t mdc;
   mdc.version = H5AC__CURR_CACHE_CONFIG_VERSION;
@@ -434,9 +436,15 @@ File File::Create(const std::string& path) {
   mdc.min_size = 1 << 19;
   mdc.max_size = 1 << 20;
   H5Pset_mdc_config(fapl, &mdc);
-  // The 1.10 file format indexes fixed-size chunked datasets with a compact fixed array instead
-  // of v1 B-trees (h5py, pandas and HDFView 3 read it).
   H5Pset_libver_bounds(fapl, H5F_LIBVER_V110, H5F_LIBVER_LATEST);
+  return fapl;
+}
+}  // namespace
+
+File File::Create(const std::string& path) {
+  SilenceHdf5();
+  Point("create file", true);
+  const hid_t fapl = WriteAccess();
   const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
   H5Pclose(fapl);
   if (id < 0) throw Error("cannot create HDF5 file '" + path + "'");
@@ -465,9 +473,19 @@ File File::OpenReadOnly(const std::string& path) {
 File File::OpenReadWrite(const std::string& path) {
   SilenceHdf5();
   Point("open file for writing", true);
-  const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  const hid_t fapl = WriteAccess();
+  const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDWR, fapl);
+  H5Pclose(fapl);
   if (id < 0) throw Error("cannot open HDF5 file '" + path + "' for writing");
   return File(id);
+}
+
+File File::CopyOf(const std::string& from, const std::string& to) {
+  Point("copy file", true);
+  std::error_code ec;
+  std::filesystem::copy_file(from, to, std::filesystem::copy_options::overwrite_existing, ec);
+  if (ec) throw Error("cannot copy '" + from + "' to '" + to + "': " + ec.message());
+  return OpenReadWrite(to);
 }
 
 void File::StartSwmrWrite() const {

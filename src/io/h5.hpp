@@ -104,6 +104,9 @@ class File : public Group {
   // Fails within seconds with Damaged on a truncated or damaged file.
   static File OpenReadOnly(const std::string& path);
   static File OpenReadWrite(const std::string& path);
+  // Copies the closed file `from` byte for byte to `to` (replacing it) and opens the copy for
+  // writing: every chunk stays as written, so nothing is decompressed and compressed again.
+  static File CopyOf(const std::string& from, const std::string& to);
   // From here on the file is written in single-writer/multiple-reader mode: what was flushed
   // stays readable (with SWMR read) even if the process is killed. No new objects or attributes.
   void StartSwmrWrite() const;

@@ -33,6 +33,16 @@ constexpr std::size_t kEnvelopeCache = 1u << 20;
 namespace {
 // The nominal point is not a sample; its noise phases are those of sample 0.
 constexpr std::uint64_t kNominalIndex = ~std::uint64_t{0};
+
+// The rows of a results file that are finished, as a count from row 0. Batches are written in
+// index order, and a batch's `index` column only after all its other columns are flushed
+// (StudyWriter::Write): a row is finished when its index is its own number. Its class is checked
+// too, in case a file was damaged in some other way.
+std::uint64_t FinishedRows(const std::vector<double>& index, const std::vector<double>& cls) {
+  std::uint64_t k = 0;
+  while (k < index.size() && k < cls.size() && index[k] == static_cast<double>(k) && std::isfinite(cls[k])) ++k;
+  return k;
+}
 }  // namespace
 
 std::vector<std::pair<std::string, double>> SampleRow(const StudySpec& spec, const SampleResult& r) {
@@ -86,13 +96,6 @@ struct StudyWriter::Impl {
   // Creates file_path with the study's metadata and all per-sample datasets (NaN-filled) and
   // makes it the file written to.
   void CreateLayout(const std::string& file_path);
-  void ResetHistograms() {
-    std::fill(histogram.begin(), histogram.end(), 0);
-    std::fill(finite_count.begin(), finite_count.end(), 0);
-    std::fill(env_min.begin(), env_min.end(), std::numeric_limits<double>::infinity());
-    std::fill(env_max.begin(), env_max.end(), -std::numeric_limits<double>::infinity());
-  }
-
   void Accumulate(std::size_t column, double e) {
     if (!std::isfinite(e)) return;
     const double x = std::log10(std::max(e, 1e-300));
@@ -139,17 +142,13 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
                        "); refusing to resume. Violated constraint: the same study file");
   }
   const h5::Group os = old.OpenGroup("samples");
-  // Batches are written in index order, and a batch's `index` column only after all its other
-  // columns are flushed (Write): a row is finished when its index is its own number. Its class
-  // is checked too, in case a file was damaged in some other way.
   const std::vector<double> index = os.ReadDataset("index");
   const std::vector<double> cls = os.ReadDataset("class");
   if (index.size() != study.samples || cls.size() != study.samples) {
     throw h5::Damaged(old_path, "its per-sample datasets do not have the study's " +
                                     std::to_string(study.samples) + " rows");
   }
-  std::uint64_t k = 0;
-  while (k < index.size() && index[k] == static_cast<double>(k) && std::isfinite(cls[k])) ++k;
+  const std::uint64_t k = FinishedRows(index, cls);
   first_missing = k;
   const auto copy = [&](const h5::Group& from, const std::string& name, const h5::Object& to) {
     for (std::uint64_t r = 0; r < k; r += 4096) {
@@ -361,13 +360,19 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   const auto n = static_cast<std::size_t>(spec.samples);
   // Close the partial: from here on it is only read, so whatever happens to this process it
   // stays a complete, cleanly closed copy of every row, and `--resume` finishes from it. The
-  // final file is written beside it, from its rows, and takes the final name in one rename.
+  // final file starts as a byte copy of it, beside it, and takes the final name in one rename.
+  // A copy keeps every chunk as written: rebuilding the file row by row decompressed and
+  // compressed every chunk again, about 0.7 s of a 10 000-sample study (docs/performance.md).
+  // The envelope's histograms already hold every row: those written here, and on a resume those
+  // the constructor copied.
   m.CloseHandles();
   m.file = h5::File(-1);
-  m.ResetHistograms();
   m.in_finish = true;
-  m.CreateLayout(m.finishing);
-  m.CopyFrom(m.tmp, spec);
+  m.file = h5::File::CopyOf(m.tmp, m.finishing);
+  m.samples = m.file.OpenGroup("samples");
+  // Per-sample columns read back once.
+  const std::vector<double> cls = m.samples.ReadDataset("class");
+  m.first_missing = FinishedRows(m.samples.ReadDataset("index"), cls);
   if (m.first_missing != spec.samples) {
     throw h5::Damaged(m.tmp, "it holds " + std::to_string(m.first_missing) + " finished rows of " +
                                  std::to_string(spec.samples) + " at the end of the study");
@@ -400,8 +405,6 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   const ClosedLoopConfig nominal = NominalConfig(spec, &nominal_values);
   const SampleResult nominal_result =
       write_run(m.file.CreateGroup("nominal"), nominal, kNominalIndex, nominal_values);
-  // Per-sample columns read back once (also the rows copied on a resume).
-  const std::vector<double> cls = m.samples.ReadDataset("class");
   const std::vector<double> ratio = m.samples.ReadDataset("ratio_certified");
   const auto group_of = [&](std::size_t i) {
     return std::isfinite(cls[i]) ? static_cast<int>(GroupOf(static_cast<RunClass>(static_cast<int>(cls[i])))) : -1;

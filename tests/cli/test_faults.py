@@ -236,8 +236,10 @@ class SignalsDuringTheFinalWrite(Base):
         d = self.fresh_dir("signal_count")
         points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
         creates = [k for k, what in points if what == "create file"]
-        self.assertEqual(len(creates), 2)  # the partial, then the final file
-        final_write = [k for k, _ in points if k >= creates[1]]
+        copies = [k for k, what in points if what == "copy file"]
+        self.assertEqual(len(creates), 1)  # the partial
+        self.assertEqual(len(copies), 1)  # the final file, a copy of the closed partial
+        final_write = [k for k, _ in points if k >= copies[0]]
         failures = []
         for sig in ("sigint", "sigterm"):
             for k in final_write[:: max(1, len(final_write) // (SWEEP // 2))] + final_write[-3:]:

@@ -109,3 +109,31 @@ TEST_CASE("Integer datasets store codes as int64 with -1 for none, read back as 
   H5Dclose(ds);
   std::filesystem::remove(path);
 }
+
+TEST_CASE("CopyOf copies a closed file byte for byte, replaces the target and opens it for writing", "[io]") {
+  const auto dir = std::filesystem::temp_directory_path();
+  const std::string from = (dir / "trackbound_test_copy_from.h5").string();
+  const std::string to = (dir / "trackbound_test_copy_to.h5").string();
+  {
+    const h5::File f = h5::File::Create(from);
+    const h5::Object column = f.CreateDataset("x", 3, 0, "1", "a column");
+    h5::Group::WriteRows(column, 0, {1.0, 2.0, 3.0});
+  }
+  {
+    std::FILE* fp = std::fopen(to.c_str(), "w");  // an older target is replaced
+    std::fputs("leftover of a killed copy\n", fp);
+    std::fclose(fp);
+  }
+  {
+    const h5::File copy = h5::File::CopyOf(from, to);
+    CHECK(copy.ReadDataset("x") == std::vector<double>{1.0, 2.0, 3.0});
+    copy.SetAttribute("complete", 1L);  // writable
+  }
+  CHECK(std::filesystem::file_size(to) >= std::filesystem::file_size(from));
+  CHECK(!h5::File::OpenReadOnly(from).HasAttribute("complete"));  // the source is untouched
+  CHECK(h5::File::OpenReadOnly(to).HasAttribute("complete"));
+  REQUIRE_THROWS_WITH(h5::File::CopyOf((dir / "trackbound_no_such_file.h5").string(), to),
+                      Catch::Matchers::Contains("cannot copy") && Catch::Matchers::Contains("trackbound_no_such_file.h5"));
+  std::filesystem::remove(from);
+  std::filesystem::remove(to);
+}
