@@ -286,7 +286,7 @@ Object Group::WriteDataset(const std::string& name, const std::vector<double>& d
 Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size_t cols,
                             const std::string& units, const std::string& description,
                             std::size_t chunk_rows, std::size_t chunk_cols,
-                            std::size_t cache_bytes, bool integer) const {
+                            std::size_t cache_bytes, bool integer, Storage storage) const {
   Point("create dataset", true);
   const int rank = cols == 0 ? 1 : 2;
   const hsize_t width = cols == 0 ? 1 : cols;
@@ -305,8 +305,10 @@ Object Group::CreateDataset(const std::string& name, std::size_t rows, std::size
     const hsize_t chunk[2] = {std::min<hsize_t>(rows, std::max<std::size_t>(chunk_rows, 1)),
                               chunk_cols == 0 ? width : std::min<hsize_t>(width, chunk_cols)};
     H5Pset_chunk(dcpl, rank, chunk);
-    H5Pset_shuffle(dcpl);
-    H5Pset_deflate(dcpl, 4);
+    if (storage == Storage::kCompressed) {
+      H5Pset_shuffle(dcpl);
+      H5Pset_deflate(dcpl, 4);
+    }
     H5Pset_fletcher32(dcpl);
   }
   const hid_t dapl = H5Pcreate(H5P_DATASET_ACCESS);

@@ -80,10 +80,15 @@ class Group : public Object {
   // written and read through the same double vectors: NaN is stored as -1 and -1 read back as
   // NaN, so -1 means "none" (no rerun, ...) or "not written yet", as NaN does in a float
   // dataset. Its values must be whole numbers >= 0 (else Error).
+  //
+  // Every chunk has a Fletcher-32 checksum, so that a damaged chunk fails to read instead of
+  // reading wrong numbers. Compressed (shuffle + deflate) unless `storage` says otherwise.
+  enum class Storage { kCompressed, kUncompressed };
   Object CreateDataset(const std::string& name, std::size_t rows, std::size_t cols,
                        const std::string& units, const std::string& description,
                        std::size_t chunk_rows = 1024, std::size_t chunk_cols = 0,
-                       std::size_t cache_bytes = 32 << 10, bool integer = false) const;
+                       std::size_t cache_bytes = 32 << 10, bool integer = false,
+                       Storage storage = Storage::kCompressed) const;
   static constexpr long long kIntegerNone = -1;
   // Writes rows [first, first + data.size()/width) of a dataset made by CreateDataset.
   static void WriteRows(const Object& dataset, std::size_t first, const std::vector<double>& data);

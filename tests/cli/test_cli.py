@@ -239,6 +239,11 @@ class StudyTest(unittest.TestCase):
             g = len(env["t"])
             self.assertEqual(g, 51)
             self.assertEqual(env["e_norm_samples"].shape, (40, g))
+            # Every dataset is checksummed; all but the envelope of the samples are compressed.
+            self.assertIsNone(env["e_norm_samples"].compression)
+            self.assertTrue(env["e_norm_samples"].fletcher32)
+            self.assertEqual(f["samples"]["ratio_certified"].compression, "gzip")
+            self.assertTrue(f["samples"]["ratio_certified"].fletcher32)
             self.assertTrue(np.all(env["e_norm_q05"][:] <= env["e_norm_q95"][:]))
             self.assertIn("traces", f["nominal"])
             self.assertEqual(len(f["worst"]), 3)
