@@ -19,13 +19,20 @@ namespace trackbound::h5 {
 namespace {
 // HDF5 prints an error stack to stderr by default; we report our own messages instead.
 void SilenceHdf5() {
-  static const bool silenced = [] {
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  static const bool limited = [] {
     // HDF5 keeps freed blocks on internal free lists without a limit by default, so its memory
     // would grow with the number of chunks touched; cap them (bytes: global, per list).
     H5set_free_list_limits(1 << 20, 1 << 18, 1 << 20, 1 << 18, 1 << 20, 1 << 18);
     return true;
   }();
+  // In a thread-safe HDF5 (Debian's is) the automatic printing of errors belongs to the calling
+  // thread, and a study writes its rows from a thread of its own (RunStudy): each thread turns it
+  // off for itself. Every operation passes Point, which calls this.
+  thread_local const bool silenced = [] {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)limited;
   (void)silenced;
 }
 
@@ -55,6 +62,7 @@ const FaultPlan& Plan() {
 std::atomic<long> g_fault_points{0};
 
 void Point(const char* what, bool write) {
+  SilenceHdf5();
   const FaultPlan& plan = Plan();
   if (plan.at == 0 && !plan.trace) return;
   const long k = ++g_fault_points;

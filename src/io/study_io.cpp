@@ -709,7 +709,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   s["sigma1"] = sigma1_nominal;  // the nominal design's (a study dimension when uncertain)
   s["threads"] = m.threads;
   s["wall_s"] = outcome.wall_s;
-  s["write_s"] = m.write_s;  // of wall_s, the time spent writing the per-sample rows
+  s["write_s"] = m.write_s;  // time spent writing the per-sample rows, while the next batch ran
   s["runs_per_s"] = outcome.wall_s > 0 ? static_cast<double>(outcome.done) / outcome.wall_s : 0.0;
   Sanitize(s);
   m.file.SetAttribute("summary_json", s.dump());

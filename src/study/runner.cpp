@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <future>
 
 #include "core/validate.hpp"
 #include "study/stats.hpp"
@@ -296,7 +297,22 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
   const bool root = dist == nullptr || dist->root();
   StudyOutcome out;
   WorstRuns worst(static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
-  std::vector<SampleResult> batch;
+  // Rank 0 writes a batch while the next one runs: the sink's Write (HDF5, compression) took the
+  // study's only thread otherwise, about 5% of a 10 000-sample run on 2 cores (docs/performance.md).
+  // Batches still reach the sink one at a time and in index order. `writing` is declared after
+  // `written` so that, on an exception, its destructor waits for the write before the rows go.
+  std::vector<SampleResult> batch, written;  // the batch being run; the one being written
+  std::future<void> writing;
+  std::uint64_t written_last = 0;
+  // Waits for the write in flight (rethrowing its error), then counts and reports its rows.
+  const auto finish_write = [&] {
+    if (!writing.valid()) return;
+    writing.get();
+    for (const SampleResult& r : written) {
+      if (GroupOf(r.cls) == ClassGroup::kTheoremApplies) worst.Add(r.checks.certified.ratio, r.index);
+    }
+    if (options.progress) options.progress(written_last, spec.samples);
+  };
   for (std::uint64_t first = options.first; first < spec.samples; first += options.batch) {
     const std::uint64_t last = std::min<std::uint64_t>(spec.samples, first + options.batch);
     const auto n = static_cast<std::size_t>(last - first);
@@ -317,14 +333,13 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
     ShareItems(dist, n, /*to_all=*/false, [&](std::size_t j) { return Pack(batch[j]); },
                [&](std::size_t j, const std::string& bytes) { batch[j] = UnpackSampleResult(bytes); });
     if (root) {
-      sink.Write(batch);
-      for (const SampleResult& r : batch) {
-        if (GroupOf(r.cls) == ClassGroup::kTheoremApplies) worst.Add(r.checks.certified.ratio, r.index);
-      }
+      finish_write();
+      std::swap(batch, written);
+      written_last = last;
+      writing = std::async(std::launch::async, [&sink, &written] { sink.Write(written); });
     }
     out.done = last - options.first;
     out.next = last;
-    if (root && options.progress) options.progress(last, spec.samples);
     // Rank 0 decides to stop (SIGINT reaches every rank under mpirun, but not at the same batch).
     bool stop = options.stop != nullptr && options.stop->load() && last < spec.samples;
     if (dist != nullptr && dist->size() > 1) stop = dist->Broadcast(stop ? 1 : 0) != 0;
@@ -333,6 +348,7 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
       break;
     }
   }
+  finish_write();  // a stopped run, too, returns once every batch it ran is written
   if (options.first >= spec.samples) out.next = spec.samples;
   out.worst = worst.Indices();
   out.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

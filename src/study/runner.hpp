@@ -53,7 +53,8 @@ SampleResult RunSample(const StudySpec& spec, const Design& design, std::uint64_
 class StudySink {
  public:
   virtual ~StudySink() = default;
-  // Consecutive batches in index order.
+  // Consecutive batches in index order, one call at a time, from a thread other than the one
+  // that called RunStudy: a batch is written while the next one runs.
   virtual void Write(std::span<const SampleResult> batch) = 0;
 };
 
