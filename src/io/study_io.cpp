@@ -227,7 +227,7 @@ void StudyWriter::Impl::CreateLayout(const std::string& file_path) {
   for (std::size_t i : envelope_index) env_t.push_back(grid[i]);
   env.WriteDataset("t", env_t, "s", "common time grid of the envelope");
   // One chunk per batch of 512 rows, uncompressed: deflate left these values at 0.81 of their size
-  // and was about 40% of the time a study spends writing (docs/performance.md).
+  // and was more than half of the time a study spent writing (docs/performance.md).
   envelope_set = env.CreateDataset("e_norm_samples", n, envelope_index.size(), "x",
                                    "||e(t)|| of every sample on the envelope grid (NaN past t_reached)",
                                    512, 0, kEnvelopeCache, false, h5::Group::Storage::kUncompressed);

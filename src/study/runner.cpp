@@ -297,8 +297,9 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
   const bool root = dist == nullptr || dist->root();
   StudyOutcome out;
   WorstRuns worst(static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
-  // Rank 0 writes a batch while the next one runs: the sink's Write (HDF5, compression) took the
-  // study's only thread otherwise, about 5% of a 10 000-sample run on 2 cores (docs/performance.md).
+  // Rank 0 writes a batch while the next one runs: otherwise the sink's Write (HDF5, compression)
+  // runs with every other thread idle, 0.25 s of a 5 s Example 2 study on 2 cores
+  // (docs/performance.md).
   // Batches still reach the sink one at a time and in index order. `writing` is declared after
   // `written` so that, on an exception, its destructor waits for the write before the rows go.
   std::vector<SampleResult> batch, written;  // the batch being run; the one being written
