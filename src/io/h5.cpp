@@ -20,6 +20,10 @@ namespace {
 // HDF5 prints an error stack to stderr by default; we report our own messages instead.
 void SilenceHdf5() {
   static const bool limited = [] {
+    // No library shutdown at exit: a file whose close failed (a full disk) stays in HDF5's table,
+    // and closing it again at exit crashed HDF5 1.10.8 (H5F__close_cb). Every file trackbound
+    // opens is closed by its handle before then, and a study's partial survives a kill anyway.
+    H5dont_atexit();
     // HDF5 keeps freed blocks on internal free lists without a limit by default, so its memory
     // would grow with the number of chunks touched; cap them (bytes: global, per list).
     H5set_free_list_limits(1 << 20, 1 << 18, 1 << 20, 1 << 18, 1 << 20, 1 << 18);
@@ -494,7 +498,22 @@ File File::CopyOf(const std::string& from, const std::string& to) {
   Point("copy file", true);
   std::error_code ec;
   std::filesystem::copy_file(from, to, std::filesystem::copy_options::overwrite_existing, ec);
-  if (ec) throw Error("cannot copy '" + from + "' to '" + to + "': " + ec.message());
+  if (ec) {
+    // A full disk may come back from the kernel's copy as an I/O error: say which it was.
+    std::string why = ec.message();
+    std::error_code size_ec, space_ec;
+    const auto needed = std::filesystem::file_size(from, size_ec);
+    const std::filesystem::path dir = std::filesystem::absolute(to, space_ec).parent_path();
+    const auto space = std::filesystem::space(dir, space_ec);
+    if (!size_ec && !space_ec) {
+      const auto free_now = space.available + (std::filesystem::exists(to, size_ec) ? std::filesystem::file_size(to, size_ec) : 0);
+      if (free_now < needed) {
+        why = "No space left on device (the copy needs " + std::to_string(needed) + " bytes, " +
+              std::to_string(free_now) + " are free)";
+      }
+    }
+    throw Error("cannot copy '" + from + "' to '" + to + "': " + why);
+  }
   return OpenReadWrite(to);
 }
 

@@ -14,6 +14,7 @@ TRACKBOUND_FAULT_STRIDE=1 tries them all (11 minutes on 2 cores).
 import concurrent.futures
 import json
 import os
+import resource
 import shutil
 import signal
 import subprocess
@@ -386,6 +387,57 @@ class Defects(Base):
             self.assertEqual(f.read(), before, "the failed resume changed its source")
         self.assertEqual(sorted(os.listdir(d)), ["out.h5.partial", "probe.h5"])
         self.assert_recovered_from(d)
+
+    def test_d20_real_write_failures_exit_1_and_keep_the_partial(self):
+        # Writes that really fail (a file-size limit: the kernel refuses them with EFBIG, as it
+        # refuses them with ENOSPC on a full disk), not injected ones: HDF5 then cannot close the
+        # file either, and closing it again at exit used to crash (SIGSEGV in H5F__close_cb).
+        d = self.fresh_dir("d20")
+        points = fault_points(d, "run", STUDY, "-o", "probe.h5", *ARGS)
+        k = [k for k, what in points if what == "write rows"][-1]
+        run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})  # killed late
+        partial = os.path.join(d, "out.h5.partial")
+        with open(partial, "rb") as f:
+            before = f.read()
+        limit = len(before) // 2
+
+        def limited():
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+        env = {k: v for k, v in os.environ.items() if not k.startswith("TRACKBOUND_FAULT")}
+        for args in (["--resume", "out.h5"], ["-o", "fresh.h5"]):
+            p = subprocess.run([EXE, "run", STUDY, *args, *ARGS], capture_output=True, text=True, cwd=d,
+                               env=env, timeout=120, preexec_fn=limited)
+            self.assertEqual(p.returncode, 1, f"{args}: {p.returncode} {p.stderr[-300:]}")
+            self.assertIn("error", p.stderr)
+        with open(partial, "rb") as f:
+            self.assertEqual(f.read(), before, "the failed resume changed its source")
+        self.assert_recovered_from(d)
+
+    def test_d21_a_full_disk_at_the_final_copy_says_so(self):
+        # A real full disk: a small tmpfs that holds the partial but not its copy. The kernel's
+        # copy reports it as an I/O error; the message must say that space ran out.
+        d = self.fresh_dir("d21")
+        small = os.path.join(d, "small")
+        os.makedirs(small)
+        probe = os.path.join(d, "probe")
+        os.makedirs(probe)
+        k = [k for k, what in fault_points(probe, "run", STUDY, "-o", "p.h5", *ARGS) if what == "copy file"][0]
+        run(probe, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})  # killed there
+        size = os.path.getsize(os.path.join(probe, "out.h5.partial"))  # the complete partial
+        mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size * 3 // 2 + 65536}", "tmpfs", small],
+                                 capture_output=True)
+        if mounted.returncode != 0:
+            self.skipTest("cannot mount a small tmpfs here (needs root): " + mounted.stderr.decode()[:100])
+        try:
+            p = run(small, "run", STUDY, "-o", "out.h5", *ARGS)
+            self.assertEqual(p.returncode, 1, p.stderr)
+            self.assertIn("No space left on device (the copy needs", p.stderr)
+            self.assertIn("--resume", p.stderr)
+            self.assertEqual(sorted(os.listdir(small)), ["out.h5.partial"])
+        finally:
+            subprocess.run(["umount", small], capture_output=True)
 
     def assert_recovered_from(self, d):
         p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS)
