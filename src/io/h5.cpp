@@ -499,18 +499,17 @@ File File::CopyOf(const std::string& from, const std::string& to) {
   std::error_code ec;
   std::filesystem::copy_file(from, to, std::filesystem::copy_options::overwrite_existing, ec);
   if (ec) {
-    // A full disk may come back from the kernel's copy as an I/O error: say which it was.
+    // A full disk may come back from the kernel's copy as an I/O error: say which it was. The
+    // space the half-made copy holds counts as free (the caller removes it).
     std::string why = ec.message();
-    std::error_code size_ec, space_ec;
-    const auto needed = std::filesystem::file_size(from, size_ec);
-    const std::filesystem::path dir = std::filesystem::absolute(to, space_ec).parent_path();
-    const auto space = std::filesystem::space(dir, space_ec);
-    if (!size_ec && !space_ec) {
-      const auto free_now = space.available + (std::filesystem::exists(to, size_ec) ? std::filesystem::file_size(to, size_ec) : 0);
-      if (free_now < needed) {
-        why = "No space left on device (the copy needs " + std::to_string(needed) + " bytes, " +
-              std::to_string(free_now) + " are free)";
-      }
+    std::error_code from_ec, to_ec, space_ec;
+    const std::uintmax_t needed = std::filesystem::file_size(from, from_ec);
+    std::uintmax_t held = std::filesystem::file_size(to, to_ec);
+    if (to_ec) held = 0;
+    const auto space = std::filesystem::space(std::filesystem::absolute(to, space_ec).parent_path(), space_ec);
+    if (!from_ec && !space_ec && space.available + held < needed) {
+      why = "No space left on device (the copy needs " + std::to_string(needed) + " bytes, " +
+            std::to_string(space.available + held) + " are free)";
     }
     throw Error("cannot copy '" + from + "' to '" + to + "': " + why);
   }
