@@ -165,11 +165,12 @@ void TrajectoryChecker::Start(const CheckPoint& p0) {
   Invariants(p0);
 }
 
-// The piece from the last point to the one PrepareError put in the other slot, which becomes the
-// last point (two slots: no point is copied).
-void TrajectoryChecker::ErrorPiece(const ErrorAt& at) {
+// The piece from the last point of the ‖e‖ quantities to (t_b, e_b, ‖e_b‖), which becomes the
+// last point. The two slots of error_ take turns, so no point is copied.
+void TrajectoryChecker::ErrorPiece(double t_b, const StateVector& e_b, const Dual& e_norm_b, const ErrorAt& at) {
   const ErrorValues& a = error_[last_];
   last_ = 1 - last_;
+  PrepareError(t_b, e_b, e_norm_b, &error_[last_]);
   const ErrorValues& b = error_[last_];
   CountError(b);
   if (!(b.p.t > a.p.t)) return;
@@ -190,14 +191,10 @@ void TrajectoryChecker::ErrorPiece(const ErrorAt& at) {
   last_floor_ = floor_b;  // of b, not of the refinement points
 }
 
-void TrajectoryChecker::Cut(const ErrorPoint& b, const ErrorAt& at) {
-  PrepareError(b.t, b.e, b.e_norm, &error_[1 - last_]);
-  ErrorPiece(at);
-}
+void TrajectoryChecker::Cut(const ErrorPoint& b, const ErrorAt& at) { ErrorPiece(b.t, b.e, b.e_norm, at); }
 
 void TrajectoryChecker::Step(const CheckPoint& b, const ErrorAt& at, const CheckAt& check) {
-  PrepareError(b.t, b.e, b.e_norm, &error_[1 - last_]);
-  ErrorPiece(at);
+  ErrorPiece(b.t, b.e, b.e_norm, at);
   const ControlValues a = last_control_;
   last_control_ = PrepareControl(b);
   CountControl(last_control_);

@@ -152,14 +152,14 @@ class TrajectoryChecker {
   void Refine(int q, double ta, Dual qa, double tb, Dual qb, const Eval& eval);
   template <class Eval>
   void Bracket(double lo, double d_lo, double hi, double d_hi, const Eval& eval);
-  void ErrorPiece(const ErrorAt& at);
+  void ErrorPiece(double t_b, const StateVector& e_b, const Dual& e_norm_b, const ErrorAt& at);
   void Invariants(const CheckPoint& p);
   void Break(InvariantBreak what, double t, const std::string& message);
 
   TrajectorySettings s_;
   TrajectoryRecord record_;
   ErrorValues error_[2];        // the last point of the ‖e‖ quantities (Start, Cut or Step) is
-  int last_ = 0;                // error_[last_]; ErrorPiece's next one is put in the other
+  int last_ = 0;                // error_[last_]; ErrorPiece puts the next one in the other
   ControlValues last_control_;  // the last step end (Start or Step)
   std::size_t window_ = 0;      // cursor: the window of the last point
   double last_floor_ = std::numeric_limits<double>::quiet_NaN();  // ErrorFloor of CountError's last point
