@@ -299,12 +299,11 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
   WorstRuns worst(static_cast<std::size_t>(std::max(spec.keep_worst, 0)));
   // Rank 0 writes a batch while the next one runs: otherwise the sink's Write (HDF5, compression)
   // runs with every other thread idle, 0.25 s of a 5 s Example 2 study on 2 cores
-  // (docs/performance.md).
-  // Batches still reach the sink one at a time and in index order. `writing` is declared after
-  // `written` so that, on an exception, its destructor waits for the write before the rows go.
+  // (docs/performance.md). Batches still reach the sink one at a time and in index order.
+  // `writing` is declared after `written` so that, on an exception, its destructor waits for the
+  // write before the rows go.
   std::vector<SampleResult> batch, written;  // the batch being run; the one being written
   std::future<void> writing;
-  std::uint64_t written_last = 0;
   // Waits for the write in flight (rethrowing its error), then counts and reports its rows.
   const auto finish_write = [&] {
     if (!writing.valid()) return;
@@ -312,7 +311,7 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
     for (const SampleResult& r : written) {
       if (GroupOf(r.cls) == ClassGroup::kTheoremApplies) worst.Add(r.checks.certified.ratio, r.index);
     }
-    if (options.progress) options.progress(written_last, spec.samples);
+    if (options.progress) options.progress(written.back().index + 1, spec.samples);
   };
   for (std::uint64_t first = options.first; first < spec.samples; first += options.batch) {
     const std::uint64_t last = std::min<std::uint64_t>(spec.samples, first + options.batch);
@@ -336,7 +335,6 @@ StudyOutcome RunStudy(const StudySpec& spec, const RunnerOptions& options, Study
     if (root) {
       finish_write();
       std::swap(batch, written);
-      written_last = last;
       writing = std::async(std::launch::async, [&sink, &written] { sink.Write(written); });
     }
     out.done = last - options.first;
