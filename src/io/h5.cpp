@@ -17,8 +17,10 @@
 namespace trackbound::h5 {
 
 namespace {
-// HDF5 prints an error stack to stderr by default; we report our own messages instead.
-void SilenceHdf5() {
+// Before trackbound's first call into HDF5 on a thread (every operation passes Point, which calls
+// this): the library's settings once, and its error printing off on that thread (HDF5 prints an
+// error stack to stderr by default; we report our own messages instead).
+void PrepareHdf5() {
   static const bool limited = [] {
     // No library shutdown at exit: a file whose close failed (a full disk) stays in HDF5's table,
     // and closing it again at exit crashed HDF5 1.10.8 (H5F__close_cb). Every file trackbound
@@ -31,7 +33,7 @@ void SilenceHdf5() {
   }();
   // In a thread-safe HDF5 (Debian's is) the automatic printing of errors belongs to the calling
   // thread, and a study writes its rows from a thread of its own (RunStudy): each thread turns it
-  // off for itself. Every operation passes Point, which calls this.
+  // off for itself.
   thread_local const bool silenced = [] {
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
     return true;
@@ -66,7 +68,7 @@ const FaultPlan& Plan() {
 std::atomic<long> g_fault_points{0};
 
 void Point(const char* what, bool write) {
-  SilenceHdf5();
+  PrepareHdf5();
   const FaultPlan& plan = Plan();
   if (plan.at == 0 && !plan.trace) return;
   const long k = ++g_fault_points;
@@ -456,7 +458,6 @@ hid_t WriteAccess() {
 }  // namespace
 
 File File::Create(const std::string& path) {
-  SilenceHdf5();
   Point("create file", true);
   const hid_t fapl = WriteAccess();
   const hid_t id = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
@@ -466,7 +467,6 @@ File File::Create(const std::string& path) {
 }
 
 File File::OpenReadOnly(const std::string& path) {
-  SilenceHdf5();
   Point("open file", false);
   std::FILE* probe = std::fopen(path.c_str(), "rb");
   if (probe == nullptr) throw Error("cannot read '" + path + "': " + std::strerror(errno));
@@ -485,7 +485,6 @@ File File::OpenReadOnly(const std::string& path) {
 }
 
 File File::OpenReadWrite(const std::string& path) {
-  SilenceHdf5();
   Point("open file for writing", true);
   const hid_t fapl = WriteAccess();
   const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDWR, fapl);
@@ -527,6 +526,7 @@ void File::Flush() const {
 }
 
 std::string LibraryVersion() {
+  PrepareHdf5();  // H5get_libversion starts the library
   unsigned maj = 0, min = 0, rel = 0;
   H5get_libversion(&maj, &min, &rel);
   return std::to_string(maj) + "." + std::to_string(min) + "." + std::to_string(rel);
