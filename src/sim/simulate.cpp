@@ -78,9 +78,6 @@ double DecayRate(const std::vector<double>& t, const std::vector<double>& e, dou
   return -(n * sty - st * sy) / den;
 }
 
-namespace {
-}  // namespace
-
 void RunSummary::DropGrids() {
   grid_e_norm = {};
   grid_t = {};
