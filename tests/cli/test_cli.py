@@ -503,6 +503,17 @@ class ReliabilityTest(unittest.TestCase):
                 if proc.returncode == 0:  # finished before the kill: nothing to test at this point
                     same_samples(self, self.full, out)
                     continue
+                if not os.path.exists(out + ".partial") and os.path.exists(out):
+                    # Killed after the final rename and the partial's removal, before the process
+                    # ended (the state "complete" of docs/reliability.md): the results are whole,
+                    # and a resume says there is nothing to do.
+                    with h5py.File(out, "r") as f:
+                        self.assertEqual(f.attrs["complete"], 1)
+                    same_samples(self, self.full, out)
+                    p = run("run", self.study, "--resume", out, "-q", "--batch", "100")
+                    self.assertEqual(p.returncode, 2, p.stderr)
+                    self.assertIn("nothing to resume", p.stderr)
+                    continue
                 if not os.path.exists(out + ".partial"):
                     p = run("run", self.study, "--resume", out, "-q", "--batch", "100")
                     if os.path.exists(out):
