@@ -348,41 +348,54 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
 
   if (act.kind == ActuatorKind::kBacklashHysteresis) {
     // (2) needs ∂v̇/∂z, i.e. second derivatives of v: Rhs's pass with three slots of v̇
-    // (DualN<3>) whose value and slots carry ∂/∂z (DualN<K>), forward over forward. The slot-0
-    // seeds ė_i = e_{i+1} depend on z; slots 1 and 2 are multiplied by ė_{n−1} and θ̂̇, whose ∂/∂z
-    // come from the same pass.
-    using D3 = DualN<3, DK>;
+    // (DualN<3>) whose value and slots carry ∂/∂z, forward over forward. The slot-0 seeds
+    // ė_i = e_{i+1} depend on z; slots 1 and 2 are multiplied by ė_{n−1} and θ̂̇, whose ∂/∂z come
+    // from the same pass. (21) does not depend on w = z_{K−1}, so that pass carries only the K − 1
+    // slots of e and θ̂ (a fourth fewer numbers on Example 1), and its results are lifted to all K
+    // with ∂/∂w = 0: the other slots are the same operations on the same numbers as with K.
+    using DC = DualN<K - 1>;
+    using D3 = DualN<3, DC>;
+    const auto control_variable = [](double value, int j) {
+      DC x(value);
+      x.d[j] = 1.0;
+      return x;
+    };
+    const auto lift = [](const DC& x) {
+      DK y(x.v);
+      for (int j = 0; j < K - 1; ++j) y.d[j] = x.d[j];
+      return y;
+    };
     Scratch<D3, kMaxOrder> e3, X3;
     Scratch<D3, kMaxRegressors> Y3;
     D3 s3, f3;
     for (int i = 0; i < n; ++i) {
-      e3[i] = D3(variable(z[i], i));
-      X3[i] = D3(variable(z[i] + xd[i], i));
+      e3[i] = D3(control_variable(z[i], i));
+      X3[i] = D3(control_variable(z[i] + xd[i], i));
       if (i + 1 < n) {
-        e3[i].d[0] = variable(z[i + 1], i + 1);
-        X3[i].d[0] = variable(z[i + 1] + xd[i + 1], i + 1);
+        e3[i].d[0] = control_variable(z[i + 1], i + 1);
+        X3[i].d[0] = control_variable(z[i + 1] + xd[i + 1], i + 1);
       } else {
-        e3[i].d[1] = DK(1.0);
-        X3[i].d[0] = DK(xd[n]);
-        X3[i].d[1] = DK(1.0);
+        e3[i].d[1] = DC(1.0);
+        X3[i].d[0] = DC(xd[n]);
+        X3[i].d[1] = DC(1.0);
       }
     }
-    D3 theta3(variable(z[n], n));
-    theta3.d[2] = DK(1.0);
+    D3 theta3(control_variable(z[n], n));
+    theta3.d[2] = DC(1.0);
     const double minus_two_sigma2 = -2.0 * config_.controller.sigma2;
     D3 t3(t), log_eps3(tt.log_eps), eps3(tt.eps);
-    t3.d[0] = DK(1.0);
-    log_eps3.d[0] = DK(minus_two_sigma2);
-    eps3.d[0] = DK(minus_two_sigma2 * tt.eps);
+    t3.d[0] = DC(1.0);
+    log_eps3.d[0] = DC(minus_two_sigma2);
+    eps3.d[0] = DC(minus_two_sigma2 * tt.eps);
     const D3 v3 = Control(e3.data(), X3.data(), theta3, t3, log_eps3, eps3, Y3.data(), &s3, &f3);  // (21)
     const int r = static_cast<int>(plant.regressors.size());
     Scratch<DK, kMaxRegressors> Y;
-    for (int i = 0; i < r; ++i) Y[i] = Y3[i].v;
+    for (int i = 0; i < r; ++i) Y[i] = lift(Y3[i].v);
     const DK w = variable(z[n + 1], n + 1);
-    const DK u = act.hysteresis.c * v3.v + w;  // (4): u = c v + d1, with d1 = w the state
+    const DK u = act.hysteresis.c * lift(v3.v) + w;  // (4): u = c v + d1, with d1 = w the state
     const DK e_rate = highest(u, Y.data()) - xd[n];  // (13)
-    const DK theta_rate = controller_.ThetaHatRate(s3.v, f3.v, t, tt.growth);  // (22)
-    const DK v_dot = v3.d[0] + v3.d[1] * e_rate + v3.d[2] * theta_rate;
+    const DK theta_rate = controller_.ThetaHatRate(lift(s3.v), lift(f3.v), t, tt.growth);  // (22)
+    const DK v_dot = lift(v3.d[0]) + lift(v3.d[1]) * e_rate + lift(v3.d[2]) * theta_rate;
     store(n - 1, e_rate);
     store(n, theta_rate);
     store(n + 1, act.hysteresis.DeviationRate(v_dot, w));  // (2) for w = u − c v
