@@ -1,7 +1,6 @@
 #include "core/closed_loop.hpp"
 
 #include <cmath>
-#include <iterator>
 #include <limits>
 #include <new>
 #include <type_traits>
@@ -179,24 +178,9 @@ double ClosedLoop::DeviationBand() const {
   return std::numeric_limits<double>::quiet_NaN();
 }
 
-namespace {
-// x as a TV: the same number where T is TV; DualN<N, S> → DualN<M, S> (M > N) with the slots
-// N..M−1 zero.
-template <class TV, class T>
-TV Widen(const T& x) {
-  if constexpr (std::is_same_v<T, TV>) {
-    return x;
-  } else {
-    TV y(x.v);
-    for (int k = 0; k < static_cast<int>(std::size(x.d)); ++k) y.d[k] = x.d[k];
-    return y;
-  }
-}
-}  // namespace
-
-template <class T, class TV>
-TV ClosedLoop::Control(const T* e, const T* X, const TV& theta_hat, const T& t, const TV& log_eps, const TV& eps,
-                       T* Y, T* s, T* f, const TimeTerms* terms) const {
+template <class T>
+T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, const T& log_eps, const T& eps,
+                      T* Y, T* s, T* f, const TimeTerms* terms) const {
   const int n = order();
   const int r = static_cast<int>(config_.plant.regressors.size());
   const Eigen::VectorXd& PB = controller_.PB();
@@ -215,8 +199,8 @@ TV ClosedLoop::Control(const T* e, const T* X, const TV& theta_hat, const T& t, 
     }
     Y[i] = y.Evaluate(X, t, constants);
   }
-  *f = controller_.F(Y, r, e, n);                                                      // (17)
-  return controller_.ControlV(Widen<TV>(*s), theta_hat * Widen<TV>(*f), log_eps, eps);  // (21)
+  *f = controller_.F(Y, r, e, n);                                    // (17)
+  return controller_.ControlV(*s, theta_hat * *f, log_eps, eps);  // (21)
 }
 
 template <class T>
@@ -292,16 +276,14 @@ void ClosedLoop::Rhs(double t, const double* z, double* dz, TimeTerms* cache) co
     // (through u = c v + w) and θ̂̇ on s and f. v̇ is linear in the seeds, so one pass with three
     // derivative slots gives v and all of v̇: slot 0 along the seeds known beforehand (ė_i and Ẋ_i
     // for i < n − 1, x_d^{(n)} in Ẋ_{n−1}, t ↦ 1), slot 1 along a unit ė_{n−1} (in e_{n−1} and
-    // X_{n−1}), slot 2 along a unit θ̂̇. Y, s and f do not depend on θ̂, so they carry slots 0 and
-    // 1 only (D2): a third fewer numbers in the regressors and (17).
+    // X_{n−1}), slot 2 along a unit θ̂̇.
     using D3 = DualN<3>;
-    using D2 = DualN<2>;
-    Scratch<D2, kMaxOrder> e3, X3;
-    Scratch<D2, kMaxRegressors> Y3;
-    D2 s3, f3;
+    Scratch<D3, kMaxOrder> e3, X3;
+    Scratch<D3, kMaxRegressors> Y3;
+    D3 s3, f3;
     for (int i = 0; i < n; ++i) {
-      e3[i] = D2(z[i]);
-      X3[i] = D2(X[i]);
+      e3[i] = D3(z[i]);
+      X3[i] = D3(X[i]);
       if (i + 1 < n) {
         e3[i].d[0] = z[i + 1];
         X3[i].d[0] = z[i + 1] + xd[i + 1];
@@ -313,8 +295,7 @@ void ClosedLoop::Rhs(double t, const double* z, double* dz, TimeTerms* cache) co
     }
     D3 theta3(theta_hat);
     theta3.d[2] = 1.0;
-    D2 t3(t);
-    D3 log_eps3(tt.log_eps), eps3(tt.eps);
+    D3 t3(t), log_eps3(tt.log_eps), eps3(tt.eps);
     t3.d[0] = 1.0;
     log_eps3.d[0] = minus_two_sigma2;
     eps3.d[0] = minus_two_sigma2 * tt.eps;
@@ -374,7 +355,6 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
     // with ∂/∂w = 0: the other slots are the same operations on the same numbers as with K.
     using DC = DualN<K - 1>;
     using D3 = DualN<3, DC>;
-    using D2 = DualN<2, DC>;  // Y, s and f: slots 0 and 1, as in Rhs
     const auto control_variable = [](double value, int j) {
       DC x(value);
       x.d[j] = 1.0;
@@ -385,12 +365,12 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
       for (int j = 0; j < K - 1; ++j) y.d[j] = x.d[j];
       return y;
     };
-    Scratch<D2, kMaxOrder> e3, X3;
-    Scratch<D2, kMaxRegressors> Y3;
-    D2 s3, f3;
+    Scratch<D3, kMaxOrder> e3, X3;
+    Scratch<D3, kMaxRegressors> Y3;
+    D3 s3, f3;
     for (int i = 0; i < n; ++i) {
-      e3[i] = D2(control_variable(z[i], i));
-      X3[i] = D2(control_variable(z[i] + xd[i], i));
+      e3[i] = D3(control_variable(z[i], i));
+      X3[i] = D3(control_variable(z[i] + xd[i], i));
       if (i + 1 < n) {
         e3[i].d[0] = control_variable(z[i + 1], i + 1);
         X3[i].d[0] = control_variable(z[i + 1] + xd[i + 1], i + 1);
@@ -403,8 +383,7 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
     D3 theta3(control_variable(z[n], n));
     theta3.d[2] = DC(1.0);
     const double minus_two_sigma2 = -2.0 * config_.controller.sigma2;
-    D2 t3(t);
-    D3 log_eps3(tt.log_eps), eps3(tt.eps);
+    D3 t3(t), log_eps3(tt.log_eps), eps3(tt.eps);
     t3.d[0] = DC(1.0);
     log_eps3.d[0] = DC(minus_two_sigma2);
     eps3.d[0] = DC(minus_two_sigma2 * tt.eps);

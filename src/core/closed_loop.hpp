@@ -137,11 +137,10 @@ class ClosedLoop {
   template <class T>
   T Control(const T* e, const T* X, const T& theta_hat, const T& t, T* Y, T* s, T* f) const;
   // With log ε and ε (time terms) given; with `terms` (of this t) the regressors' factors of t
-  // alone are taken from them (T = double and Dual). Y, s and f do not depend on θ̂: they may
-  // carry fewer derivative slots (T) than θ̂, ε and v (TV, the slots of T first).
-  template <class T, class TV = T>
-  TV Control(const T* e, const T* X, const TV& theta_hat, const T& t, const TV& log_eps, const TV& eps, T* Y,
-             T* s, T* f, const TimeTerms* terms = nullptr) const;
+  // alone are taken from them (T = double and Dual).
+  template <class T>
+  T Control(const T* e, const T* X, const T& theta_hat, const T& t, const T& log_eps, const T& eps, T* Y,
+            T* s, T* f, const TimeTerms* terms = nullptr) const;
 
   // Jacobian with K = state_size() derivative slots.
   template <int K>
