@@ -81,7 +81,6 @@ class Ndf final : public DenseOutput {
         o_(o),
         jac_buffer_(static_cast<std::size_t>(n_) * static_cast<std::size_t>(n_)) {
     for (auto& v : D_) v = Vec::Zero(n_);
-    for (auto& v : dense_D_) v = Vec::Zero(n_);
     for (Vec* v : {&y_, &y_pred_, &y_new_, &d_, &dy_, &f_, &psi_, &inv_scale_, &work_}) {
       *v = Vec::Zero(n_);
     }
@@ -113,6 +112,12 @@ class Ndf final : public DenseOutput {
 
   StepOutcome Step(double t_end) {
     const Coefficients& c = Coef();
+    // The last step's change of step size and order, kept until now so that its dense output
+    // could read D_ as accepted.
+    if (rescale_pending_) {
+      Rescale(order_, rescale_factor_);
+      rescale_pending_ = false;
+    }
     // Ten units in the last place of t_, or h_min_ where that is larger: an ulp of t_ is at most
     // |t_| 2⁻⁵², and rounding is monotone, so where 10 |t_| 2⁻⁵² ≤ h_min_ the answer is h_min_
     // without the call to nextafter (about 40 instructions a step).
@@ -207,8 +212,8 @@ class Ndf final : public DenseOutput {
       D_[order_ + 1] = d_;
       for (int i = order_; i >= 0; --i) D_[i] += D_[i + 1];
       D_[0] = y_;  // the accepted solution itself, not its sum of differences (ulps apart)
-      // The dense output of this step: the interpolant through t_new, t_new − h, …
-      for (int j = 0; j <= order_; ++j) dense_D_[j] = D_[j];
+      // The dense output of this step: the interpolant through t_new, t_new − h, …, whose
+      // differences are D_ itself until the next Step() (the rescaling below waits for it).
       dense_order_ = order_;
       dense_inv_h_ = 1.0 / h_abs;
       dense_t_ = t_new;
@@ -232,7 +237,8 @@ class Ndf final : public DenseOutput {
       }
       order_ += best - 1;
       const double factor = std::min(kMaxFactor, safety * best_factor);
-      Rescale(order_, factor);
+      rescale_pending_ = true;  // Rescale(order_, factor) at the next Step()
+      rescale_factor_ = factor;
       h_abs_ *= factor;
       n_equal_steps_ = 0;
       return StepOutcome::kAccepted;
@@ -281,7 +287,7 @@ class Ndf final : public DenseOutput {
   void Interpolate(double t, Vec& z, Vec& z_dot) const {
     // 1/j as constants: the same values as the divisions, without their latency.
     static constexpr double kInverse[kMaxNdfOrder + 1] = {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5};
-    z = dense_D_[0];
+    z = D_[0];
     z_dot = Vec::Zero(n_);
     const double inv_h = dense_inv_h_;
     const double x0 = (t - dense_t_) * inv_h;  // (t − t_{n+1}) / h
@@ -292,8 +298,8 @@ class Ndf final : public DenseOutput {
       const double x = (x0 + (j - 1)) * inv_j;
       dp = dp * x + p * inv_j * inv_h;
       p *= x;
-      z += p * dense_D_[j];
-      z_dot += dp * dense_D_[j];
+      z += p * D_[j];
+      z_dot += dp * D_[j];
     }
   }
 
@@ -481,9 +487,10 @@ class Ndf final : public DenseOutput {
   bool have_rate_ = false;
   bool jacobian_current_ = false;  // J_ was computed for this step (no older J to retry with)
   std::vector<double> jac_buffer_;  // row-major, for OdeSystem::Jacobian
-  // The dense output of the last accepted step.
-  std::array<Vec, kMaxNdfOrder + 1> dense_D_;
+  // The dense output of the last accepted step: D_[0..dense_order_] (until the next Step()).
   int dense_order_ = 0;
+  bool rescale_pending_ = false;
+  double rescale_factor_ = 1.0;
   double dense_inv_h_ = 0.0, dense_t_ = std::numeric_limits<double>::quiet_NaN();
   bool nonfinite_ = false, over_budget_ = false;
   long rhs_evals_ = 0, steps_ = 0, jacobian_evals_ = 0, error_test_failures_ = 0,
