@@ -303,18 +303,23 @@ class Ndf final : public DenseOutput {
     }
   }
 
+  // x_i − x_i is 0 for a finite x_i and NaN for an infinite or NaN one, so the sum is 0 exactly
+  // when every entry is finite: one test where Eigen's allFinite() tests entry by entry (a test
+  // and a branch each, twice per right-hand side).
+  static bool AllFinite(const Vec& x) { return (x - x).sum() == 0.0; }
+
   // F(t, y) into f; false if the budget is used up or F is not finite.
   bool Eval(double t, const Vec& y, Vec& f) {
     if (++rhs_evals_ > o_.max_rhs_evals) {
       over_budget_ = true;
       return false;
     }
-    if (!y.allFinite()) {
+    if (!AllFinite(y)) {
       nonfinite_ = true;
       return false;
     }
     system_.Rhs(t, y.data(), f.data());
-    if (!f.allFinite()) {
+    if (!AllFinite(f)) {
       nonfinite_ = true;
       return false;
     }
