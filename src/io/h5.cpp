@@ -104,6 +104,7 @@ std::string FileName(hid_t id) {
 }  // namespace
 
 void FaultPoint(const char* what) { Point(what, true); }
+void KillPoint(const char* what) { Point(what, false); }
 
 Object& Object::operator=(Object&& o) noexcept {
   if (this != &o) {
@@ -518,6 +519,18 @@ File File::CopyOf(const std::string& from, const std::string& to) {
 void File::StartSwmrWrite() const {
   Point("start SWMR write", true);
   CheckStatus(H5Fstart_swmr_write(id()), "start SWMR write");
+}
+
+void File::Close() {
+  if (id() < 0) return;
+  Point("close file", true);
+  const ssize_t open = H5Fget_obj_count(id(), H5F_OBJ_DATASET | H5F_OBJ_GROUP | H5F_OBJ_DATATYPE |
+                                                    H5F_OBJ_ATTR | H5F_OBJ_LOCAL);
+  if (open != 0) {
+    throw std::logic_error("h5::File::Close: " + std::to_string(open) + " objects of '" + FileName(id()) +
+                           "' are still open");
+  }
+  CheckStatus(H5Fclose(Release()), "close file");  // the id is given up even if the close fails
 }
 
 void File::Flush() const {

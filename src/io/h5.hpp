@@ -30,6 +30,9 @@ class Damaged : public Error {
 // instead, N:sigint and N:sigterm send that signal; TRACKBOUND_FAULT_TRACE=1 prints every point
 // ("fault point N: WHAT") to stderr.
 void FaultPoint(const char* what);
+// A fault point where nothing is written: TRACKBOUND_FAULT_AT=N kills or signals there, and a
+// full disk injected at it fails the next write after it, if any.
+void KillPoint(const char* what);
 
 class Object {
  public:
@@ -55,6 +58,14 @@ class Object {
   std::string GetStringAttribute(const std::string& name) const;
   double GetDoubleAttribute(const std::string& name) const;
   bool HasAttribute(const std::string& name) const;
+
+ protected:
+  // Gives up the id without closing it (the caller closes it).
+  std::int64_t Release() {
+    const std::int64_t id = id_;
+    id_ = -1;
+    return id;
+  }
 
  private:
   void Close();
@@ -117,6 +128,12 @@ class File : public Group {
   void StartSwmrWrite() const;
   // Writes every buffer to the operating system: what is flushed survives a killed process.
   void Flush() const;
+  // Closes the file now, so that its superblock says "closed" before it is renamed into place.
+  // Every group and dataset opened from it must already be closed: HDF5 keeps a file open until
+  // its last object closes, and a file renamed while still open says "open for write" to every
+  // plain reader (h5py, HDFView) if the process dies before that. std::logic_error if one is
+  // still open; h5::Error if HDF5 cannot write the last of the file (a full disk).
+  void Close();
   explicit File(std::int64_t id) : Group(id) {}
 };
 

@@ -135,6 +135,7 @@ void WriteAtomically(const std::string& path, const std::function<void(h5::File&
   const bool moved = CommitThroughPartial(path, [&](const std::string& tmp) {
     h5::File file = h5::File::Create(tmp);
     fill(file);
+    file.Close();  // closed, and saying so, before it takes the final name
   });
   if (!moved) throw h5::Error("cannot move results into '" + path + "'");
 }

@@ -368,7 +368,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   // The envelope's histograms already hold every row: those written here, and on a resume those
   // the constructor copied.
   m.CloseHandles();
-  m.file = h5::File(-1);
+  m.file.Close();
   m.in_finish = true;
   m.file = h5::File::CopyOf(m.tmp, m.finishing);
   m.samples = m.file.OpenGroup("samples");
@@ -433,7 +433,6 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
     if (!any && outside) traced_group = static_cast<int>(ClassGroup::kOutsideTheorem);
   }
   const std::vector<std::uint64_t> worst_index = worst_of(traced_group, keep);
-  const h5::Group worst = m.file.CreateGroup("worst");
   const Design design = MakeDesign(spec);
   const std::vector<std::string> names = ParameterNames(spec);
   const auto sample_json = [&](std::uint64_t i) {
@@ -447,52 +446,58 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
     return w;
   };
   nlohmann::json worst_json = nlohmann::json::array();
-  for (std::size_t k = 0; k < worst_index.size(); ++k) {
-    std::vector<double> values;
-    const ClosedLoopConfig c = SampleConfig(spec, design, worst_index[k], &values);
-    write_run(worst.CreateGroup("rank_" + std::to_string(k + 1)), c, worst_index[k], values);
-    worst_json.push_back(sample_json(worst_index[k]));
+  {
+    // Every group opened here is closed before the file is (File::Close).
+    const h5::Group worst = m.file.CreateGroup("worst");
+    for (std::size_t k = 0; k < worst_index.size(); ++k) {
+      std::vector<double> values;
+      const ClosedLoopConfig c = SampleConfig(spec, design, worst_index[k], &values);
+      write_run(worst.CreateGroup("rank_" + std::to_string(k + 1)), c, worst_index[k], values);
+      worst_json.push_back(sample_json(worst_index[k]));
+    }
   }
 
   // Envelope quantiles from the streaming histograms (exact min and max).
-  const h5::Group env = m.file.OpenGroup("envelope");
-  const std::size_t g = m.envelope_index.size();
-  std::vector<double> q05(g), q50(g), q95(g), qmax(g), qmin(g);
-  for (std::size_t c = 0; c < g; ++c) {
-    const bool any = m.finite_count[c] > 0;
-    qmin[c] = any ? m.env_min[c] : kNaN;
-    qmax[c] = any ? m.env_max[c] : kNaN;
-    q05[c] = m.HistogramQuantile(c, 0.05);
-    q50[c] = m.HistogramQuantile(c, 0.5);
-    q95[c] = m.HistogramQuantile(c, 0.95);
-  }
-  env.WriteDataset("e_norm_min", qmin, "x", "min over samples of ||e(t)||");
-  env.WriteDataset("e_norm_q05", q05, "x", "5% quantile over samples of ||e(t)|| (log histogram, within 2.3%)");
-  env.WriteDataset("e_norm_q50", q50, "x", "median over samples of ||e(t)|| (log histogram, within 2.3%)");
-  env.WriteDataset("e_norm_q95", q95, "x", "95% quantile over samples of ||e(t)|| (log histogram, within 2.3%)");
-  env.WriteDataset("e_norm_max", qmax, "x", "max over samples of ||e(t)||");
-  const std::vector<double> env_t = env.ReadDataset("t");
-  // (34) per sample: bound0 e^{-sigma1 t}. Where sigma1 is a study dimension each sample has its
-  // own rate, so the smallest bound is the pointwise minimum over the samples.
-  const std::vector<double> bound0 = m.samples.ReadDataset("bound0_certified");
-  const bool sigma1_uncertain = std::find(names.begin(), names.end(), "sigma1") != names.end();
-  const std::vector<double> sigma1s = sigma1_uncertain ? m.samples.ReadDataset("sigma1") : std::vector<double>{};
   const double sigma1_nominal = NominalConfig(spec, nullptr).controller.sigma1;
-  const double b0_min = Quantile(bound0, 0.0);
-  std::vector<double> b_min(g, kNaN), b_nominal(g);
-  for (std::size_t i = 0; i < g; ++i) {
-    if (sigma1_uncertain) {
-      for (std::size_t j = 0; j < bound0.size(); ++j) {
-        const double b = bound0[j] * std::exp(-sigma1s[j] * env_t[i]);
-        if (std::isfinite(b) && !(b >= b_min[i])) b_min[i] = b;
-      }
-    } else {
-      b_min[i] = b0_min * std::exp(-spec.base.controller.sigma1 * env_t[i]);
+  {
+    const h5::Group env = m.file.OpenGroup("envelope");
+    const std::size_t g = m.envelope_index.size();
+    std::vector<double> q05(g), q50(g), q95(g), qmax(g), qmin(g);
+    for (std::size_t c = 0; c < g; ++c) {
+      const bool any = m.finite_count[c] > 0;
+      qmin[c] = any ? m.env_min[c] : kNaN;
+      qmax[c] = any ? m.env_max[c] : kNaN;
+      q05[c] = m.HistogramQuantile(c, 0.05);
+      q50[c] = m.HistogramQuantile(c, 0.5);
+      q95[c] = m.HistogramQuantile(c, 0.95);
     }
-    b_nominal[i] = nominal_result.checks.certified.bound0 * std::exp(-sigma1_nominal * env_t[i]);
+    env.WriteDataset("e_norm_min", qmin, "x", "min over samples of ||e(t)||");
+    env.WriteDataset("e_norm_q05", q05, "x", "5% quantile over samples of ||e(t)|| (log histogram, within 2.3%)");
+    env.WriteDataset("e_norm_q50", q50, "x", "median over samples of ||e(t)|| (log histogram, within 2.3%)");
+    env.WriteDataset("e_norm_q95", q95, "x", "95% quantile over samples of ||e(t)|| (log histogram, within 2.3%)");
+    env.WriteDataset("e_norm_max", qmax, "x", "max over samples of ||e(t)||");
+    const std::vector<double> env_t = env.ReadDataset("t");
+    // (34) per sample: bound0 e^{-sigma1 t}. Where sigma1 is a study dimension each sample has its
+    // own rate, so the smallest bound is the pointwise minimum over the samples.
+    const std::vector<double> bound0 = m.samples.ReadDataset("bound0_certified");
+    const bool sigma1_uncertain = std::find(names.begin(), names.end(), "sigma1") != names.end();
+    const std::vector<double> sigma1s = sigma1_uncertain ? m.samples.ReadDataset("sigma1") : std::vector<double>{};
+    const double b0_min = Quantile(bound0, 0.0);
+    std::vector<double> b_min(g, kNaN), b_nominal(g);
+    for (std::size_t i = 0; i < g; ++i) {
+      if (sigma1_uncertain) {
+        for (std::size_t j = 0; j < bound0.size(); ++j) {
+          const double b = bound0[j] * std::exp(-sigma1s[j] * env_t[i]);
+          if (std::isfinite(b) && !(b >= b_min[i])) b_min[i] = b;
+        }
+      } else {
+        b_min[i] = b0_min * std::exp(-spec.base.controller.sigma1 * env_t[i]);
+      }
+      b_nominal[i] = nominal_result.checks.certified.bound0 * std::exp(-sigma1_nominal * env_t[i]);
+    }
+    env.WriteDataset("B_min", b_min, "x", "smallest certified bound (34) over the samples");
+    env.WriteDataset("B_nominal", b_nominal, "x", "certified bound (34) of the nominal run");
   }
-  env.WriteDataset("B_min", b_min, "x", "smallest certified bound (34) over the samples");
-  env.WriteDataset("B_nominal", b_nominal, "x", "certified bound (34) of the nominal run");
 
   // Summary: the decision table's counts, Clopper-Pearson bounds, statistics per class group.
   nlohmann::json s;
@@ -716,13 +721,14 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   m.file.SetAttribute("complete", 1L);
   m.file.Flush();
   m.CloseHandles();
-  m.file = h5::File(-1);  // close before the rename
+  m.file.Close();  // closed, and saying so, before it takes the final name
   std::error_code ec;
   h5::FaultPoint("rename the finished file into place");
   std::filesystem::rename(m.finishing, m.path, ec);
   if (ec) throw h5::Error("cannot move results into '" + m.path + "': " + ec.message());
   h5::FaultPoint("remove the partial");
   std::filesystem::remove(m.tmp, ec);
+  h5::KillPoint("results in place");
   m.finished = true;
   return s;
 }

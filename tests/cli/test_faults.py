@@ -12,6 +12,7 @@ TRACKBOUND_FAULT_STRIDE=1 tries them all (11 minutes on 2 cores).
 """
 
 import concurrent.futures
+import fcntl
 import json
 import os
 import resource
@@ -113,6 +114,22 @@ def recover(cwd):
     return log
 
 
+def left_behind(d, log):
+    """The files of directory d besides out.h5 that should not be there. A run killed after its
+    results were in place (and the partial removed) leaves its lock file, which no process holds
+    any more: the next run to out.h5 takes it and removes it. That one is allowed when nothing
+    ran after the kill (log empty), if it is indeed not held."""
+    left = sorted(set(os.listdir(d)) - {"out.h5"})
+    if not log and left == ["out.h5.lock"]:
+        with open(os.path.join(d, "out.h5.lock"), "rb") as f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                left = []
+            except OSError:
+                left = ["out.h5.lock (still held)"]
+    return left
+
+
 class Base(unittest.TestCase):
     reference = None
 
@@ -140,7 +157,7 @@ class Base(unittest.TestCase):
             self.assertIn(code, (0, 2), f"{what}: resume ended with {code}: {message}")
         diff = differences(self.reference, final)
         self.assertEqual(diff, [], f"{what}: the resumed file differs from the uninterrupted run")
-        left = sorted(set(os.listdir(d)) - {"out.h5"})
+        left = left_behind(d, log)
         self.assertEqual(left, [], f"{what}: files left behind")
 
 
@@ -166,8 +183,11 @@ class KillAtEveryPoint(Base):
             if not os.path.exists(final):
                 return f"point {k} ({points[k - 1][1]}): no results after resuming: {log}"
             bad = [c for c, _ in log if c not in (0, 2)]
-            diff = differences(self.reference, final)
-            left = sorted(set(os.listdir(d)) - {"out.h5"})
+            try:
+                diff = differences(self.reference, final)
+            except OSError as e:  # h5py cannot open it: "file is already open for write", say
+                diff = [f"h5py cannot open out.h5: {e}"]
+            left = left_behind(d, log)
             shutil.rmtree(d, ignore_errors=True)
             if bad or diff or left:
                 return f"point {k} ({points[k - 1][1]}): exits {log}, differences {diff[:5]}, left {left}"
@@ -214,7 +234,8 @@ class FullDisk(Base):
     def test_a_write_failing_like_a_full_disk_then_resume(self):
         d = self.fresh_dir("enospc_count")
         points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
-        writes = [k for k, what in points if what not in ("read rows", "read dataset", "open file")]
+        # "results in place" writes nothing, and nothing is written after it.
+        writes = [k for k, what in points if what not in ("read rows", "read dataset", "open file", "results in place")]
         failures = []
         for k in writes[:: max(1, len(writes) // SWEEP)] + writes[-3:]:
             d = self.fresh_dir(f"enospc_{k}")

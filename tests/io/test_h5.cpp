@@ -137,3 +137,27 @@ TEST_CASE("CopyOf copies a closed file byte for byte, replaces the target and op
   std::filesystem::remove(from);
   std::filesystem::remove(to);
 }
+
+TEST_CASE("Close refuses while an object of the file is open, then closes it at once", "[io]") {
+  // HDF5 keeps a file open until its last object closes; a results file renamed into place in
+  // that state says "open for write" to h5py if the process dies before the object closes.
+  const std::string path = (std::filesystem::temp_directory_path() / "trackbound_test_close.h5").string();
+  h5::File f = h5::File::Create(path);
+  {
+    const h5::Group g = f.CreateGroup("g");
+    REQUIRE_THROWS_AS(f.Close(), std::logic_error);
+    REQUIRE_THROWS_WITH(f.Close(), Catch::Matchers::Contains("1 objects") &&
+                                       Catch::Matchers::Contains("trackbound_test_close.h5") &&
+                                       Catch::Matchers::Contains("still open"));
+    CHECK(f.id() >= 0);  // still open, and still usable
+    g.SetAttribute("a", 1.0);
+  }
+  f.Close();
+  CHECK(f.id() < 0);
+  f.Close();  // closing a closed file does nothing
+  // Nothing of this process holds it now: a plain read-only open (no SWMR) succeeds.
+  const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  CHECK(id >= 0);
+  if (id >= 0) H5Fclose(id);
+  std::filesystem::remove(path);
+}
