@@ -87,13 +87,33 @@ void Point(const char* what, bool write) {
   }
 }
 
+// The operating system's reason for the failure HDF5 just reported, if its error stack holds one
+// (the sec2 driver records "errno = 28, error message = 'No space left on device'" for a failed
+// write or truncate), as ": REASON"; otherwise empty.
+std::string SystemReason() {
+  std::string reason;
+  const auto walk = [](unsigned, const H5E_error2_t* e, void* data) -> herr_t {
+    auto* out = static_cast<std::string*>(data);
+    if (!out->empty() || e->desc == nullptr) return 0;
+    const std::string desc = e->desc;
+    const std::string key = "error message = '";
+    const std::size_t from = desc.find(key);
+    if (from == std::string::npos) return 0;
+    const std::size_t to = desc.find('\'', from + key.size());
+    if (to != std::string::npos) *out = desc.substr(from + key.size(), to - from - key.size());
+    return 0;
+  };
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_DOWNWARD, walk, &reason);
+  return reason.empty() ? reason : ": " + reason;
+}
+
 hid_t Check(hid_t id, const std::string& what) {
-  if (id < 0) throw Error("HDF5: " + what);
+  if (id < 0) throw Error("HDF5: " + what + SystemReason());
   return id;
 }
 
 void CheckStatus(herr_t status, const std::string& what) {
-  if (status < 0) throw Error("HDF5: " + what);
+  if (status < 0) throw Error("HDF5: " + what + SystemReason());
 }
 
 std::string FileName(hid_t id) {

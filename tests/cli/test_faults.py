@@ -460,6 +460,33 @@ class Defects(Base):
         finally:
             subprocess.run(["umount", small], capture_output=True)
 
+    def test_d22_other_commands_whose_writes_fail_write_nothing_and_say_why(self):
+        # simulate, hysteresis and falsify write their HDF5 file whole, then rename it into place.
+        # HDF5 holds what it writes in its caches until the close, so a full disk (here a file-size
+        # limit, which the kernel refuses with EFBIG as it refuses a full disk with ENOSPC) often
+        # shows first at that close. It used to be a destructor's, its failure ignored: a file
+        # that h5py cannot open ("already open for write") was renamed into place, exit 0.
+        here = os.path.dirname(os.path.abspath(__file__))
+        planted = os.path.join(here, "..", "..", "studies", "falsify_planted.toml")
+
+        def limited():
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+            resource.setrlimit(resource.RLIMIT_FSIZE, (50000, 50000))
+
+        env = {k: v for k, v in os.environ.items() if not k.startswith("TRACKBOUND_FAULT")}
+        for args in (["simulate", "--example", "2"], ["hysteresis"], ["falsify", planted, "--threads", "1"]):
+            d = self.fresh_dir("d22")
+            p = subprocess.run([EXE, *args, "-o", "x.h5"], capture_output=True, text=True, cwd=d, env=env,
+                               timeout=120, preexec_fn=limited)
+            self.assertEqual(p.returncode, 1, f"{args}: {p.returncode} {p.stderr[-300:]}")
+            self.assertIn("File too large", p.stderr, args)
+            self.assertEqual(os.listdir(d), [], args)
+            # Without the limit the same command writes a whole file, which plain h5py opens.
+            p = run(d, *args, "-o", "x.h5")
+            self.assertEqual(p.returncode, 0, p.stderr)
+            with h5py.File(os.path.join(d, "x.h5"), "r") as f:
+                self.assertGreater(len(f.keys()), 0, args)
+
     def assert_recovered_from(self, d):
         p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS)
         self.assertEqual(p.returncode, 0, p.stderr)
