@@ -214,8 +214,8 @@ T ClosedLoop::Control(const T* e, const T* X, const T& theta_hat, const T& t, T*
 namespace {
 // Room for up to N values of T of which one evaluation uses the first n or r: unlike T[N] it does
 // not construct, that is zero, the others. The nested duals of the hysteresis' right-hand side and
-// Jacobian are 4 and 16 doubles each, and zeroing their arrays (34 entries) was about 8% of an
-// Example 1 run (callgrind; docs/performance.md). T is an implicit-lifetime type (its copy and
+// Jacobian are 4 and 12 doubles each on Example 1 (16 before the Jacobian's inner pass dropped its
+// ∂/∂w slot), and zeroing their arrays (34 entries) was about 8% of an Example 1 run (callgrind; docs/performance.md). T is an implicit-lifetime type (its copy and
 // destructor are trivial), so the array of bytes provides its objects (C++20 [intro.object]).
 template <class T, int N>
 class Scratch {
@@ -229,6 +229,14 @@ class Scratch {
  private:
   alignas(T) unsigned char storage_[N * sizeof(T)];
 };
+
+// The dual number D of an independent variable: value, and 1 in slot j.
+template <class D>
+D Seeded(double value, int j) {
+  D x(value);
+  x.d[j] = 1.0;
+  return x;
+}
 }  // namespace
 
 void ClosedLoop::FillTimeTerms(double t, TimeTerms* terms) const {
@@ -329,11 +337,6 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
   const Actuator& act = config_.actuator;
   const double* xd = tt.x_d;
   using DK = DualN<K>;
-  const auto variable = [](double value, int j) {  // z_j, or a shift of it
-    DK x(value);
-    x.d[j] = 1.0;
-    return x;
-  };
   const auto store = [&](int row, const DK& F) {
     for (int j = 0; j < K; ++j) J[row * K + j] = F.d[j];
   };
@@ -355,11 +358,6 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
     // with ∂/∂w = 0: the other slots are the same operations on the same numbers as with K.
     using DC = DualN<K - 1>;
     using D3 = DualN<3, DC>;
-    const auto control_variable = [](double value, int j) {
-      DC x(value);
-      x.d[j] = 1.0;
-      return x;
-    };
     const auto lift = [](const DC& x) {
       DK y(x.v);
       for (int j = 0; j < K - 1; ++j) y.d[j] = x.d[j];
@@ -369,18 +367,18 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
     Scratch<D3, kMaxRegressors> Y3;
     D3 s3, f3;
     for (int i = 0; i < n; ++i) {
-      e3[i] = D3(control_variable(z[i], i));
-      X3[i] = D3(control_variable(z[i] + xd[i], i));
+      e3[i] = D3(Seeded<DC>(z[i], i));
+      X3[i] = D3(Seeded<DC>(z[i] + xd[i], i));
       if (i + 1 < n) {
-        e3[i].d[0] = control_variable(z[i + 1], i + 1);
-        X3[i].d[0] = control_variable(z[i + 1] + xd[i + 1], i + 1);
+        e3[i].d[0] = Seeded<DC>(z[i + 1], i + 1);
+        X3[i].d[0] = Seeded<DC>(z[i + 1] + xd[i + 1], i + 1);
       } else {
         e3[i].d[1] = DC(1.0);
         X3[i].d[0] = DC(xd[n]);
         X3[i].d[1] = DC(1.0);
       }
     }
-    D3 theta3(control_variable(z[n], n));
+    D3 theta3(Seeded<DC>(z[n], n));
     theta3.d[2] = DC(1.0);
     const double minus_two_sigma2 = -2.0 * config_.controller.sigma2;
     D3 t3(t), log_eps3(tt.log_eps), eps3(tt.eps);
@@ -391,7 +389,7 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
     const int r = static_cast<int>(plant.regressors.size());
     Scratch<DK, kMaxRegressors> Y;
     for (int i = 0; i < r; ++i) Y[i] = lift(Y3[i].v);
-    const DK w = variable(z[n + 1], n + 1);
+    const DK w = Seeded<DK>(z[n + 1], n + 1);
     const DK u = act.hysteresis.c * lift(v3.v) + w;  // (4): u = c v + d1, with d1 = w the state
     const DK e_rate = highest(u, Y.data()) - xd[n];  // (13)
     const DK theta_rate = controller_.ThetaHatRate(lift(s3.v), lift(f3.v), t, tt.growth);  // (22)
@@ -406,10 +404,10 @@ void ClosedLoop::SizedJacobian(double t, const double* z, double* J, TimeTerms* 
   Scratch<DK, kMaxRegressors> Y;
   DK s, f;
   for (int i = 0; i < n; ++i) {
-    e[i] = variable(z[i], i);
-    X[i] = variable(z[i] + xd[i], i);
+    e[i] = Seeded<DK>(z[i], i);
+    X[i] = Seeded<DK>(z[i] + xd[i], i);
   }
-  const DK v = Control(e.data(), X.data(), variable(z[n], n), DK(t), DK(tt.log_eps), DK(tt.eps), Y.data(), &s,
+  const DK v = Control(e.data(), X.data(), Seeded<DK>(z[n], n), DK(t), DK(tt.log_eps), DK(tt.eps), Y.data(), &s,
                        &f);  // (21)
   const DK u = act.kind == ActuatorKind::kDeadZone ? act.dead_zone.Apply(v) : v;  // (3)
   store(n - 1, highest(u, Y.data()) - xd[n]);  // (13)
