@@ -72,7 +72,7 @@ void Point(const char* what, bool write) {
   const FaultPlan& plan = Plan();
   if (plan.at == 0 && !plan.trace) return;
   const long k = ++g_fault_points;
-  if (plan.trace) std::fprintf(stderr, "fault point %ld: %s\n", k, what);
+  if (plan.trace) std::fprintf(stderr, "fault point %ld: %s%s\n", k, what, write ? "" : " [no write]");
   if (plan.at == 0 || k < plan.at) return;
   if (!plan.enospc) {
     if (k == plan.at) std::raise(plan.signal);

@@ -28,7 +28,7 @@ class Damaged : public Error {
 // fault point. TRACKBOUND_FAULT_AT=N makes the N-th point (1-based) SIGKILL the process;
 // TRACKBOUND_FAULT_AT=N:enospc makes the first write at or after it fail like a full disk
 // instead, N:sigint and N:sigterm send that signal; TRACKBOUND_FAULT_TRACE=1 prints every point
-// ("fault point N: WHAT") to stderr.
+// ("fault point N: WHAT", with " [no write]" after a point where nothing is written) to stderr.
 void FaultPoint(const char* what);
 // A fault point where nothing is written: TRACKBOUND_FAULT_AT=N kills or signals there, and a
 // full disk injected at it fails the next write after it, if any.

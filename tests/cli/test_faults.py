@@ -39,14 +39,21 @@ UNSTABLE_ATTRS = {"created_utc"}
 UNSTABLE_SUMMARY = {"wall_s", "write_s", "runs_per_s", "output"}
 
 
-def run(cwd, *args, env=None, timeout=120):
+def run(cwd, *args, env=None, timeout=120, file_size_limit=None):
+    """trackbound ARGS in cwd. file_size_limit: RLIMIT_FSIZE in bytes, so that writes beyond it
+    really fail (the kernel refuses them with EFBIG, as a full disk refuses them with ENOSPC)."""
     full_env = dict(os.environ)
     for k in ("TRACKBOUND_FAULT_AT", "TRACKBOUND_FAULT_TRACE"):
         full_env.pop(k, None)
     if env:
         full_env.update(env)
+
+    def limited():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
+
     return subprocess.run([EXE, *args], capture_output=True, text=True, cwd=cwd, env=full_env,
-                          timeout=timeout)
+                          timeout=timeout, preexec_fn=limited if file_size_limit is not None else None)
 
 
 def fault_points(cwd, *args):
@@ -234,8 +241,7 @@ class FullDisk(Base):
     def test_a_write_failing_like_a_full_disk_then_resume(self):
         d = self.fresh_dir("enospc_count")
         points = fault_points(d, "run", STUDY, "-o", "out.h5", *ARGS)
-        # "results in place" writes nothing, and nothing is written after it.
-        writes = [k for k, what in points if what not in ("read rows", "read dataset", "open file", "results in place")]
+        writes = [k for k, what in points if not what.endswith(" [no write]")]
         failures = []
         for k in writes[:: max(1, len(writes) // SWEEP)] + writes[-3:]:
             d = self.fresh_dir(f"enospc_{k}")
@@ -420,16 +426,8 @@ class Defects(Base):
         partial = os.path.join(d, "out.h5.partial")
         with open(partial, "rb") as f:
             before = f.read()
-        limit = len(before) // 2
-
-        def limited():
-            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-
-        env = {k: v for k, v in os.environ.items() if not k.startswith("TRACKBOUND_FAULT")}
         for args in (["--resume", "out.h5"], ["-o", "fresh.h5"]):
-            p = subprocess.run([EXE, "run", STUDY, *args, *ARGS], capture_output=True, text=True, cwd=d,
-                               env=env, timeout=120, preexec_fn=limited)
+            p = run(d, "run", STUDY, *args, *ARGS, file_size_limit=len(before) // 2)
             self.assertEqual(p.returncode, 1, f"{args}: {p.returncode} {p.stderr[-300:]}")
             self.assertIn("error", p.stderr)
         with open(partial, "rb") as f:
@@ -468,16 +466,9 @@ class Defects(Base):
         # that h5py cannot open ("already open for write") was renamed into place, exit 0.
         here = os.path.dirname(os.path.abspath(__file__))
         planted = os.path.join(here, "..", "..", "studies", "falsify_planted.toml")
-
-        def limited():
-            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-            resource.setrlimit(resource.RLIMIT_FSIZE, (50000, 50000))
-
-        env = {k: v for k, v in os.environ.items() if not k.startswith("TRACKBOUND_FAULT")}
         for args in (["simulate", "--example", "2"], ["hysteresis"], ["falsify", planted, "--threads", "1"]):
             d = self.fresh_dir("d22")
-            p = subprocess.run([EXE, *args, "-o", "x.h5"], capture_output=True, text=True, cwd=d, env=env,
-                               timeout=120, preexec_fn=limited)
+            p = run(d, *args, "-o", "x.h5", file_size_limit=50000)
             self.assertEqual(p.returncode, 1, f"{args}: {p.returncode} {p.stderr[-300:]}")
             self.assertIn("File too large", p.stderr, args)
             self.assertEqual(os.listdir(d), [], args)
@@ -494,7 +485,6 @@ class Defects(Base):
 
     def test_d7_two_writers_never_share_a_file(self):
         d = self.fresh_dir("d7")
-        import fcntl
         with open(os.path.join(d, "out.h5.lock"), "w") as held:
             fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
             for extra in ([], ["--force"]):
