@@ -56,7 +56,7 @@ std::vector<std::size_t> EnvelopeIndices(std::size_t grid_size, int points) {
   return idx;
 }
 
-double DecayRate(const std::vector<double>& t, const std::vector<double>& e, double t0) {
+double DecayRate(std::span<const double> t, std::span<const double> e, double t0) {
   std::vector<double> env(e.size());
   double running = 0.0;
   for (std::size_t i = e.size(); i-- > 0;) {
@@ -105,8 +105,6 @@ class SimulationObserver : public StepObserver {
         trace_(trace), n_(loop.order()), z_(static_cast<std::size_t>(loop.state_size())),
         z_dot_(static_cast<std::size_t>(loop.state_size())) {
     sum_.grid_e_norm.assign(grid.size(), kNaN);
-    ts_.reserve(grid.size());
-    es_.reserve(grid.size());
     pb_norm_ = loop.controller().PB().norm();
     eps_horizon_ = loop.controller().BoundaryLayer(grid.back());
   }
@@ -162,8 +160,7 @@ class SimulationObserver : public StepObserver {
   }
 
   double last_output_time() const { return prev_t_; }
-  const std::vector<double>& grid_t() const { return ts_; }
-  const std::vector<double>& grid_e() const { return es_; }
+  std::size_t outputs() const { return next_; }  // output times reached: grid[0, outputs())
   double int_te = 0.0, int_e2 = 0.0, int_v2 = 0.0;
 
  private:
@@ -172,15 +169,13 @@ class SimulationObserver : public StepObserver {
   void Output(std::size_t i, const double* z, const ErrorPoint& p) {
     const double t = grid_[i];
     const double e_norm = p.e_norm.v;
-    if (!ts_.empty()) {
+    if (i > 0) {
       const double dt = t - prev_t_;
       int_te += 0.5 * dt * (prev_t_ * prev_e_ + t * e_norm);
       int_e2 += 0.5 * dt * (prev_e_ * prev_e_ + e_norm * e_norm);
     }
     prev_t_ = t;
     prev_e_ = e_norm;
-    ts_.push_back(t);
-    es_.push_back(e_norm);
     sum_.grid_e_norm[i] = e_norm;
     if (std::isnan(sum_.t_switching)) {
       // The integrator resolves s = PB·e only to ‖PB‖ times its per-step allowance of e.
@@ -232,8 +227,7 @@ class SimulationObserver : public StepObserver {
   double pb_norm_ = 0.0;
   double eps_horizon_ = 0.0;  // ε at the last output time, the smallest ε of the grid
   std::vector<double> z_, z_dot_;
-  std::size_t next_ = 1;
-  std::vector<double> ts_, es_;
+  std::size_t next_ = 1;  // the next output time (outputs 0 .. next_ - 1 are done)
   double prev_t_ = 0.0, prev_e_ = 0.0;  // the last output time and its ‖e‖
   Dual prev_v_;                          // v and dv/dt at the last step end
   double prev_t_step_ = 0.0;
@@ -253,7 +247,10 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
     *trace = Trace{};
     trace->n = loop.order();
   }
-  const std::vector<double> grid = OutputGrid(options.horizon, options.output_dt);
+  // Built in place and viewed by the observer and the checker: no copy of a grid, a window array
+  // or the record is made per run (they were a tenth of an Example 2 run, allocation included).
+  sum.grid_t = OutputGrid(options.horizon, options.output_dt);
+  const std::vector<double>& grid = sum.grid_t;
   TrajectorySettings settings;
   settings.sigma1 = loop.config().controller.sigma1;
   settings.transient = options.transient;
@@ -269,8 +266,7 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
       IntegrateSteps(system, loop.InitialState(), grid.front(), grid.back(), options.integrator, observer);
   sum.status = r.status;
   sum.stats = r.stats;
-  sum.trajectory = checker.record();
-  sum.grid_t = grid;
+  sum.trajectory = std::move(checker).TakeRecord();
   sum.e_norm_final = sum.trajectory.e_norm_last;
   sum.theta_hat_final = sum.trajectory.theta_hat_last;
   const Eigen::VectorXd z0 = loop.InitialState();
@@ -279,7 +275,9 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
   sum.v2_integral = observer.int_v2;
   const double t_last = observer.last_output_time();
   sum.rms = t_last > 0.0 ? std::sqrt(observer.int_e2 / t_last) : 0.0;
-  sum.decay_rate = DecayRate(observer.grid_t(), observer.grid_e(), options.transient);
+  const std::size_t reached = observer.outputs();
+  sum.decay_rate = DecayRate(std::span(grid).first(reached), std::span(sum.grid_e_norm).first(reached),
+                             options.transient);
   for (std::size_t i : EnvelopeIndices(grid.size(), options.envelope_points)) {
     sum.envelope.push_back(sum.grid_e_norm[i]);
   }

@@ -2,6 +2,7 @@
 // One closed-loop simulation: integrate, evaluate every signal on an output grid, check (34).
 
 #include <limits>
+#include <span>
 #include <vector>
 
 #include "core/bounds.hpp"
@@ -89,7 +90,7 @@ std::vector<double> OutputGrid(double horizon, double dt);
 std::vector<std::size_t> EnvelopeIndices(std::size_t grid_size, int points);
 // The empirical decay rate of RunSummary::decay_rate: minus the least-squares slope of the log of
 // the suffix maximum of e (‖e‖ on the grid t) against t, over t ≥ t0; NaN with fewer than 3 points.
-double DecayRate(const std::vector<double>& t, const std::vector<double>& e, double t0);
+double DecayRate(std::span<const double> t, std::span<const double> e, double t0);
 
 // A loop as an OdeSystem for Integrate(). It keeps the time terms of the last time it was asked
 // about (ClosedLoop::TimeTerms), so it belongs to one simulation and one thread; the loop itself

@@ -133,7 +133,7 @@ void TrajectoryChecker::CountError(const ErrorValues& x) {
   const double growth = p.e_norm.v > 0.0 ? scaled / p.e_norm.v : std::exp(s_.sigma1 * p.t);
   last_floor_ = ErrorFloor(p.e, p.e_norm.v, s_.rtol, s_.atol);
   const double floor = last_floor_ * growth;
-  const std::vector<double>& w = s_.windows;
+  const std::span<const double> w = s_.windows;
   while (window_ + 1 < record_.window_max.size() && p.t > w[window_ + 1]) ++window_;
   while (window_ > 0 && p.t < w[window_]) --window_;
   const auto raise_window = [&](std::size_t k) {

@@ -16,6 +16,7 @@
 
 #include <functional>
 #include <limits>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -46,7 +47,9 @@ struct TrajectorySettings {
   double rtol = 1e-6, atol = 1e-9;  // of the run (the integrator's): floor and invariant tolerances
   double deviation_band = std::numeric_limits<double>::quiet_NaN();  // ClosedLoop::DeviationBand
   bool hysteresis = false;  // the deviation is Lemma 1's (else Lemma 2's, if a band is given)
-  std::vector<double> windows;  // the output grid: window k is [windows[k], windows[k + 1]]
+  // The output grid: window k is [windows[k], windows[k + 1]]. A view: the grid must outlive the
+  // checker.
+  std::span<const double> windows;
 };
 
 // A supremum and where it is attained.
@@ -126,6 +129,7 @@ class TrajectoryChecker {
   void Step(const CheckPoint& b, const ErrorAt& at, const CheckAt& check);
 
   const TrajectoryRecord& record() const { return record_; }
+  TrajectoryRecord TakeRecord() && { return std::move(record_); }
 
  private:
   // The quantities of ‖e‖, then those of the control.

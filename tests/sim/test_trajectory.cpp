@@ -26,13 +26,16 @@ CheckPoint Point(double t, double theta_hat = 1.0, double deviation = 0.0) {
   return p;
 }
 
+// Window k is [k, k + 1] s.
+const std::vector<double> kWindows = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
+
 TrajectorySettings Settings() {
   TrajectorySettings s;
   s.sigma1 = 0.0;
   s.transient = 4.0;
   s.rtol = 1e-6;
   s.atol = 1e-9;
-  for (int k = 0; k <= 10; ++k) s.windows.push_back(k);
+  s.windows = kWindows;
   return s;
 }
 
