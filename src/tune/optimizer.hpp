@@ -53,6 +53,9 @@ struct EvaluationResult {
   bool failed = false;
   std::string message;
   bool stop = false;  // end the whole search after this evaluation (e.g. a confirmed counterexample)
+  // Simulations run for it on this rank (informational: with stop_at_failure and more than one
+  // thread it depends on timing, so nothing stored depends on it).
+  long runs = 0;
 };
 using MinimaxProblem = std::function<EvaluationResult(const std::vector<double>& x)>;
 

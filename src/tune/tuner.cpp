@@ -4,6 +4,7 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 
@@ -128,18 +129,33 @@ ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const Cl
 }  // namespace
 
 EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, const ScenarioSet& set,
-                                const std::vector<double>& x, int threads, Distributor* dist) {
+                                const std::vector<double>& x, int threads, Distributor* dist,
+                                bool stop_at_failure) {
   const ControllerParams design = ApplyDesign(study.base.controller, spec, x);
   const std::size_t n = set.configs.size();
   std::vector<ScenarioValue> values(n);
   const std::vector<std::size_t> mine = LocalItems(dist, n);
+  // The lowest scenario index that failed on this rank so far (n: none).
+  std::atomic<std::size_t> lowest_failed{n};
+  std::atomic<long> runs{0};
   tbb::task_arena arena(threads > 0 ? threads : tbb::info::default_concurrency());
   arena.execute([&] {
     tbb::parallel_for(std::size_t{0}, mine.size(), [&](std::size_t k) {
       const std::size_t i = mine[k];
+      if (stop_at_failure && i > lowest_failed.load()) {
+        values[i].failed = true;
+        values[i].message = "not run: a scenario before it failed";
+        return;
+      }
       ControllerParams p = design;
       p.theta_hat0 = set.configs[i].controller.theta_hat0;  // a sampled θ̂(0) stays the scenario's
       values[i] = RunScenario(study, spec, set.configs[i], p);
+      ++runs;
+      if (values[i].failed) {
+        std::size_t seen = lowest_failed.load();
+        while (i < seen && !lowest_failed.compare_exchange_weak(seen, i)) {
+        }
+      }
     });
   });
   // Every rank needs every value: each rank's optimizer takes the same step.
@@ -161,6 +177,7 @@ EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, co
         values[i].message = u.GetString();
       });
   EvaluationResult r;
+  r.runs = runs.load();
   for (const ScenarioValue& v : values) {
     if (v.failed) {
       r.failed = true;
@@ -186,7 +203,7 @@ TuneOutcome Tune(const StudySpec& study, const TuneSpec& spec, int threads, Dist
   out.optimization = MinimizeMax(
       spec.variables,
       [&](const std::vector<double>& x) {
-        EvaluationResult r = EvaluateDesign(study, spec, in_sample, x, threads, dist);
+        EvaluationResult r = EvaluateDesign(study, spec, in_sample, x, threads, dist, /*stop_at_failure=*/true);
         if (progress) progress(std::min(++evaluations, total), total);
         return r;
       },

@@ -49,11 +49,18 @@ struct ScenarioSet {
 ScenarioSet MakeScenarios(const StudySpec& study, std::uint64_t count, std::uint64_t seed);
 
 // J_i for every scenario (and the v_max constraints); a scenario whose simulation fails, or a
-// design whose (15) has no solution, fails the whole evaluation. Parallel over scenarios.
-// With a Distributor, scenario i runs on rank i % size and every rank gets every value, so each
-// rank's optimizer takes the same steps.
+// design whose (15) has no solution, fails the whole evaluation, and its message is that of the
+// lowest failed scenario. Parallel over scenarios. With a Distributor, scenario i runs on rank
+// i % size and every rank gets every value, so each rank's optimizer takes the same steps.
+//
+// With stop_at_failure (the search), a scenario is not run once one of a lower index has failed
+// on the same rank; it is marked failed, "not run". The optimizer treats a failed evaluation the
+// same whatever its values (optimizer.hpp), and the lowest failed scenario is run in any case
+// (nothing below it fails, so nothing stops it), so the result is the same for any thread count
+// and any number of ranks. The checks of the outcome (Tune) run every scenario.
 EvaluationResult EvaluateDesign(const StudySpec& study, const TuneSpec& spec, const ScenarioSet& set,
-                                const std::vector<double>& x, int threads, Distributor* dist = nullptr);
+                                const std::vector<double>& x, int threads, Distributor* dist = nullptr,
+                                bool stop_at_failure = false);
 
 struct TuneOutcome {
   OptimizationResult optimization;

@@ -125,8 +125,12 @@ class MpiTest(unittest.TestCase):
     def test_tune_is_the_same_on_two_ranks(self):
         with open(os.path.join(STUDIES, "quick.toml")) as f:
             text = f.read()
+        # A step budget of 500 makes 7 of the 12 candidates fail on some scenario (on different
+        # ones): the search stops a candidate at its first failure, on each rank apart, and the
+        # failures it reports must still be the same.
         text += ('\n[tune]\nvariables = ["sigma1", "sigma2", "gamma"]\nsigma1 = [0.005, 0.05]\n'
-                 'sigma2_gap = [0.001, 0.3]\ngamma = [0.5, 20]\nscenarios = 5\nmax_evaluations = 12\n')
+                 'sigma2_gap = [0.001, 0.3]\ngamma = [0.5, 20]\nscenarios = 5\nmax_evaluations = 12\n'
+                 'scenario_max_steps = 500\n')
         study = os.path.join(WORK, "mpi_tune.toml")
         with open(study, "w") as f:
             f.write(text)
@@ -141,6 +145,9 @@ class MpiTest(unittest.TestCase):
             for name in f["history"]:
                 if name != "seconds":
                     np.testing.assert_array_equal(f["history"][name][:], g["history"][name][:], err_msg=name)
+            failures = json.loads(f["history"].attrs["failures_json"])
+            self.assertTrue(0 < len(failures) < 12, failures)
+            self.assertEqual(failures, json.loads(g["history"].attrs["failures_json"]))
 
     def test_falsify_is_the_same_on_two_ranks(self):
         study = os.path.join(STUDIES, "falsify_planted.toml")

@@ -84,6 +84,33 @@ TEST_CASE("A scenario over its step budget makes the candidate infeasible, and i
                       Contains("scenario_max_steps") && Contains("1 <= scenario_max_steps"));
 }
 
+TEST_CASE("The search stops a failed candidate at its first failure, with the same result", "[tune_file]") {
+  // Four scenarios, each over a step budget of 20: the candidate fails on scenario 0 already.
+  const StudySpec s = io::ParseStudy(kBase + "[simulation]\nhorizon = 2\n[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\n"
+                                             "scenarios = 4\nscenario_max_steps = 20\n", "t.toml");
+  const std::optional<TuneSpec> t = io::ParseTune(s, "t.toml");
+  REQUIRE(t.has_value());
+  const ScenarioSet set = MakeScenarios(s, 4, s.seed);
+  const EvaluationResult all = EvaluateDesign(s, *t, set, {4.0}, 1);
+  CHECK(all.failed);
+  CHECK(all.runs == 4);
+  for (int threads : {1, 2}) {
+    const EvaluationResult first = EvaluateDesign(s, *t, set, {4.0}, threads, nullptr, /*stop_at_failure=*/true);
+    CHECK(first.failed);
+    CHECK(first.message == all.message);  // the lowest failed scenario's, whatever ran after it
+    CHECK(first.values.size() == 4);
+    CHECK(first.runs >= 1);
+    if (threads == 1) CHECK(first.runs == 1);
+  }
+  // A candidate that does not fail runs every scenario either way, with the same values.
+  TuneSpec unlimited = *t;
+  unlimited.scenario_max_steps = 0;
+  const EvaluationResult ok = EvaluateDesign(s, unlimited, set, {4.0}, 2, nullptr, /*stop_at_failure=*/true);
+  CHECK_FALSE(ok.failed);
+  CHECK(ok.runs == 4);
+  CHECK(ok.values == EvaluateDesign(s, unlimited, set, {4.0}, 1).values);
+}
+
 TEST_CASE("A design that failed on a fresh scenario has no out-of-sample worst case, ratio or gap", "[tune_file]") {
   const StudySpec s = io::ParseStudy(kBase + "[tune]\nvariables = [\"gamma\"]\ngamma = [1, 9]\n", "t.toml");
   const std::optional<TuneSpec> t = io::ParseTune(s, "t.toml");
