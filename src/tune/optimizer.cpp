@@ -7,6 +7,7 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <map>
 
 #include "core/validate.hpp"
 
@@ -63,6 +64,10 @@ struct Search {
   std::vector<double> last_z;
   EvaluationResult last;
   std::size_t num_values = 0, num_constraints = 0;
+  // Every point evaluated (user units): a point asked for again (the local phase starts at the
+  // global phase's best) is not simulated again. The problem is deterministic, so the result is
+  // the same; the history records the request with the first result.
+  std::map<std::vector<double>, EvaluationResult> evaluated;
 
   std::vector<double> ToUser(const double* z) const {
     std::vector<double> x(variables->size());
@@ -75,7 +80,13 @@ struct Search {
     if (last_z.size() == n && std::equal(last_z.begin(), last_z.end(), z)) return last;
     const std::vector<double> x = ToUser(z);
     const auto start = std::chrono::steady_clock::now();
-    last = (*problem)(x);
+    const auto seen = evaluated.find(x);
+    if (seen != evaluated.end()) {
+      last = seen->second;
+    } else {
+      last = (*problem)(x);
+      evaluated.emplace(x, last);
+    }
     last_z.assign(z, z + n);
     EvaluationRecord rec;
     rec.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -1,7 +1,9 @@
 // The NLopt minimax wrapper on problems with known optima.
 
 #include <catch2/catch.hpp>
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <stdexcept>
 
 #include "core/validate.hpp"
@@ -45,6 +47,28 @@ TEST_CASE("Epigraph minimax: ISRES then COBYLA with vector constraints", "[tune]
   CHECK(r.best_objective == Approx(1.0).margin(5e-3));
   CHECK(std::abs(r.best_x[0]) < 1e-2);
   CHECK(std::abs(r.best_x[1]) < 1e-2);
+}
+
+TEST_CASE("A point asked for again is not evaluated again", "[tune]") {
+  // The local phase starts at the global phase's best point, which NLopt then asks for again.
+  std::map<std::vector<double>, int> calls;
+  const auto counted = [&](const std::vector<double>& x) {
+    ++calls[x];
+    return ThreeBowls(x);
+  };
+  OptimizerOptions o;
+  o.max_evaluations = 60;
+  const OptimizationResult r = MinimizeMax(kBox, counted, o);
+  std::map<std::vector<double>, int> asked;
+  for (const EvaluationRecord& e : r.history) ++asked[e.x];
+  REQUIRE(asked.size() < r.history.size());  // some point was asked for twice
+  CHECK(calls.size() == asked.size());
+  for (const auto& [x, n] : calls) CHECK(n == 1);
+  // Each repeated request has the first one's result.
+  for (const EvaluationRecord& e : r.history) {
+    const EvaluationResult f = ThreeBowls(e.x);
+    CHECK(e.objective == *std::max_element(f.values.begin(), f.values.end()));
+  }
 }
 
 TEST_CASE("Log-scale variables are searched in log x", "[tune]") {
