@@ -247,8 +247,8 @@ RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
     *trace = Trace{};
     trace->n = loop.order();
   }
-  // Built in place and viewed by the observer and the checker: no copy of a grid, a window array
-  // or the record is made per run (they were a tenth of an Example 2 run, allocation included).
+  // Built in place and viewed by the observer and the checker: no copy of the grid, a window
+  // array or the record is made per run.
   sum.grid_t = OutputGrid(options.horizon, options.output_dt);
   const std::vector<double>& grid = sum.grid_t;
   TrajectorySettings settings;
