@@ -182,6 +182,13 @@ int RunStudyCommand(const RunArgs& args) {
       std::fprintf(stderr, "resuming: %llu of %llu samples were finished\n",
                    static_cast<unsigned long long>(options.first), static_cast<unsigned long long>(spec.samples));
     }
+    if (!resume_from.empty() && writer->rows_unreadable() > 0) {
+      // Said even with -q: the partial was damaged, and work is done again.
+      std::fprintf(stderr,
+                   "resuming: %llu more samples were finished but do not read back (a chunk of the partial "
+                   "was left half-written when the run was killed, or damaged since); they are run again\n",
+                   static_cast<unsigned long long>(writer->rows_unreadable()));
+    }
     if (Distributed() && !args.quiet) {
       std::fprintf(stderr, "MPI: %d ranks x %d threads; rank 0 writes\n", Dist()->size(), threads);
     }

@@ -433,6 +433,17 @@ std::vector<double> Group::ReadRows(const std::string& name, std::size_t first,
   return out;
 }
 
+std::size_t Group::Rows(const std::string& name) const {
+  const Object ds = OpenDataset(name);
+  const hid_t space = H5Dget_space(ds.id());
+  hsize_t dims[2] = {0, 0};
+  const int rank = H5Sget_simple_extent_ndims(space);
+  if (rank >= 1 && rank <= 2) H5Sget_simple_extent_dims(space, dims, nullptr);
+  H5Sclose(space);
+  if (rank < 1 || rank > 2) throw Error("HDF5: dataset " + name + " is not 1-D or 2-D");
+  return static_cast<std::size_t>(dims[0]);
+}
+
 std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* cols) const {
   Point("read dataset", false);
   Object ds(Check(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), "open dataset " + name));

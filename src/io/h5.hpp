@@ -106,6 +106,8 @@ class Group : public Object {
   Object OpenDataset(const std::string& name, std::size_t cache_bytes = 1 << 20) const;
   // Reads rows [first, first + count) of a 1-D or 2-D dataset, row-major.
   std::vector<double> ReadRows(const std::string& name, std::size_t first, std::size_t count) const;
+  // The number of rows of a 1-D or 2-D dataset (its first dimension), read from its metadata.
+  std::size_t Rows(const std::string& name) const;
   // Reads a 1-D or 2-D dataset; *cols is 0 for 1-D.
   std::vector<double> ReadDataset(const std::string& name, std::size_t* cols = nullptr) const;
   bool Has(const std::string& name) const;

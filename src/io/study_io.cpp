@@ -76,6 +76,7 @@ struct StudyWriter::Impl {
   std::vector<std::uint64_t> finite_count;
   std::vector<double> env_min, env_max;
   std::uint64_t first_missing = 0;
+  std::uint64_t rows_unreadable = 0;  // finished rows of the resumed file that did not read back
   bool finished = false;
   bool in_finish = false;  // the file written to is the final one (Finish)
   double write_s = 0.0;  // time spent in Write (datasets, envelope histograms, flush)
@@ -142,30 +143,58 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
                        "); refusing to resume. Violated constraint: the same study file");
   }
   const h5::Group os = old.OpenGroup("samples");
-  const std::vector<double> index = os.ReadDataset("index");
-  const std::vector<double> cls = os.ReadDataset("class");
-  if (index.size() != study.samples || cls.size() != study.samples) {
+  if (os.Rows("index") != study.samples || os.Rows("class") != study.samples) {
     throw h5::Damaged(old_path, "its per-sample datasets do not have the study's " +
                                     std::to_string(study.samples) + " rows");
   }
-  const std::uint64_t k = FinishedRows(index, cls);
-  first_missing = k;
-  const auto copy = [&](const h5::Group& from, const std::string& name, const h5::Object& to) {
-    for (std::uint64_t r = 0; r < k; r += 4096) {
-      const std::size_t count = static_cast<std::size_t>(std::min<std::uint64_t>(4096, k - r));
-      h5::Group::WriteRows(to, static_cast<std::size_t>(r), from.ReadRows(name, static_cast<std::size_t>(r), count));
+  // Each batch rewrites, in place, the chunks its rows share with rows written before (the
+  // envelope's chunks, always: their size never changes). A process killed inside that write
+  // can leave such a chunk torn, and its checksum then fails: the finished rows in it cannot be
+  // read back. So the rows are copied in blocks of whole chunks (every chunk here holds 512 or
+  // 1024 rows), and only up to the first block that reads back in every dataset; the finished
+  // rows after it are run again. The runs are deterministic, so the resumed file is the same.
+  constexpr std::uint64_t kBlock = 1024;
+  const auto prefix = [&](const std::string& name) {
+    std::vector<double> out;
+    for (std::uint64_t r = 0; r < study.samples; r += kBlock) {
+      const std::size_t count = static_cast<std::size_t>(std::min<std::uint64_t>(kBlock, study.samples - r));
+      try {
+        const std::vector<double> rows = os.ReadRows(name, static_cast<std::size_t>(r), count);
+        out.insert(out.end(), rows.begin(), rows.end());
+      } catch (const h5::Damaged&) {
+        break;
+      }
     }
+    return out;
   };
-  for (std::size_t p = 0; p < parameter_names.size(); ++p) copy(os, parameter_names[p], parameter_sets[p]);
-  for (std::size_t c = 0; c < SampleMetrics().size(); ++c) copy(os, SampleMetrics()[c].name, column_sets[c]);
-  copy(old.OpenGroup("timing"), "wall_s", wall_set);
+  const std::uint64_t done = FinishedRows(prefix("index"), prefix("class"));
+  const h5::Group timing = old.OpenGroup("timing");
   const h5::Group env = old.OpenGroup("envelope");
-  for (std::uint64_t r = 0; r < k; r += 512) {
-    const std::size_t count = static_cast<std::size_t>(std::min<std::uint64_t>(512, k - r));
-    const std::vector<double> rows = env.ReadRows("e_norm_samples", static_cast<std::size_t>(r), count);
-    h5::Group::WriteRows(envelope_set, static_cast<std::size_t>(r), rows);
-    AccumulateRows(rows);
+  std::uint64_t k = 0;
+  std::vector<std::vector<double>> columns;
+  while (k < done) {
+    const std::size_t first = static_cast<std::size_t>(k);
+    const std::size_t count = static_cast<std::size_t>(std::min<std::uint64_t>(kBlock, done - k));
+    columns.clear();
+    std::vector<double> envelope;
+    try {
+      for (const std::string& name : parameter_names) columns.push_back(os.ReadRows(name, first, count));
+      for (const Metric& c : SampleMetrics()) columns.push_back(os.ReadRows(c.name, first, count));
+      columns.push_back(timing.ReadRows("wall_s", first, count));
+      envelope = env.ReadRows("e_norm_samples", first, count);
+    } catch (const h5::Damaged&) {
+      break;  // a torn chunk: this block and the rows after it are run again
+    }
+    std::size_t i = 0;
+    for (const h5::Object& set : parameter_sets) h5::Group::WriteRows(set, first, columns[i++]);
+    for (const h5::Object& set : column_sets) h5::Group::WriteRows(set, first, columns[i++]);
+    h5::Group::WriteRows(wall_set, first, columns[i++]);
+    h5::Group::WriteRows(envelope_set, first, envelope);
+    AccumulateRows(envelope);
+    k += count;
   }
+  first_missing = k;
+  rows_unreadable = done - k;
 }
 
 
@@ -240,6 +269,7 @@ void StudyWriter::Impl::CreateLayout(const std::string& file_path) {
 }
 
 std::uint64_t StudyWriter::first_missing() const { return impl_->first_missing; }
+std::uint64_t StudyWriter::rows_unreadable() const { return impl_->rows_unreadable; }
 const std::string& StudyWriter::partial_path() const { return impl_->tmp; }
 
 StudyWriter::StudyWriter(const std::string& path, const StudySpec& spec, int threads,

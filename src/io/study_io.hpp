@@ -23,9 +23,12 @@ class StudyWriter : public StudySink {
   // Creates path + ".partial" with the study's metadata and all per-sample datasets (NaN-filled).
   // With resume_from (an interrupted or killed run's partial file of the same study, checked by
   // hash), the rows it finished are copied over first; first_missing() says where to go on.
+  // Finished rows that do not read back (a chunk torn by a kill: its checksum fails) are not
+  // copied, nor any after them; rows_unreadable() counts them, and they are run again.
   StudyWriter(const std::string& path, const StudySpec& spec, int threads,
               const std::string& resume_from = "");
   std::uint64_t first_missing() const;
+  std::uint64_t rows_unreadable() const;
   const std::string& partial_path() const;
   ~StudyWriter() override;
   void Write(std::span<const SampleResult> batch) override;

@@ -351,6 +351,29 @@ class Damaged(Base):
                 f.write(b"\xde\xad\xbe\xef" * 16)
             self.check_all(d, "out.h5.partial", f"bytes damaged at {offset}")
 
+    def test_a_torn_chunk_of_finished_rows_is_run_again(self):
+        # A batch rewrites in place the chunks its rows share with earlier rows, and a kill inside
+        # that write can leave one torn (seen in CI: the envelope's chunk, checksum failed, resume
+        # refused). Damaging the middle of such a chunk of a killed partial is the same state:
+        # the resume keeps what reads back, says how many finished rows it runs again, and ends
+        # with the uninterrupted run's file.
+        for dataset in ("envelope/e_norm_samples", "samples/ratio_certified"):
+            d = self.fresh_dir("torn_" + dataset.replace("/", "_"))
+            partial = self.killed_partial(d)
+            with h5py.File(partial, "r", swmr=True) as f:
+                finished = int(np.sum(f["samples/index"][:] >= 0))
+                info = f[dataset].id.get_chunk_info(0)
+            self.assertGreater(finished, 0)
+            with open(partial, "r+b") as f:
+                f.seek(info.byte_offset + info.size // 2)
+                f.write(b"\xde\xad\xbe\xef" * 4)
+            p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS)
+            self.assertEqual(p.returncode, 0, f"{dataset}: {p.stderr}")
+            self.assertIn(f"resuming: {finished} more samples were finished but do not read back", p.stderr)
+            self.assertNotIn("HDF5-DIAG", p.stderr)
+            self.assertEqual(differences(self.reference, os.path.join(d, "out.h5")), [], dataset)
+            self.assertEqual(sorted(set(os.listdir(d)) - {"probe.h5"}), ["out.h5"], dataset)  # probe: fault_points
+
     def test_damaged_complete_file(self):
         d = self.fresh_dir("damaged_final")
         shutil.copy(self.reference, os.path.join(d, "final.h5"))
