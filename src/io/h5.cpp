@@ -433,29 +433,32 @@ std::vector<double> Group::ReadRows(const std::string& name, std::size_t first,
   return out;
 }
 
-std::size_t Group::Rows(const std::string& name) const {
-  const Object ds = OpenDataset(name);
-  const hid_t space = H5Dget_space(ds.id());
-  hsize_t dims[2] = {0, 0};
+namespace {
+// The rank (1 or 2) of dataset `ds` and its dimensions into dims (dims[1] = 1 for 1-D); Error
+// naming the dataset for any other rank.
+int Shape(hid_t ds, const std::string& name, hsize_t dims[2]) {
+  const hid_t space = H5Dget_space(ds);
+  dims[0] = 0;
+  dims[1] = 1;
   const int rank = H5Sget_simple_extent_ndims(space);
   if (rank >= 1 && rank <= 2) H5Sget_simple_extent_dims(space, dims, nullptr);
   H5Sclose(space);
   if (rank < 1 || rank > 2) throw Error("HDF5: dataset " + name + " is not 1-D or 2-D");
+  return rank;
+}
+}  // namespace
+
+std::size_t Group::Rows(const std::string& name) const {
+  hsize_t dims[2];
+  Shape(OpenDataset(name).id(), name, dims);
   return static_cast<std::size_t>(dims[0]);
 }
 
 std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* cols) const {
   Point("read dataset", false);
   Object ds(Check(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), "open dataset " + name));
-  const hid_t space = H5Dget_space(ds.id());
-  hsize_t dims[2] = {0, 1};
-  const int rank = H5Sget_simple_extent_ndims(space);
-  if (rank < 1 || rank > 2) {
-    H5Sclose(space);
-    throw Error("HDF5: dataset " + name + " is not 1-D or 2-D");
-  }
-  H5Sget_simple_extent_dims(space, dims, nullptr);
-  H5Sclose(space);
+  hsize_t dims[2];
+  const int rank = Shape(ds.id(), name, dims);
   std::vector<double> out(static_cast<std::size_t>(dims[0] * (rank == 2 ? dims[1] : 1)));
   if (!out.empty()) {
     const herr_t st = IsInteger(ds.id())
