@@ -24,8 +24,10 @@
 namespace trackbound::io {
 
 namespace {
-// Chunk caches while writing: a 1-D column chunk is 1024 rows (8 kB), an envelope chunk one
-// batch of 512 rows; the caches hold a few chunks and no more, so memory does not grow with N.
+// Chunks: a 1-D column chunk is 1024 rows (8 kB), an envelope chunk one batch of 512 rows. The
+// chunk caches while writing hold a few chunks and no more, so memory does not grow with N.
+constexpr std::size_t kColumnChunkRows = 1024;
+constexpr std::size_t kEnvelopeChunkRows = 512;
 constexpr std::size_t kColumnCache = 32u << 10;
 constexpr std::size_t kEnvelopeCache = 1u << 20;
 }  // namespace
@@ -150,10 +152,11 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
   // Each batch rewrites, in place, the chunks its rows share with rows written before (the
   // envelope's chunks, always: their size never changes). A process killed inside that write
   // can leave such a chunk torn, and its checksum then fails: the finished rows in it cannot be
-  // read back. So the rows are copied in blocks of whole chunks (every chunk here holds 512 or
-  // 1024 rows), and only up to the first block that reads back in every dataset; the finished
-  // rows after it are run again. The runs are deterministic, so the resumed file is the same.
-  constexpr std::uint64_t kBlock = 1024;
+  // read back. So the rows are copied in blocks of whole chunks, and only up to the first block
+  // that reads back in every dataset; the finished rows after it are run again. The runs are
+  // deterministic, so the resumed file is the same.
+  constexpr std::uint64_t kBlock = kColumnChunkRows;
+  static_assert(kBlock % kEnvelopeChunkRows == 0, "a block is whole chunks of every dataset");
   const auto prefix = [&](const std::string& name) {
     std::vector<double> out;
     for (std::uint64_t r = 0; r < study.samples; r += kBlock) {
@@ -235,7 +238,8 @@ void StudyWriter::Impl::CreateLayout(const std::string& file_path) {
     const std::string desc = i < st.parameters.size()
                                  ? "sampled " + Describe(st.parameters[i].distribution)
                                  : "sampled noise rms " + Describe(st.noise.rms);
-    parameter_sets.push_back(samples.CreateDataset(parameter_names[i], n, 0, "", desc, 1024, 0, kColumnCache));
+    parameter_sets.push_back(
+        samples.CreateDataset(parameter_names[i], n, 0, "", desc, kColumnChunkRows, 0, kColumnCache));
     parameter_sets.back().SetAttribute("role", "parameter");
   }
   for (const Metric& c : SampleMetrics()) {
@@ -243,8 +247,8 @@ void StudyWriter::Impl::CreateLayout(const std::string& file_path) {
     std::string description = c.description;
     const std::size_t nan_none = description.find("NaN: none");
     if (integer && nan_none != std::string::npos) description.replace(nan_none, 3, "-1");  // its "none"
-    column_sets.push_back(samples.CreateDataset(c.name, n, 0, c.units, description, 1024, 0, kColumnCache,
-                                                integer));
+    column_sets.push_back(samples.CreateDataset(c.name, n, 0, c.units, description, kColumnChunkRows, 0,
+                                                kColumnCache, integer));
     column_sets.back().SetAttribute("role", SampleColumnRole(parameter_names, c.name));
     const std::vector<std::string> codes = CodeNames(c.name);
     if (!codes.empty()) column_sets.back().SetAttribute("codes", codes);
@@ -255,17 +259,19 @@ void StudyWriter::Impl::CreateLayout(const std::string& file_path) {
   std::vector<double> env_t;
   for (std::size_t i : envelope_index) env_t.push_back(grid[i]);
   env.WriteDataset("t", env_t, "s", "common time grid of the envelope");
-  // One chunk per batch of 512 rows, uncompressed: deflate left these values at 0.81 of their size
+  // One chunk per batch of kEnvelopeChunkRows rows, uncompressed: deflate left these values at 0.81 of their size
   // and was more than half of the time a study spent writing (docs/performance.md).
   envelope_set = env.CreateDataset("e_norm_samples", n, envelope_index.size(), "x",
                                    "||e(t)|| of every sample on the envelope grid (NaN past t_reached)",
-                                   512, 0, kEnvelopeCache, false, h5::Group::Storage::kUncompressed);
+                                   kEnvelopeChunkRows, 0, kEnvelopeCache, false,
+                                   h5::Group::Storage::kUncompressed);
   histogram.assign(envelope_index.size() * Impl::kBins, 0);
   finite_count.assign(envelope_index.size(), 0);
   env_min.assign(envelope_index.size(), std::numeric_limits<double>::infinity());
   env_max.assign(envelope_index.size(), -std::numeric_limits<double>::infinity());
   wall_set = file.CreateGroup("timing").CreateDataset(
-      "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart", 1024, 0, kColumnCache);
+      "wall_s", n, 0, "s", "wall time per sample (both runs); not reproducible, kept apart", kColumnChunkRows, 0,
+      kColumnCache);
 }
 
 std::uint64_t StudyWriter::first_missing() const { return impl_->first_missing; }
