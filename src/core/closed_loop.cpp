@@ -215,8 +215,9 @@ namespace {
 // Room for up to N values of T of which one evaluation uses the first n or r: unlike T[N] it does
 // not construct, that is zero, the others. The nested duals of the hysteresis' right-hand side and
 // Jacobian are 4 and 12 doubles each on Example 1 (16 before the Jacobian's inner pass dropped its
-// ∂/∂w slot), and zeroing their arrays (34 entries) was about 8% of an Example 1 run (callgrind; docs/performance.md). T is an implicit-lifetime type (its copy and
-// destructor are trivial), so the array of bytes provides its objects (C++20 [intro.object]).
+// ∂/∂w slot), and zeroing their arrays (34 entries) was about 8% of an Example 1 run (callgrind;
+// docs/performance.md). T is an implicit-lifetime type (its copy and destructor are trivial), so
+// the array of bytes provides its objects (C++20 [intro.object]).
 template <class T, int N>
 class Scratch {
   static_assert(std::is_trivially_copyable_v<T> && std::is_trivially_destructible_v<T>);
