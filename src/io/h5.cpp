@@ -121,6 +121,20 @@ std::string FileName(hid_t id) {
   if (H5Fget_name(id, buf, sizeof buf) < 0) return "?";
   return buf;
 }
+
+// The object `name` (a group or a dataset: `kind`) of `parent` opened as `id`. Where the open
+// failed although `parent` links to the object, its header did not read back (a damaged byte
+// fails HDF5's metadata checksum): Damaged, which the commands report as bad input. Without the
+// link the object is missing: Error.
+hid_t CheckOpen(hid_t id, hid_t parent, const std::string& name, const char* kind) {
+  if (id >= 0) return id;
+  const std::string reason = SystemReason();
+  if (H5Lexists(parent, name.c_str(), H5P_DEFAULT) > 0) {
+    throw Damaged(FileName(parent), std::string("cannot open ") + kind + " " + name +
+                                        (reason.empty() ? " (its object header does not read back)" : reason));
+  }
+  throw Error(std::string("HDF5: open ") + kind + " " + name + reason);
+}
 }  // namespace
 
 void FaultPoint(const char* what) { Point(what, true); }
@@ -277,7 +291,7 @@ Group Group::CreateGroup(const std::string& name) const {
 }
 
 Group Group::OpenGroup(const std::string& name) const {
-  return Group(Check(H5Gopen2(id(), name.c_str(), H5P_DEFAULT), "open group " + name));
+  return Group(CheckOpen(H5Gopen2(id(), name.c_str(), H5P_DEFAULT), id(), name, "group"));
 }
 
 bool Group::Has(const std::string& name) const {
@@ -403,7 +417,7 @@ Object Group::OpenDataset(const std::string& name, std::size_t cache_bytes) cons
   H5Pset_chunk_cache(dapl, 521, cache_bytes, 1.0);
   const hid_t ds = H5Dopen2(id(), name.c_str(), dapl);
   H5Pclose(dapl);
-  return Object(Check(ds, "open dataset " + name));
+  return Object(CheckOpen(ds, id(), name, "dataset"));
 }
 
 std::vector<double> Group::ReadRows(const std::string& name, std::size_t first,
@@ -456,7 +470,7 @@ std::size_t Group::Rows(const std::string& name) const {
 
 std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* cols) const {
   Point("read dataset", false);
-  Object ds(Check(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), "open dataset " + name));
+  Object ds(CheckOpen(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), id(), name, "dataset"));
   hsize_t dims[2];
   const int rank = Shape(ds.id(), name, dims);
   std::vector<double> out(static_cast<std::size_t>(dims[0] * (rank == 2 ? dims[1] : 1)));

@@ -52,9 +52,11 @@ Exit status: 0 on success, 2 when FILE.h5 is not a trackbound result.
 """
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import pathlib
 import re
 import shutil
 import sys
@@ -92,6 +94,30 @@ class NotOurs(Exception):
     """The input file is not a trackbound result this script can draw."""
 
 
+def raised_by_h5py(err):
+    """Whether err came from inside h5py: HDF5 could not read an object or a chunk of the file (a
+    failed checksum, a missing object), as opposed to an error of this script or of matplotlib."""
+    tb, filename = err.__traceback__, None
+    while tb is not None:
+        filename, tb = tb.tb_frame.f_code.co_filename, tb.tb_next
+    return filename is not None and "h5py" in pathlib.PurePath(filename).parts
+
+
+@contextlib.contextmanager
+def reading():
+    """Inside, what h5py cannot read is reported as NotOurs("damaged or incomplete results
+    file: ..."): the file opened and has our format, so a part of it that does not read back is
+    damage (a flipped byte fails HDF5's metadata checksums or a chunk's Fletcher-32), never a
+    traceback and never figures from what could be read."""
+    try:
+        yield
+    except Exception as err:
+        if not raised_by_h5py(err):
+            raise
+        detail = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
+        raise NotOurs(f"damaged or incomplete results file: HDF5 cannot read part of it ({detail})") from err
+
+
 # ---------------------------------------------------------------- reading
 
 
@@ -102,6 +128,19 @@ def text(value):
     if isinstance(value, np.ndarray) and value.shape == ():
         return text(value[()])
     return str(value)
+
+
+def child(group, name):
+    """group[name], or None where the group has no link `name`. h5py's get() also answers None
+    for a link whose object does not open (a damaged object header); that is damage, so here
+    it raises, and reading() reports it."""
+    return group[name] if name in group else None
+
+
+def children(group):
+    """(name, object) for every link of the group. items() gives None for an object that does
+    not open; here that raises (see child)."""
+    return [(name, group[name]) for name in group]
 
 
 def float_values(ds):
@@ -123,7 +162,7 @@ def read_format(h5):
 def read_traces(group):
     """All datasets of a traces group: name -> (array, units)."""
     traces = {}
-    for name, ds in group.items():
+    for name, ds in children(group):
         if isinstance(ds, h5py.Dataset):
             units = text(ds.attrs.get("units", ""))
             traces[name] = (np.asarray(ds[()], dtype=float), units)
@@ -696,7 +735,7 @@ class Study:
         if "samples" not in h5 or not isinstance(h5["samples"], h5py.Group):
             raise NotOurs("study file without a 'samples' group")
         self.samples = h5["samples"]
-        if not isinstance(self.samples.get("class"), h5py.Dataset):
+        if not isinstance(child(self.samples, "class"), h5py.Dataset):
             raise NotOurs("study file without samples/class")
         cls = float_values(self.samples["class"]).reshape(-1)
         self.total = cls.size
@@ -706,14 +745,14 @@ class Study:
         self.row_of_sample[self.rows] = np.arange(int(self.rows.sum()))
         self.cls = cls[self.rows]
         self.n = self.cls.size
-        self.params = [name for name, ds in self.samples.items()
+        self.params = [name for name, ds in children(self.samples)
                        if isinstance(ds, h5py.Dataset) and ds.ndim == 1
                        and text(ds.attrs.get("description", "")).startswith("sampled ")]
         self.ranked = self.read_ranked()
 
     def column(self, name):
         """samples/<name> of the rows in use as a float array, or None when missing."""
-        ds = self.samples.get(name)
+        ds = child(self.samples, name)
         if not isinstance(ds, h5py.Dataset) or ds.ndim != 1 or ds.shape[0] != self.total:
             return None
         return float_values(ds)[self.rows]
@@ -735,9 +774,9 @@ class Study:
     def read_ranked(self):
         """[(label, group)] of the nominal run and the worst runs rank_1, rank_2, ..."""
         ranked = []
-        if isinstance(self.h5.get("nominal"), h5py.Group):
+        if isinstance(child(self.h5, "nominal"), h5py.Group):
             ranked.append(("nominal", self.h5["nominal"]))
-        worst = self.h5.get("worst")
+        worst = child(self.h5, "worst")
         if isinstance(worst, h5py.Group):
             keys = [k for k in worst if k.startswith("rank_") and k[5:].isdigit()]
             for k in sorted(keys, key=lambda k: int(k[5:])):
@@ -877,7 +916,7 @@ def smallest_bound(study, rows, t):
         fixed = study.summary.get("sigma1")
         nominal = study.nominal()
         if not isinstance(fixed, (int, float)) and nominal is not None \
-                and isinstance(nominal.get("parameters"), h5py.Group):
+                and isinstance(child(nominal, "parameters"), h5py.Group):
             fixed = nominal["parameters"].attrs.get("sigma1")
         if isinstance(fixed, (int, float, np.floating)):
             sigma1 = np.full(study.n, float(fixed))
@@ -935,10 +974,10 @@ def fig_study_envelope(study):
     env = study.h5["envelope"]
     t = np.asarray(env["t"][()], dtype=float)
     t_units = text(env["t"].attrs.get("units", ""))
-    ds = env.get("e_norm_samples")
+    ds = child(env, "e_norm_samples")
     per_sample = (isinstance(ds, h5py.Dataset) and ds.ndim == 2 and ds.shape[0] == study.total
                   and ds.shape[1] == t.size)
-    units_of = ds if per_sample else env.get("e_norm_q50")
+    units_of = ds if per_sample else child(env, "e_norm_q50")
     e_units = text(units_of.attrs.get("units", "")) if units_of is not None else ""
     groups = study.groups()
     theorem = groups[0]
@@ -1429,7 +1468,7 @@ def metric_label(study, name, units=True):
     if "{t \\geq T}" in what:
         what = what.replace("T}", f"{study.transient():g}\\,s}}")
     label = f"{name} = {what}" if what else name
-    ds = study.samples.get(name)
+    ds = child(study.samples, name)
     unit = text(ds.attrs.get("units", "")) if isinstance(ds, h5py.Dataset) else ""
     return f"{label} [{unit}]" if units and unit and unit != "1" else label
 
@@ -1455,9 +1494,9 @@ def read_sensitivity(h5):
     attrs = attrs_dict(g)
     params = split_names(attrs.get("parameters", ""))
     metrics = {}
-    for name, sub in g.items():
+    for name, sub in children(g):
         if isinstance(sub, h5py.Group):
-            data = {k: np.asarray(ds[()], dtype=float).reshape(-1) for k, ds in sub.items()
+            data = {k: np.asarray(ds[()], dtype=float).reshape(-1) for k, ds in children(sub)
                     if isinstance(ds, h5py.Dataset)}
             metrics[name] = (data, attrs_dict(sub))
     d = max([len(params)] + [v.size for data, _ in metrics.values() for v in data.values()])
@@ -1635,7 +1674,7 @@ def fig_study_sensitivity(study):
             continue
         data, mattrs = metrics[name]
         if method == "morris":
-            ds = study.samples.get(name)
+            ds = child(study.samples, name)
             units = text(ds.attrs.get("units", "")) if isinstance(ds, h5py.Dataset) else ""
             morris_panel(ax, params, data, units)
             used = int_attr(mattrs, "trajectories_used")
@@ -1694,7 +1733,7 @@ class GridLayout:
         if points * self.per_point != study.total:
             raise ValueError(f"{points} grid points x {self.per_point} runs is not the "
                              f"{study.total} rows of samples/class")
-        missing = [p for p in self.axes if not isinstance(study.samples.get(p), h5py.Dataset)]
+        missing = [p for p in self.axes if not isinstance(child(study.samples, p), h5py.Dataset)]
         if missing:
             raise ValueError(f"no samples/{', samples/'.join(missing)} for the grid axes")
         point = np.arange(study.total) // self.per_point
@@ -1796,7 +1835,7 @@ def grid_cells(study, layout, shown, metric):
     implementation = implementation_study(study)
     usable = (OUTSIDE_CODE,) if implementation else (0, 1, 2)
     worst = np.full(size, np.nan)
-    ds = study.samples.get(metric)
+    ds = child(study.samples, metric)
     finished = np.bincount(cell[done], minlength=size)
     if isinstance(ds, h5py.Dataset) and ds.shape == (study.total,):
         values = float_values(ds)
@@ -1808,7 +1847,7 @@ def grid_cells(study, layout, shown, metric):
         else:
             np.fmax.at(worst, cell[ok], values[ok])
     if implementation:
-        div = study.samples.get("diverged")
+        div = child(study.samples, "diverged")
         diverged = (float_values(div) == 1.0) if isinstance(div, h5py.Dataset) else np.zeros(cls.size, bool)
         not_conclusive = np.bincount(cell[done & diverged], minlength=size)
         violating = np.zeros(size, dtype=int)
@@ -1914,7 +1953,7 @@ def grid_line_panel(ax, study, layout, metric):
     dot behind it, with the markings. Returns the legend entries [(handle, label)]."""
     worst, finished, not_conclusive, violating = grid_cells(study, layout, [0], metric)
     x = layout.values[0]
-    ds = study.samples.get(metric)
+    ds = child(study.samples, metric)
     runs = (float_values(ds) if isinstance(ds, h5py.Dataset)
             and ds.shape == (study.total,) else np.full(study.total, np.nan))
     cls = float_values(study.samples["class"]).reshape(-1)
@@ -2057,7 +2096,7 @@ def study_figures(h5, h5_path):
     """Envelope, ratio histograms and ratio against the parameters of a Monte Carlo study;
     sensitivity and grid figures when the study has them."""
     study = Study(h5, h5_path)
-    if isinstance(h5.get("envelope"), h5py.Group) and "t" in h5["envelope"]:
+    if isinstance(child(h5, "envelope"), h5py.Group) and "t" in h5["envelope"]:
         yield "envelope", fig_study_envelope(study), None
     else:
         print(f"trackbound_plot: note: '{h5_path}' has no envelope group, "
@@ -2074,7 +2113,7 @@ def study_figures(h5, h5_path):
     else:
         print(f"trackbound_plot: note: '{h5_path}' has no samples/ratio_certified, "
               "no ratio figures", file=sys.stderr)
-    if isinstance(h5.get("sensitivity"), h5py.Group):
+    if isinstance(child(h5, "sensitivity"), h5py.Group):
         fig, rect = fig_study_sensitivity(study)
         yield "sensitivity", fig, rect
     if text(h5.attrs.get("design", "")) == "grid":
@@ -2311,7 +2350,7 @@ def open_results(h5_path):
 def plot_file(h5_path):
     """Draw every figure of one results file into the staging area; returns their paths."""
     h5, fmt = open_results(h5_path)
-    with h5:
+    with h5, reading():
         return [save(fig, figure_path(h5_path, name), rect=rect)
                 for name, fig, rect in FIGURES[fmt](h5, h5_path)]
 

@@ -351,7 +351,7 @@ def worst_html(s, study, h5_path):
 
 
 def sensitivity_html(h5):
-    if not isinstance(h5.get("sensitivity"), tp.h5py.Group):
+    if not isinstance(tp.child(h5, "sensitivity"), tp.h5py.Group):
         return ""
     attrs, params, metrics = tp.read_sensitivity(h5)
     method = tp.text(attrs.get("method", ""))
@@ -561,13 +561,15 @@ BODIES = {"trackbound/study": study_body, "trackbound/tune": tune_body, "trackbo
 
 def report_html(h5_path):
     h5, fmt = tp.open_results(h5_path)
-    with h5:
+    with h5, tp.reading():
         if fmt not in REPORTED:
             raise NotReported(f"format '{fmt}' has no report (a report covers {', '.join(REPORTED)}; "
                               "use `trackbound plot` for its figures)")
         try:
             name, subtitle, body, run_facts = BODIES[fmt](h5, h5_path)
         except (KeyError, ValueError) as err:
+            if tp.raised_by_h5py(err):
+                raise  # damage, which tp.reading() reports as such
             raise NotReported(f"its summary is not what trackbound writes ({err})") from err
         figures = figures_html(h5, h5_path, fmt)
         provenance = provenance_html(h5, h5_path, run_facts)

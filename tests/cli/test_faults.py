@@ -374,6 +374,59 @@ class Damaged(Base):
             self.assertEqual(differences(self.reference, os.path.join(d, "out.h5")), [], dataset)
             self.assertEqual(sorted(set(os.listdir(d)) - {"probe.h5"}), ["out.h5"], dataset)  # probe: fault_points
 
+    def test_damage_deep_inside_a_complete_file_is_reported_by_every_reader(self):
+        # A flipped byte in the object header of one dataset, or in one chunk of it, deep inside
+        # a complete file: the superblock and the root read back, so only the readers that need
+        # that object see it. They exit 2 and say the file is damaged; none prints a traceback or
+        # takes the object for absent and draws the rest; none writes anything. A reader that does
+        # not need the object gives the output of the undamaged file.
+        def header(f, name):
+            return h5py.h5o.get_info(f[name].id).addr + 20  # inside the checksummed header
+
+        def chunk(f, name):
+            info = f[name].id.get_chunk_info(0)
+            return info.byte_offset + info.size // 2
+
+        readers = {
+            "plot": (["plot", "out.h5", "-o", "figs"], "figs"),
+            "report": (["report", "out.h5", "-o", "page.html"], "page.html"),
+            "export": (["export", "out.h5", "-o", "rows.csv"], "rows.csv"),
+            "replay": (["replay", "out.h5", "--sample", "3", "-o", "replay.h5"], "replay.h5"),
+        }
+        clean = self.fresh_dir("deep_clean")
+        shutil.copy(self.reference, os.path.join(clean, "out.h5"))
+        for reader, (cmd, out) in readers.items():
+            p = run(clean, *cmd)
+            self.assertEqual(p.returncode, 0, f"{reader} of the undamaged file: {p.stderr}")
+        with open(os.path.join(clean, "rows.csv"), "rb") as f:
+            clean_rows = f.read()
+        cases = [("samples/ratio_certified", header, ("plot", "report", "export", "replay")),
+                 ("samples/ratio_certified", chunk, ("plot", "report", "export", "replay")),
+                 ("worst/rank_1/traces/t", header, ("plot", "report")),
+                 ("worst/rank_1/traces/e_norm", chunk, ("plot", "report"))]
+        for name, where, must_fail in cases:
+            what = f"{where.__name__} of {name}"
+            d = self.fresh_dir("deep_" + where.__name__ + "_" + name.replace("/", "_"))
+            path = os.path.join(d, "out.h5")
+            shutil.copy(self.reference, path)
+            with h5py.File(path, "r") as f:
+                offset = where(f, name)
+            with open(path, "r+b") as f:
+                f.seek(offset)
+                f.write(b"\xde\xad\xbe\xef")
+            for reader, (cmd, out) in readers.items():
+                p = run(d, *cmd, timeout=30)
+                self.assertNotIn("Traceback", p.stderr, f"{what}: {reader}")
+                if reader in must_fail or p.returncode != 0:
+                    self.assertEqual(p.returncode, 2, f"{what}: {reader} exited {p.returncode}: {p.stderr[-300:]}")
+                    self.assertIn("damaged or incomplete results file", p.stderr, f"{what}: {reader}")
+                    self.assertFalse(os.path.exists(os.path.join(d, out)), f"{what}: {reader} wrote {out}")
+                elif reader == "export":
+                    with open(os.path.join(d, out), "rb") as f:
+                        self.assertEqual(f.read(), clean_rows, what)
+                elif reader == "replay":
+                    self.assertIn("identical to the stored row", p.stdout, what)
+
     def test_damaged_complete_file(self):
         d = self.fresh_dir("damaged_final")
         shutil.copy(self.reference, os.path.join(d, "final.h5"))

@@ -71,6 +71,44 @@ TEST_CASE("Opening a file that is not HDF5 fails with a clear error", "[io]") {
   std::filesystem::remove(path);
 }
 
+TEST_CASE("Opening an object whose header does not read back says the file is damaged", "[io]") {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "trackbound_test_damaged_header.h5").string();
+  {
+    const h5::File f = h5::File::Create(path);
+    h5::Group::WriteRows(f.CreateDataset("x", 3, 0, "1", "a column"), 0, {1.0, 2.0, 3.0});
+    f.CreateGroup("g");
+  }
+  haddr_t x = 0, g = 0;
+  {
+    const h5::File f = h5::File::OpenReadOnly(path);
+    H5O_info_t info;
+    REQUIRE(H5Oget_info_by_name(f.id(), "x", &info, H5P_DEFAULT) >= 0);
+    x = info.addr;
+    REQUIRE(H5Oget_info_by_name(f.id(), "g", &info, H5P_DEFAULT) >= 0);
+    g = info.addr;
+  }
+  {
+    std::FILE* fp = std::fopen(path.c_str(), "r+b");
+    for (const haddr_t at : {x, g}) {  // a byte inside each checksummed object header
+      std::fseek(fp, static_cast<long>(at) + 20, SEEK_SET);
+      std::fputc(0xde, fp);
+    }
+    std::fclose(fp);
+  }
+  const h5::File f = h5::File::OpenReadOnly(path);
+  using Catch::Matchers::Contains;
+  const std::string damaged = "damaged or incomplete results file '" + path + "': ";
+  CHECK_THROWS_WITH(f.ReadDataset("x"), Contains(damaged + "cannot open dataset x (its object header does not read back)"));
+  CHECK_THROWS_WITH(f.OpenDataset("x"), Contains(damaged + "cannot open dataset x"));
+  CHECK_THROWS_WITH(f.Rows("x"), Contains(damaged + "cannot open dataset x"));
+  CHECK_THROWS_WITH(f.OpenGroup("g"), Contains(damaged + "cannot open group g (its object header does not read back)"));
+  CHECK_THROWS_AS(f.ReadDataset("x"), h5::Damaged);
+  // Not there at all: missing, not damaged.
+  CHECK_THROWS_WITH(f.ReadDataset("y"), Contains("open dataset y") && !Contains("damaged"));
+  std::filesystem::remove(path);
+}
+
 TEST_CASE("Integer datasets store codes as int64 with -1 for none, read back as NaN", "[io]") {
   const std::string path =
       (std::filesystem::temp_directory_path() / "trackbound_test_integer.h5").string();
