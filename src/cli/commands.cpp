@@ -75,26 +75,25 @@ int Error(const std::string& command, const std::string& message, int code) {
 
 StudySpec ApplyOverrides(const StudySpec& spec, const StudyOverrides& o, const std::string& path) {
   if (!o.any()) return spec;
-  const bool samples = o.samples != StudyOverrides::kUnset, seed = o.seed != StudyOverrides::kUnset;
-  if (samples && o.samples < 1) {
-    throw InvalidInput("--samples = " + std::to_string(o.samples) + ". Violated constraint: samples >= 1");
+  if (o.samples && *o.samples < 1) {
+    throw InvalidInput("--samples = " + std::to_string(*o.samples) + ". Violated constraint: samples >= 1");
   }
-  if (seed && o.seed < 0) throw InvalidInput("--seed = " + std::to_string(o.seed) + ". Violated constraint: seed >= 0");
+  if (o.seed && *o.seed < 0) throw InvalidInput("--seed = " + std::to_string(*o.seed) + ". Violated constraint: seed >= 0");
   std::string text = spec.source_text;
-  if (samples) text = io::WithStudyValue(text, "study", "samples", std::to_string(o.samples), "set by --samples");
-  if (seed) text = io::WithStudyValue(text, "study", "seed", std::to_string(o.seed), "set by --seed");
-  if (!std::isnan(o.horizon)) {
-    if (!(o.horizon > 0.0) || !std::isfinite(o.horizon)) {
-      throw InvalidInput("--horizon = " + FormatValue(o.horizon) + ". Violated constraint: horizon > 0 (s)");
+  if (o.samples) text = io::WithStudyValue(text, "study", "samples", std::to_string(*o.samples), "set by --samples");
+  if (o.seed) text = io::WithStudyValue(text, "study", "seed", std::to_string(*o.seed), "set by --seed");
+  if (o.horizon) {
+    if (!(*o.horizon > 0.0) || !std::isfinite(*o.horizon)) {
+      throw InvalidInput("--horizon = " + FormatValue(*o.horizon) + ". Violated constraint: horizon > 0 (s)");
     }
     char value[40];
-    std::snprintf(value, sizeof value, "%.17g", o.horizon);
+    std::snprintf(value, sizeof value, "%.17g", *o.horizon);
     text = io::WithStudyValue(text, "simulation", "horizon", value, "set by --horizon");
   }
   StudySpec out = io::ParseStudy(text, path);
-  const bool took = (!samples || out.design_samples == static_cast<std::uint64_t>(o.samples)) &&
-                    (!seed || out.seed == static_cast<std::uint64_t>(o.seed)) &&
-                    (std::isnan(o.horizon) || out.simulation.horizon == o.horizon);
+  const bool took = (!o.samples || out.design_samples == static_cast<std::uint64_t>(*o.samples)) &&
+                    (!o.seed || out.seed == static_cast<std::uint64_t>(*o.seed)) &&
+                    (!o.horizon || out.simulation.horizon == *o.horizon);
   if (!took) {
     throw InvalidInput(path + ": --samples, --horizon or --seed could not be written into this study file "
                               "(give the key as a plain `key = value` line of its table)");

@@ -6,6 +6,7 @@
 #include <limits>
 #include <cstdint>
 #include <mutex>
+#include <optional>
 #include <string>
 
 #include "sim/integrator.hpp"
@@ -87,13 +88,13 @@ int RunHysteresis(const HysteresisArgs& args);
 // --samples, --horizon and --seed of the commands that read a study: they replace the study
 // file's [study] samples, [simulation] horizon and [study] seed, and the study as run (its text
 // with these lines changed, marked "set by --...") is what the results file stores, so replay and
-// --resume see the same study. Unset: kUnset (samples, seed) or NaN (horizon).
+// --resume see the same study. Empty where not given: no value is taken for "not given", so
+// `--horizon nan` is a value, and refused, not an absent option.
 struct StudyOverrides {
-  static constexpr long long kUnset = std::numeric_limits<long long>::min();
-  long long samples = kUnset;
-  double horizon = std::numeric_limits<double>::quiet_NaN();
-  long long seed = kUnset;
-  bool any() const { return samples != kUnset || !std::isnan(horizon) || seed != kUnset; }
+  std::optional<long long> samples;
+  std::optional<double> horizon;
+  std::optional<long long> seed;
+  bool any() const { return samples || horizon || seed; }
 };
 // The study of `spec` with the overrides applied; throws InvalidInput (bad value, or a study
 // file whose key could not be replaced).

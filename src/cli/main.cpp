@@ -1,9 +1,13 @@
 // trackbound: does Theorem 1's guarantee hold, and how should the design constants be set?
 
 #include <CLI/CLI.hpp>
+#include <charconv>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
+#include <limits>
+#include <string_view>
 
 #include <optional>
 
@@ -16,6 +20,54 @@
 
 namespace {
 int Main(int argc, char** argv);
+
+// CLI11 2.1 reads an integer beyond 64 bits as its type's limit (--seed 10^23 as 2^63 − 1) and a
+// negative one into an unsigned option modulo 2^64 (--batch -1 as 2^64 − 1): the value used
+// would not be the one given. So every integer option first checks that its text is an integer
+// its type holds (decimal, or CLI11's 0x, 0o and 0b forms); any other text is left to CLI11's own
+// "Could not convert".
+CLI::Validator HeldInteger(bool is_unsigned) {
+  return CLI::Validator(
+      [is_unsigned](std::string& text) -> std::string {
+        std::string_view digits(text);
+        const bool negative = !digits.empty() && digits.front() == '-';
+        if (!digits.empty() && (digits.front() == '-' || digits.front() == '+')) digits.remove_prefix(1);
+        int base = 10;
+        if (digits.size() > 2 && digits[0] == '0') {
+          const char b = static_cast<char>(digits[1] | 0x20);
+          base = b == 'x' ? 16 : b == 'o' ? 8 : b == 'b' ? 2 : 10;
+          if (base != 10) digits.remove_prefix(2);
+        }
+        std::uint64_t magnitude = 0;
+        const auto [end, error] = std::from_chars(digits.data(), digits.data() + digits.size(), magnitude, base);
+        if (digits.empty() || end != digits.data() + digits.size() ||
+            (error != std::errc() && error != std::errc::result_out_of_range)) {
+          return {};  // not an integer: CLI11 says so
+        }
+        constexpr std::uint64_t kSignedMax = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
+        if (is_unsigned && negative && magnitude != 0) return text + " is negative: give a whole number >= 0";
+        if (error == std::errc::result_out_of_range || (!is_unsigned && magnitude > kSignedMax + (negative ? 1 : 0))) {
+          return text + " is out of range: give an integer from " +
+                 (is_unsigned ? "0 to 18446744073709551615" : "-9223372036854775808 to 9223372036854775807");
+        }
+        return {};
+      },
+      "", "held integer");
+}
+
+// --threads: more workers than this is a typing error on any machine trackbound runs on (TBB
+// would only warn and clamp them).
+constexpr int kMaxThreads = 1024;
+
+// HeldInteger on every integer option of every subcommand (CLI11 names their types INT and UINT).
+void CheckIntegerTexts(CLI::App& app) {
+  for (CLI::App* sub : app.get_subcommands({})) {
+    for (CLI::Option* option : sub->get_options({})) {
+      const std::string& type = option->get_type_name();
+      if (type == "INT" || type == "UINT") option->check(HeldInteger(type == "UINT"));
+    }
+  }
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -94,7 +146,7 @@ int Main(int argc, char** argv) {
   CLI::App* run_cmd = app.add_subcommand("run", "run a Monte Carlo study in parallel, results to HDF5");
   run_cmd->add_option("study", run.study, "study file (TOML)")->required();
   run_cmd->add_option("-o,--output", run.output, "HDF5 file (default results/<study name>.h5)");
-  run_cmd->add_option("--threads", run.threads, "worker threads (0: all cores)")->capture_default_str();
+  run_cmd->add_option("--threads", run.threads, "worker threads (0: all cores)")->check(CLI::Range(0, kMaxThreads))->capture_default_str();
   run_cmd->add_flag("--json", run.json, "print the summary as one JSON object");
   run_cmd->add_flag("-q,--quiet", run.quiet, "no progress line");
   run_cmd->add_option("--samples", run.overrides.samples, "replace the study's [study] samples (recorded in the results)");
@@ -110,7 +162,7 @@ int Main(int argc, char** argv) {
   CLI::App* tune_cmd = app.add_subcommand("tune", "tune sigma1, sigma2, l, gamma for the worst case (the study's [tune])");
   tune_cmd->add_option("study", tune_args.study, "study file with a [tune] section")->required();
   tune_cmd->add_option("-o,--output", tune_args.output, "HDF5 file (default results/<study name>_tune.h5)");
-  tune_cmd->add_option("--threads", tune_args.threads, "worker threads (0: all cores)")->capture_default_str();
+  tune_cmd->add_option("--threads", tune_args.threads, "worker threads (0: all cores)")->check(CLI::Range(0, kMaxThreads))->capture_default_str();
   tune_cmd->add_flag("--json", tune_args.json, "print the result as one JSON object");
   tune_cmd->add_flag("-q,--quiet", tune_args.quiet, "no progress line");
   tune_cmd->add_option("--samples", tune_args.overrides.samples, "replace the study's [study] samples (recorded in the results)");
@@ -124,7 +176,7 @@ int Main(int argc, char** argv) {
   falsify_cmd->add_option("--from", fal.from, "results of a Monte Carlo run of this study: start from its worst samples");
   falsify_cmd->add_option("--warm", fal.warm, "how many of the worst samples --from gives")->capture_default_str();
   falsify_cmd->add_option("-o,--output", fal.output, "HDF5 file (default results/<study name>_falsify.h5)");
-  falsify_cmd->add_option("--threads", fal.threads, "worker threads (0: all cores); runs are parallel, each serial")->capture_default_str();
+  falsify_cmd->add_option("--threads", fal.threads, "worker threads (0: all cores); runs are parallel, each serial")->check(CLI::Range(0, kMaxThreads))->capture_default_str();
   falsify_cmd->add_option("--repeat", fal.repeat, "independent searches (seeds seed, seed+1, ...), overrides [falsify] repeat");
   falsify_cmd->add_option("--budget", fal.budget, "simulations per search, overrides [falsify] budget");
   falsify_cmd->add_option("--measure", fal.measure, "ratio_certified (default), ratio_certified_after_transient, ratio_empirical, ...");
@@ -155,7 +207,7 @@ int Main(int argc, char** argv) {
                        "saltelli or morris (default: the study's design if it is one of them, else saltelli)")
       ->check(CLI::IsMember({"saltelli", "morris"}));
   sens_cmd->add_option("-o,--output", sens.output, "HDF5 file (default results/<study name>.h5)");
-  sens_cmd->add_option("--threads", sens.threads, "worker threads (0: all cores)")->capture_default_str();
+  sens_cmd->add_option("--threads", sens.threads, "worker threads (0: all cores)")->check(CLI::Range(0, kMaxThreads))->capture_default_str();
   sens_cmd->add_flag("--json", sens.json, "print the summary as one JSON object");
   sens_cmd->add_flag("-q,--quiet", sens.quiet, "no progress line");
   sens_cmd->add_option("--samples", sens.overrides.samples, "replace the study's [study] samples (recorded in the results)");
@@ -215,6 +267,7 @@ int Main(int argc, char** argv) {
   report->add_option("--python", plot_python, "python3 with numpy, h5py and matplotlib (env TRACKBOUND_PYTHON)")
       ->capture_default_str();
 
+  CheckIntegerTexts(app);
   // A bad flag is reported before the flags are known: --json anywhere asks for the JSON form.
   bool json_asked = false;
   for (int i = 1; i < argc; ++i) json_asked = json_asked || std::string(argv[i]) == "--json";

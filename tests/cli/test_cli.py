@@ -952,8 +952,14 @@ class OverrideTest(unittest.TestCase):
         self.assertEqual(p.returncode, 0, p.stderr)
         with h5py.File(fout, "r") as f:
             self.assertIn("horizon = 1.5  # set by --horizon", f.attrs["study_text"])
+        # nan is a value given, not the absence of --horizon; an integer beyond 64 bits is not
+        # read as the type's limit, nor a negative one into an unsigned option modulo 2^64.
         for bad, needle in ((["--samples", "0"], "samples >= 1"), (["--horizon", "-1"], "horizon > 0"),
-                            (["--seed", "-2"], "seed >= 0")):
+                            (["--seed", "-2"], "seed >= 0"), (["--horizon", "nan"], "--horizon = nan"),
+                            (["--seed", "99999999999999999999999"], "--seed: 99999999999999999999999 is out of range"),
+                            (["--samples", "9223372036854775808"], "--samples: 9223372036854775808 is out of range"),
+                            (["--batch", "-1"], "--batch: -1 is negative"),
+                            (["--threads", "100000"], "--threads: Value 100000 not in range 0 to 1024")):
             p = run("run", quick, *bad, "-o", os.path.join(WORK, "override_bad.h5"))
             self.assertEqual(p.returncode, 2)
             self.assertIn(needle, p.stderr)
