@@ -286,6 +286,14 @@ int RunHysteresis(const HysteresisArgs& args) {
   const BacklashHysteresis params{.alpha = args.alpha, .c = args.c, .B1 = args.B1, .u0 = args.u0};
   try {
     Actuator{.kind = ActuatorKind::kBacklashHysteresis, .hysteresis = params}.Validate();
+    if (!std::isfinite(args.amplitude)) ThrowViolation("amplitude", args.amplitude, "finite");
+    if (!std::isfinite(args.omega)) ThrowViolation("omega", args.omega, "finite");
+    // The time grid as a simulation's: horizon > 0, 0 < output_dt <= horizon, at most 1e8 points.
+    SimulationOptions grid;
+    grid.horizon = args.horizon;
+    grid.output_dt = args.output_dt;
+    grid.transient = 0.0;
+    grid.Validate();
   } catch (const InvalidInput& e) {
     return BadInput("hysteresis", e.what());
   }

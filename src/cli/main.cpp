@@ -106,10 +106,8 @@ int Main(int argc, char** argv) {
       ->check(CLI::IsMember({1, 2}))
       ->capture_default_str();
   CLI::Option* o_horizon = simulate->add_option("--horizon", sim.horizon, "simulated time T in seconds")
-      ->check(CLI::PositiveNumber)
       ->capture_default_str();
   CLI::Option* o_dt = simulate->add_option("--output-dt", sim.output_dt, "spacing of the output grid in seconds")
-      ->check(CLI::PositiveNumber)
       ->capture_default_str();
   CLI::Option* o_method = simulate->add_option("--method", sim.method, "integrator: ndf (trackbound's stiff NDF), cvode (SUNDIALS CVODE BDF; also 'bdf') or dopri5 (ARKODE, explicit)")
       ->check(CLI::IsMember({"ndf", "cvode", "bdf", "dopri5"}))
@@ -137,7 +135,6 @@ int Main(int argc, char** argv) {
   hysteresis->add_option("--amplitude", hys.amplitude, "A")->capture_default_str();
   hysteresis->add_option("--omega", hys.omega, "omega, rad/s")->capture_default_str();
   hysteresis->add_option("--horizon", hys.horizon, "seconds")
-      ->check(CLI::PositiveNumber)
       ->capture_default_str();
   hysteresis->add_option("-o,--output", hys.output, "HDF5 file")->capture_default_str();
   hysteresis->add_flag("--force", hys.force, "overwrite an existing output file");

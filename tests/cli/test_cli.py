@@ -752,6 +752,21 @@ class BadInputTest(unittest.TestCase):
         self.assertEqual(p.returncode, 2)
         self.assertIn("c > B1", p.stderr)
         self.assertFalse(os.path.exists(hys))
+        # The drive and its time grid too (a NaN ω wrote a file of NaNs with exit 1, a NaN
+        # horizon ended in an internal error).
+        for bad, needle in ((["--omega", "nan"], "omega = nan. Violated constraint: finite"),
+                            (["--amplitude", "inf"], "amplitude = inf. Violated constraint: finite"),
+                            (["--horizon", "nan"], "horizon = nan. Violated constraint: horizon > 0"),
+                            (["--horizon", "-1"], "horizon = -1. Violated constraint: horizon > 0"),
+                            (["--horizon", "1e300"], "horizon / output_dt <= 1e8 output points")):
+            p = run("hysteresis", *bad, "-o", hys)
+            self.assertEqual(p.returncode, 2, bad)
+            self.assertIn(needle, p.stderr)
+            self.assertFalse(os.path.exists(hys), bad)
+        p = run("simulate", "--horizon", "-1", "-o", hys)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("horizon = -1. Violated constraint: horizon > 0", p.stderr)
+        self.assertLess(len(p.stderr), 200)  # not CLI11's range up to DBL_MAX in 309 digits
         p = run("replay", os.path.join(WORK, "missing.h5"), "--sample", "0")
         self.assertEqual(p.returncode, 2)
 
