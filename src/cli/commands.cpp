@@ -105,12 +105,12 @@ int BadInput(const std::string& command, const std::string& message) {
   return Error(command, message, kExitBadInput);
 }
 
-namespace {
-
 void EnsureParentDirectory(const std::string& path) {
   const std::filesystem::path parent = std::filesystem::path(path).parent_path();
   if (!parent.empty()) std::filesystem::create_directories(parent);
 }
+
+namespace {
 
 void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const SimulationOptions& o,
                 const SampleResult& r, const std::string& output) {

@@ -360,6 +360,7 @@ int RunExportCommand(const std::string& file, const std::string& format, const s
   }
   if (RefuseOverwrite("export", output, force)) return kExitBadInput;
   try {
+    EnsureParentDirectory(output);
     io::WriteSampleTableCsv(table, output);
   } catch (const std::exception& e) {
     return Error("export", e.what(), kExitRunFailed);
@@ -402,8 +403,7 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   if (!no_output) try {
     const ClosedLoop loop(config, false);
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop, spec.simulation.horizon));
-    const auto parent = std::filesystem::path(output).parent_path();
-    if (!parent.empty()) std::filesystem::create_directories(parent);
+    EnsureParentDirectory(output);
     io::WriteSimulationFile(output, loop, bound, spec.simulation, r, trace);
   } catch (const std::exception& e) {
     return Error("replay", std::string("cannot write the trace of this sample: ") + e.what(), kExitRunFailed);

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <cerrno>
 #include <cstring>
 #include <cstdlib>
 #include <fstream>
@@ -948,7 +949,7 @@ void WriteSampleTableCsv(const SampleTable& t, const std::string& path) {
   const std::string tmp = path + ".partial";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw h5::Error("cannot write '" + tmp + "'");
+    if (!out) throw h5::Error("cannot write '" + path + "': " + std::strerror(errno));
     for (std::size_t j = 0; j < t.names.size(); ++j) out << (j ? "," : "") << t.roles[j];
     out << "\n";
     for (std::size_t j = 0; j < t.names.size(); ++j) out << (j ? "," : "") << t.names[j];

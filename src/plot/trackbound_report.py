@@ -597,7 +597,13 @@ def report_html(h5_path):
 
 def write_atomically(path, text_):
     directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".trackbound_report.", suffix=".html", dir=directory)
+    try:
+        os.makedirs(directory, exist_ok=True)  # as every other output of trackbound
+        fd, tmp = tempfile.mkstemp(prefix=".trackbound_report.", suffix=".html", dir=directory)
+    except OSError as err:  # name the page asked for, not the temporary file beside it
+        # makedirs says "File exists" where a file stands in the place of the directory.
+        reason = "Not a directory" if isinstance(err, FileExistsError) else err.strerror
+        raise OSError(err.errno, f"cannot write the page: {reason}", path) from err
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text_)

@@ -1094,6 +1094,18 @@ class ExportAndSnippetTest(unittest.TestCase):
             p = run(*args, "-o", os.path.join(where, path))
             self.assertIn(p.returncode, (0, 1), p.stderr)
         study = os.path.join(where, "results/example2_uncertain.h5")
+        # -o into directories that do not exist yet makes them; a file in the way is named.
+        nested = os.path.join(where, "new", "dirs", "rows.csv")
+        p = run("export", study, "-o", nested)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertTrue(os.path.isfile(nested))
+        blocker = os.path.join(where, "a_file")
+        with open(blocker, "w") as f:
+            f.write("x\n")
+        p = run("export", study, "-o", os.path.join(blocker, "rows.csv"))
+        self.assertEqual(p.returncode, 1, p.stderr)
+        self.assertIn("Not a directory", p.stderr)
+        self.assertIn("a_file", p.stderr)
         p = run("export", study)
         self.assertEqual(p.returncode, 0, p.stderr)
         csv = os.path.join(where, "results/example2_uncertain.csv")

@@ -279,6 +279,20 @@ class ReportTest(unittest.TestCase):
         for bad in (sim, foreign, unfinished):
             stem = os.path.splitext(bad)[0]
             self.assertFalse(os.path.exists(stem + "_report.html"), bad)
+        # -o into directories that do not exist yet makes them, as every other output does; a
+        # file standing where a directory must be is named, and no temporary page is left.
+        nested = os.path.join(WORK, "new", "dirs", "page.html")
+        p = run("report", study, "-o", nested)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertTrue(os.path.isfile(nested))
+        blocker = os.path.join(WORK, "a_file")
+        with open(blocker, "w") as f:
+            f.write("x\n")
+        for page in (os.path.join(blocker, "page.html"), os.path.join(blocker, "sub", "page.html")):
+            p = run("report", study, "-o", page)
+            self.assertEqual(p.returncode, 2, p.stderr)
+            self.assertIn(f"'{page}' cannot write the page: Not a directory", p.stderr)
+            self.assertNotIn("Traceback", p.stderr)
 
 
 if __name__ == "__main__":
