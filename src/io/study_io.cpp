@@ -128,6 +128,23 @@ struct StudyWriter::Impl {
   }
 };
 
+namespace {
+// The flags that changed the study of an interrupted run (its stored text marks each line they
+// set: "samples = 3000  # set by --samples"), as a hint for a resume whose study differs: the
+// same study file without the same flags is another study. Empty where there were none.
+std::string FlagsOfInterruptedRun(const h5::File& old) {
+  if (!old.HasAttribute("study_text")) return "";
+  std::istringstream lines(old.GetStringAttribute("study_text"));
+  std::string flags;
+  for (std::string line; std::getline(lines, line);) {
+    const std::size_t mark = line.find("  # set by --"), eq = line.find(" = ");
+    if (mark == std::string::npos || eq == std::string::npos || eq > mark) continue;
+    flags += " " + line.substr(mark + 11) + " " + line.substr(eq + 3, mark - eq - 3);
+  }
+  return flags.empty() ? "" : " The interrupted run was started with" + flags + ": give --resume the same.";
+}
+}  // namespace
+
 void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& study) {
   const h5::File old = h5::File::OpenReadOnly(old_path);
   if (!old.HasAttribute("format")) {
@@ -142,8 +159,8 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
   const std::string hash = StudyHash(study.source_text);
   if (old.GetStringAttribute("study_hash") != hash) {
     throw InvalidInput(old_path + ": made from a different study file (hash " +
-                       old.GetStringAttribute("study_hash") + ", this study " + hash +
-                       "); refusing to resume. Violated constraint: the same study file");
+                       old.GetStringAttribute("study_hash") + ", this study " + hash + "); refusing to resume." +
+                       FlagsOfInterruptedRun(old) + " Violated constraint: the same study file");
   }
   const h5::Group os = old.OpenGroup("samples");
   if (os.Rows("index") != study.samples || os.Rows("class") != study.samples) {

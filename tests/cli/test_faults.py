@@ -683,6 +683,23 @@ class Defects(Base):
             self.assertEqual((os.stat(partial).st_mtime_ns, f.read()), before)
         self.assertEqual(sorted(os.listdir(d)), listing)
 
+    def test_a_resume_without_the_flags_of_the_interrupted_run_names_them(self):
+        # --samples and --seed change the study; the same file without them is another study,
+        # and the refusal says which flags the interrupted run had.
+        d = self.fresh_dir("resume_flags")
+        flags = ["--samples", "150", "--seed", "3"]
+        points = fault_points(d, "run", STUDY, "-o", "probe.h5", *flags, *ARGS)
+        k = [k for k, what in points if what == "write rows"][1]
+        p = run(d, "run", STUDY, "-o", "out.h5", *flags, *ARGS, env={"TRACKBOUND_FAULT_AT": str(k)})
+        self.assertEqual(p.returncode, -signal.SIGKILL)
+        p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS)
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertIn("made from a different study file", p.stderr)
+        self.assertIn("The interrupted run was started with --samples 150 --seed 3: give --resume the same.", p.stderr)
+        p = run(d, "run", STUDY, "--resume", "out.h5", *flags, *ARGS)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertEqual(differences(os.path.join(d, "probe.h5"), os.path.join(d, "out.h5")), [])
+
 
 if __name__ == "__main__":
     EXE = os.path.abspath(sys.argv[1])
