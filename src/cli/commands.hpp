@@ -143,12 +143,11 @@ struct FalsifyArgs {
 };
 int RunFalsifyCommand(const FalsifyArgs& args);
 int RunSummaryCommand(const std::string& file, bool json);
-// The per-sample table of a study results file as CSV (two header rows: role, name); output
-// beside FILE as <stem>.csv unless -o.
 // Creates the directories an output file's path names (like `mkdir -p`); throws
 // std::filesystem::filesystem_error where one cannot be made (a file in the way, no permission).
 void EnsureParentDirectory(const std::string& path);
-
+// The per-sample table of a study results file as CSV (two header rows: role, name); output
+// beside FILE as <stem>.csv unless -o.
 int RunExportCommand(const std::string& file, const std::string& format, const std::string& output, bool force);
 // The study's nominal loop as trackbound reads it, without simulating: the plant, actuator,
 // reference, disturbance and f of (17) (DescribeModel), P of (15), lambda_min(P), the certified

@@ -24,7 +24,8 @@ int Main(int argc, char** argv);
 // CLI11 2.1 reads an integer beyond 64 bits as its type's limit (--seed 10^23 as 2^63 − 1) and a
 // negative one into an unsigned option modulo 2^64 (--batch -1 as 2^64 − 1): the value used
 // would not be the one given. So every integer option first checks that its text is an integer
-// its type holds (decimal, or CLI11's 0x, 0o and 0b forms); any other text is left to CLI11's own
+// of 64 bits, signed or unsigned as the option (decimal, or CLI11's 0x, 0o and 0b forms). CLI11
+// itself refuses a value beyond a narrower type (an int), and any text that is no integer, with
 // "Could not convert".
 CLI::Validator HeldInteger(bool is_unsigned) {
   return CLI::Validator(
