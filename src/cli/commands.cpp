@@ -190,9 +190,19 @@ std::string BesideInput(const std::string& file, const std::string& suffix) {
   return (input.parent_path() / (input.stem().string() + suffix)).string();
 }
 
-bool RefuseOverwrite(const std::string& command, const std::string& path, bool force) {
+bool RefuseOverwrite(const std::string& command, const std::string& path, bool force,
+                     std::initializer_list<std::string> inputs) {
   std::error_code ec;
-  if (force || !std::filesystem::exists(path, ec)) return false;
+  if (!std::filesystem::exists(path, ec)) return false;
+  for (const std::string& input : inputs) {
+    // The same file however it is named (a relative path, a link): equivalent() compares what
+    // the paths resolve to, and is false where the input does not exist.
+    if (input.empty() || !std::filesystem::equivalent(input, path, ec)) continue;
+    BadInput(command, "output file '" + path + "' is the file it reads, '" + input +
+                          "'; --force replaces an earlier output, never an input: choose another with -o");
+    return true;
+  }
+  if (force) return false;
   std::fprintf(stderr,
                "trackbound %s: error: output file '%s' exists; use --force to overwrite it or -o "
                "to choose another\n",
@@ -244,7 +254,7 @@ int RunSimulate(const SimulateArgs& args) {
   std::string output;
   if (!args.no_output) {
     output = args.output.empty() ? default_output : args.output;
-    if (RefuseOverwrite("simulate", output, args.force)) return kExitBadInput;
+    if (RefuseOverwrite("simulate", output, args.force, {args.study})) return kExitBadInput;
   }
   const TheoremBound bound = MakeTheoremBound(*loop, CertifiedD0(*loop, options.horizon));
   // The point goes through the same checks and decision table as a study sample.
@@ -396,7 +406,7 @@ int RunReport(const std::string& file, const std::string& script, const std::str
     }
   }
   const std::string page = output.empty() ? BesideInput(file, "_report.html") : output;
-  if (RefuseOverwrite("report", page, force)) return kExitBadInput;
+  if (RefuseOverwrite("report", page, force, {file})) return kExitBadInput;
   std::vector<std::string> argv = {file, "-o", page};
   if (force) argv.push_back("--force");
   return RunScript("report", python, script, argv);

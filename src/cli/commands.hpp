@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <cstdint>
 #include <mutex>
@@ -157,8 +158,11 @@ int RunCheckCommand(const std::string& study_file);
 int RunReplayCommand(const std::string& file, long long sample, const std::string& output, bool json,
                      bool force, bool no_output);
 
-// Refuses (exit 2, message on stderr) to overwrite an existing file without --force.
-bool RefuseOverwrite(const std::string& command, const std::string& path, bool force);
+// Refuses (exit 2, message on stderr) to overwrite an existing file without --force, and, with or
+// without it, to write over one of the files the command reads (`inputs`: the study file, the
+// results file): --force replaces an earlier output, never an input.
+bool RefuseOverwrite(const std::string& command, const std::string& path, bool force,
+                     std::initializer_list<std::string> inputs = {});
 // The default output of a command that reads a results file: beside it, <stem><suffix>.
 std::string BesideInput(const std::string& file, const std::string& suffix);
 

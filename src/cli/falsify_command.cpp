@@ -71,9 +71,9 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   std::error_code ec;
   // Under MPI, rank 0 alone checks and writes the outputs; the runs are shared out.
   if (Root()) {
-    const bool refuse = RefuseOverwrite("falsify", output, args.force) ||
-                        RefuseOverwrite("falsify", falsified_file, args.force) ||
-                        RefuseOverwrite("falsify", worst_file, args.force);
+    const bool refuse = RefuseOverwrite("falsify", output, args.force, {args.study, args.from}) ||
+                        RefuseOverwrite("falsify", falsified_file, args.force, {args.study, args.from}) ||
+                        RefuseOverwrite("falsify", worst_file, args.force, {args.study, args.from});
     if (Announce(refuse ? kExitBadInput : kExitOk) != kExitOk) return kExitBadInput;
     const auto parent = std::filesystem::path(output).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent, ec);

@@ -129,9 +129,9 @@ int RunStudyCommand(const RunArgs& args) {
     } else {
       return Announce(BadInput("run", "--resume " + args.resume + ": '" + partial + "' not found (no interrupted run there)"));
     }
-    if (output != resume_final && RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
+    if (output != resume_final && RefuseOverwrite("run", output, args.force, {args.study})) return Announce(kExitBadInput);
   } else {
-    if (RefuseOverwrite("run", output, args.force)) return Announce(kExitBadInput);
+    if (RefuseOverwrite("run", output, args.force, {args.study})) return Announce(kExitBadInput);
     if (!args.force && std::filesystem::exists(output + ".partial", ec)) {
       return Announce(BadInput("run", "'" + output + ".partial' holds an interrupted run; continue it with --resume " +
                                      output + ", or start over with --force"));
@@ -242,7 +242,7 @@ int RunTuneCommand(const TuneArgs& args) {
   const std::string output = args.output.empty() ? "results/" + spec.name + "_tune.h5" : args.output;
   // Under MPI, rank 0 alone checks and writes the output; every rank runs the same search.
   if (Root()) {
-    if (RefuseOverwrite("tune", output, args.force)) return Announce(kExitBadInput);
+    if (RefuseOverwrite("tune", output, args.force, {args.study})) return Announce(kExitBadInput);
     std::error_code ec;
     const auto parent = std::filesystem::path(output).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent, ec);
@@ -358,7 +358,7 @@ int RunExportCommand(const std::string& file, const std::string& format, const s
   } catch (const h5::Error& e) {
     return BadInput("export", e.what());
   }
-  if (RefuseOverwrite("export", output, force)) return kExitBadInput;
+  if (RefuseOverwrite("export", output, force, {file})) return kExitBadInput;
   try {
     EnsureParentDirectory(output);
     io::WriteSampleTableCsv(table, output);
@@ -399,7 +399,7 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   const std::string output = no_output            ? std::string()
                              : output_arg.empty() ? BesideInput(file, "_sample" + std::to_string(sample) + ".h5")
                                                   : output_arg;
-  if (!no_output && RefuseOverwrite("replay", output, force)) return kExitBadInput;
+  if (!no_output && RefuseOverwrite("replay", output, force, {file})) return kExitBadInput;
   if (!no_output) try {
     const ClosedLoop loop(config, false);
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop, spec.simulation.horizon));

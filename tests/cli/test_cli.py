@@ -674,6 +674,35 @@ MISSING_KEYS = [
 
 
 class BadInputTest(unittest.TestCase):
+    def test_force_never_writes_over_a_file_the_command_reads(self):
+        # -o naming the study file or the results file read, however spelled (./, a link), is
+        # refused even with --force: it used to replace the study file with the results, or
+        # the study's results with a CSV, a page or a replay's trace.
+        where = os.path.join(WORK, "input_as_output")
+        os.makedirs(where, exist_ok=True)
+        study = os.path.join(where, "study.toml")
+        shutil.copy(os.path.join(STUDIES, "quick.toml"), study)
+        with open(study, "a") as f:
+            f.write('\n[tune]\nvariables = ["gamma"]\ngamma = [0.5, 20]\nscenarios = 2\nmax_evaluations = 3\n')
+        results = os.path.join(where, "results.h5")
+        self.assertEqual(run("run", study, "-q", "-o", results).returncode, 0)
+        link = os.path.join(where, "link.h5")
+        os.symlink("results.h5", link)
+        cases = [(["simulate", study], study), (["run", study, "-q"], study), (["sensitivity", study, "-q"], study),
+                 (["tune", study, "-q"], study), (["falsify", study, "--budget", "6", "--repeat", "1", "-q"], study),
+                 (["falsify", study, "--from", results, "--budget", "6", "--repeat", "1", "-q"], results),
+                 (["export", results], os.path.join(where, ".", "results.h5")), (["report", results], link),
+                 (["replay", results, "--sample", "1"], link)]
+        for cmd, output in cases:
+            with open(study, "rb") as f, open(results, "rb") as g:
+                before = (f.read(), g.read())
+            p = run(*cmd, "-o", output, "--force")
+            self.assertEqual(p.returncode, 2, f"{cmd}: {p.stderr}")
+            self.assertIn("is the file it reads", p.stderr, cmd)
+            self.assertIn("never an input", p.stderr, cmd)
+            with open(study, "rb") as f, open(results, "rb") as g:
+                self.assertEqual((f.read(), g.read()), before, f"{cmd} changed its input")
+
     def test_every_bad_study_exits_2_names_the_problem_and_writes_nothing(self):
         with open(os.path.join(STUDIES, "quick.toml")) as f:
             good = f.read()
