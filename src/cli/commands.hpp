@@ -104,7 +104,7 @@ StudySpec ApplyOverrides(const StudySpec& spec, const StudyOverrides& o, const s
 struct RunArgs {
   std::string study;
   std::string output;  // default results/<study name>.h5
-  int threads = 0;     // 0: all cores
+  int threads = 0;     // 0: all cores; the CLI holds --threads to 0..1024 (main.cpp, kMaxThreads)
   bool json = false;
   bool quiet = false;
   bool force = false;       // overwrite an existing result (or discard an interrupted one)
@@ -120,7 +120,7 @@ int RunStudyCommand(const RunArgs& args);
 struct TuneArgs {
   std::string study;
   std::string output;  // default results/<study name>_tune.h5
-  int threads = 0;
+  int threads = 0;  // as RunArgs::threads
   bool json = false;
   bool quiet = false;
   bool force = false;
@@ -132,7 +132,7 @@ struct FalsifyArgs {
   std::string from;     // a Monte Carlo results file of this study: warm start from its worst samples
   int warm = 5;         // how many of them
   std::string output;   // default results/<study name>_falsify.h5
-  int threads = 0;
+  int threads = 0;  // as RunArgs::threads
   bool json = false;
   bool quiet = false;
   bool force = false;

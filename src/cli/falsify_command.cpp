@@ -45,7 +45,6 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
     if (args.repeat < 0) ThrowViolation("--repeat", static_cast<long>(args.repeat), ">= 1");
     if (args.budget < 0) ThrowViolation("--budget", args.budget, ">= 1");
     if (args.warm < 1) ThrowViolation("--warm", static_cast<long>(args.warm), ">= 1");
-    if (args.threads < 0) ThrowViolation("--threads", static_cast<long>(args.threads), ">= 0");
     if (args.repeat > 0) falsify.repeat = args.repeat;
     if (args.budget > 0) falsify.budget = args.budget;
     MakeSearchBox(spec, falsify.tail);  // rejects a study with nothing to search before any work

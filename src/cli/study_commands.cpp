@@ -87,7 +87,6 @@ int RunStudyCommand(const RunArgs& args) {
   } catch (const InvalidInput& e) {
     return BadInput(command, e.what());  // every rank reads the same file: no need to announce
   }
-  if (args.threads < 0) return BadInput("run", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0 (0: all cores)");
   if (args.batch < 1 || args.batch > 1000000) {
     return BadInput("run", "--batch = " + std::to_string(args.batch) + ". Violated constraint: 1 <= batch <= 1000000");
   }
@@ -238,7 +237,6 @@ int RunTuneCommand(const TuneArgs& args) {
     return BadInput("tune", e.what());
   }
   if (!tune) return BadInput("tune", args.study + ": no [tune] section (design variables, bounds, objective, budget)");
-  if (args.threads < 0) return BadInput("tune", "--threads = " + std::to_string(args.threads) + ". Violated constraint: threads >= 0");
   const std::string output = args.output.empty() ? "results/" + spec.name + "_tune.h5" : args.output;
   // Under MPI, rank 0 alone checks and writes the output; every rank runs the same search.
   if (Root()) {
