@@ -470,7 +470,7 @@ std::size_t Group::Rows(const std::string& name) const {
 
 std::vector<double> Group::ReadDataset(const std::string& name, std::size_t* cols) const {
   Point("read dataset", false);
-  Object ds(CheckOpen(H5Dopen2(id(), name.c_str(), H5P_DEFAULT), id(), name, "dataset"));
+  const Object ds = OpenDataset(name);
   hsize_t dims[2];
   const int rank = Shape(ds.id(), name, dims);
   std::vector<double> out(static_cast<std::size_t>(dims[0] * (rank == 2 ? dims[1] : 1)));
