@@ -293,6 +293,7 @@ class ReportTest(unittest.TestCase):
             self.assertEqual(p.returncode, 2, p.stderr)
             self.assertIn(f"'{page}' cannot write the page: Not a directory", p.stderr)
             self.assertNotIn("Traceback", p.stderr)
+        self.assertEqual([n for n in os.listdir(WORK) if n.startswith(".trackbound_report")], [])
 
 
 if __name__ == "__main__":
