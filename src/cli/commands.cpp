@@ -264,7 +264,12 @@ int RunSimulate(const SimulateArgs& args) {
   spec.simulation = options;
   spec.envelope_points = 0;
   Trace trace;
-  const SampleResult result = RunLoop(spec, loop->config(), 0, {}, &trace);
+  SampleResult result;
+  try {
+    result = RunLoop(spec, loop->config(), 0, {}, &trace);
+  } catch (const OutOfMemory&) {  // RunLoop names a sample; simulate runs one loop
+    throw OutOfMemory(OutOfMemoryMessage("the run", options, /*traces=*/true));
+  }
 
   if (!args.no_output) {
     try {

@@ -14,6 +14,7 @@
 #include "io/h5.hpp"
 #include "cli/commands.hpp"
 #include "io/simulate_io.hpp"
+#include "study/runner.hpp"
 #ifdef TRACKBOUND_HAVE_MPI
 #include "mpi/mpi_distributor.hpp"
 #endif
@@ -318,6 +319,11 @@ int Main(int argc, char** argv) {
     cli::BadInput(app.get_subcommands().front()->get_name(), e.what());
     if (cli::Distributed()) cli::Dist()->Abort(cli::kExitBadInput);
     return cli::kExitBadInput;
+  } catch (const OutOfMemory& e) {
+    // A limit of this machine, not a fault of the program or of the input (study/runner.hpp).
+    cli::Error(app.get_subcommands().front()->get_name(), e.what(), cli::kExitRunFailed);
+    if (cli::Distributed()) cli::Dist()->Abort(cli::kExitRunFailed);
+    return cli::kExitRunFailed;
   } catch (const std::exception& e) {
     cli::Error(app.get_subcommands().front()->get_name(), std::string("internal error: ") + e.what(), cli::kExitInternal);
     if (cli::Distributed()) cli::Dist()->Abort(cli::kExitInternal);  // the other ranks may be waiting

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <new>
 
 #include "core/validate.hpp"
 #include "study/design.hpp"
@@ -132,13 +133,19 @@ FalsifyEvaluation EvaluatePoint(const StudySpec& study, const FalsifySpec& spec,
     ClosedLoopConfig config;
     try {
       config = ConfigAt(with, x);
+    } catch (const std::bad_alloc&) {
+      throw OutOfMemory(OutOfMemoryMessage("a falsification point", with.simulation));
     } catch (const std::exception& err) {
       SampleResult r;
       r.checks.cls = RunClass::kAssumptionNotMet;
       r.checks.assumptions = err.what();
       return r;
     }
-    return RunLoop(with, config, 0, x, nullptr, confirm, /*keep_grids=*/true);
+    try {
+      return RunLoop(with, config, 0, x, nullptr, confirm, /*keep_grids=*/true);
+    } catch (const OutOfMemory&) {  // RunLoop names a sample; here it is a point of the search
+      throw OutOfMemory(OutOfMemoryMessage("a falsification point", with.simulation));
+    }
   };
   const SampleResult r = run(s, /*confirm=*/true);
   e.ratio_certified = r.checks.certified.ratio;

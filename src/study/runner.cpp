@@ -10,7 +10,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <future>
+#include <new>
 
 #include "core/validate.hpp"
 #include "study/stats.hpp"
@@ -202,6 +204,25 @@ SampleResult UnpackSampleResult(const std::string& bytes) {
   return r;
 }
 
+std::string OutOfMemoryMessage(const std::string& where, const SimulationOptions& options, bool traces) {
+  // Per output point a run keeps t, ‖e‖ and the three window arrays of (34): 5 doubles; the
+  // traces of every signal (sim/simulate.hpp, Trace) 12 + 3 n more.
+  const double points = std::ceil(options.horizon / options.output_dt) + 1.0;
+  const double bytes = 5.0 * sizeof(double) * points;
+  char size[32];
+  if (bytes >= 1e9) std::snprintf(size, sizeof size, "%.1f GB", bytes / 1e9);
+  else std::snprintf(size, sizeof size, "%.1f MB", bytes / 1e6);
+  char buf[480];
+  std::snprintf(buf, sizeof buf,
+                "out of memory in %s: every run holds its output grid, here %.0f points (horizon / output_dt), "
+                "about %s per run%s; raise output_dt (the study's simulation.output_dt, simulate's --output-dt)%s",
+                where.c_str(), points, size,
+                traces ? " and several times that for the traces of every signal kept"
+                       : " and thread, and more while a rerun confirms it",
+                traces ? "" : " or run with fewer --threads");
+  return buf;
+}
+
 SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
                      std::vector<double> values, Trace* trace, bool confirm, bool keep_grids) {
   const auto start = std::chrono::steady_clock::now();
@@ -260,6 +281,8 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
   } catch (const InvalidInput& e) {
     Fail(r, SimStatusCode::kSolverFailure, RunClass::kAssumptionNotMet,
          std::string("not simulated: ") + e.what());
+  } catch (const std::bad_alloc&) {
+    throw OutOfMemory(OutOfMemoryMessage("sample " + std::to_string(index), spec.simulation, trace != nullptr));
   } catch (const std::exception& e) {
     Fail(r, SimStatusCode::kSolverFailure, RunClass::kNumericalFailure,
          std::string("exception: ") + e.what());
@@ -278,6 +301,8 @@ SampleResult RunSample(const StudySpec& spec, const Design& design, std::uint64_
   ClosedLoopConfig config;
   try {
     config = SampleConfig(spec, design, i, &values);
+  } catch (const std::bad_alloc&) {
+    throw OutOfMemory(OutOfMemoryMessage("sample " + std::to_string(i), spec.simulation));
   } catch (const std::exception& e) {
     SampleResult r;
     r.index = i;

@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <functional>
 #include <span>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "study/verdict.hpp"
@@ -39,11 +41,23 @@ struct SampleResult {
 std::string Pack(const SampleResult& r);
 SampleResult UnpackSampleResult(const std::string& bytes);
 
+// The machine ran out of memory during a sample. Not a property of the sample (another machine,
+// or fewer threads, would run it), so it is never recorded as one: the study stops, with what
+// was finished kept for a resume.
+class OutOfMemory : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+// The message of OutOfMemory for a run of these settings: the output grid it holds, in points
+// and bytes, and what to change; traces: the run keeps the traces of every signal (one run of
+// simulate or replay, not one of many threads).
+std::string OutOfMemoryMessage(const std::string& where, const SimulationOptions& options, bool traces = false);
+
 // Simulates and checks one loop; with confirm, a run that does not hold is rerun (see
-// SampleResult); without, the first run's own class is the sample's. Never throws: an ill-posed
-// sample (e.g. α ≤ 0 drawn) becomes kAssumptionNotMet, any other exception kNumericalFailure,
-// with the reason in the status message. The results keep no grids (RunSummary::DropGrids)
-// unless trace is given, in which case the first run keeps them.
+// SampleResult); without, the first run's own class is the sample's. An ill-posed sample (e.g.
+// α ≤ 0 drawn) becomes kAssumptionNotMet, any other exception kNumericalFailure, with the reason
+// in the status message; only running out of memory throws (OutOfMemory). The results keep no
+// grids (RunSummary::DropGrids) unless trace is given, in which case the first run keeps them.
 SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
                      std::vector<double> values, Trace* trace = nullptr, bool confirm = true,
                      bool keep_grids = false);

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <new>
 
 #include "core/bounds.hpp"
 #include "core/validate.hpp"
@@ -120,6 +121,9 @@ ScenarioValue RunScenario(const StudySpec& study, const TuneSpec& spec, const Cl
       out.failed = true;
       out.message = "metric not finite";
     }
+  } catch (const std::bad_alloc&) {
+    // The machine's limit, not the design's: never an infeasible design (study/runner.hpp).
+    throw OutOfMemory(OutOfMemoryMessage("a tuning scenario", study.simulation));
   } catch (const std::exception& e) {
     out.failed = true;  // e.g. A + σ1 I + B k not Hurwitz for this σ1
     out.message = e.what();

@@ -459,6 +459,50 @@ class Defects(Base):
         self.assertEqual(sorted(os.listdir(d)), sorted(x for x in os.listdir(d) if x.endswith(".toml")),
                          "a refused study wrote something")
 
+    def test_running_out_of_memory_stops_the_study_and_names_the_grid(self):
+        # A heap that runs out is the machine's limit, not the sample's: it was recorded as a
+        # numerical failure of the sample, so the classes depended on the memory and the thread
+        # count. Now the study stops (exit 1), names the grid that did not fit, keeps its partial
+        # for a resume and writes no results file. Here 10^7 output points (400 MB of grid per
+        # run) under a 300 MB address-space limit that the 0.05 s grid runs in with room to spare.
+        with open(EXE, "rb") as f:
+            if b"__asan_init" in f.read():
+                self.skipTest("AddressSanitizer reserves more address space than any limit here")
+        limit = 300 << 20
+
+        def limited():
+            resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+        d = self.fresh_dir("oom")
+        ok = subprocess.run([EXE, "run", STUDY, "-o", "fits.h5", *ARGS], capture_output=True, text=True,
+                            cwd=d, timeout=120, preexec_fn=limited)
+        self.assertEqual(ok.returncode, 0, ok.stderr)
+        big = self.study_with(d, "output_dt = 0.05", "output_dt = 2e-7", name="big.toml")
+        p = subprocess.run([EXE, "run", big, "-o", "out.h5", *ARGS], capture_output=True, text=True, cwd=d,
+                           timeout=120, preexec_fn=limited)
+        self.assertEqual(p.returncode, 1, p.stderr)
+        self.assertIn("out of memory in sample 0", p.stderr)
+        self.assertIn("10000001 points (horizon / output_dt), about 400.0 MB per run and thread", p.stderr)
+        self.assertIn("resume with: trackbound run " + big + " --resume out.h5", p.stderr)
+        self.assertFalse(os.path.exists(os.path.join(d, "out.h5")))
+        self.assertTrue(os.path.exists(os.path.join(d, "out.h5.partial")))
+        # The tuner and the falsifier counted such a run as a failed design or an ill-posed point.
+        here = os.path.dirname(os.path.abspath(__file__))
+        for command, name, where in (("tune", "example2_tune.toml", "a tuning scenario"),
+                                     ("falsify", "falsify_planted.toml", "a falsification point")):
+            with self.subTest(command=command):
+                with open(os.path.join(here, "..", "..", "studies", name)) as f:
+                    text = f.read()
+                self.assertIn("output_dt = 0.05", text)
+                path = os.path.join(d, name)
+                with open(path, "w") as f:
+                    f.write(text.replace("output_dt = 0.05", "output_dt = 2e-7", 1))
+                p = subprocess.run([EXE, command, path, "-o", command + ".h5", "--threads", "1"], capture_output=True,
+                                   text=True, cwd=d, timeout=120, preexec_fn=limited)
+                self.assertEqual(p.returncode, 1, p.stderr)
+                self.assertIn("out of memory in " + where, p.stderr)
+                self.assertEqual([x for x in os.listdir(d) if x.startswith(command + ".h5")], [])
+
     def test_d2_killed_before_any_row_is_saved_starts_over(self):
         d = self.fresh_dir("d2")
         p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": "5"})

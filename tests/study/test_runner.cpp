@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstring>
+#include <new>
 
 #include "core/examples.hpp"
 #include "sim/trajectory.hpp"
@@ -156,6 +157,37 @@ TEST_CASE("An ill-posed sample (alpha <= 0 drawn) is reported, not thrown", "[ru
       CHECK_THAT(r.summary.status.message, Catch::Matchers::Contains("alpha"));
     }
   }
+}
+
+TEST_CASE("Running out of memory stops the study; it is never a sample's class", "[runner]") {
+  // An exhausted heap is the machine's limit, not the loop's: recorded as a numerical failure it
+  // would make the results depend on the memory and the thread count.
+  StudySpec spec = SmallStudy(6);
+  spec.inject = [](std::uint64_t index, int, RunSummary&, RunChecks&) {
+    if (index == 4) throw std::bad_alloc();
+  };
+  Collect rows;
+  RunnerOptions options;
+  options.batch = 2;
+  try {
+    RunStudy(spec, options, rows);
+    FAIL("RunStudy returned");
+  } catch (const OutOfMemory& e) {
+    CHECK_THAT(e.what(), Catch::Matchers::Contains("out of memory in sample 4"));
+    // horizon 3 s / output_dt 0.05 s: 61 points.
+    CHECK_THAT(e.what(), Catch::Matchers::Contains("61 points"));
+    CHECK_THAT(e.what(), Catch::Matchers::Contains("output_dt"));
+  }
+  // The batches before the failing one were written, whole and in order; none holds a row of a
+  // sample that did not finish.
+  REQUIRE(rows.rows.size() <= 4);
+  for (std::size_t i = 0; i < rows.rows.size(); ++i) {
+    CHECK(rows.rows[i].index == i);
+    CHECK(rows.rows[i].cls != RunClass::kNumericalFailure);
+  }
+  // RunLoop itself throws rather than returning a failed sample.
+  spec.inject = [](std::uint64_t, int, RunSummary&, RunChecks&) { throw std::bad_alloc(); };
+  CHECK_THROWS_AS(RunLoop(spec, spec.base, 0, {}), OutOfMemory);
 }
 
 TEST_CASE("The decision table through the runner: the rerun's class is the verdict", "[runner]") {
