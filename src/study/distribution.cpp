@@ -125,6 +125,8 @@ void Validate(const Uncertain& q, const std::string& key) {
             if (!(d.lo < d.hi)) {
               ThrowViolation(key, Describe(q), "uniform = [lo, hi] needs lo < hi");
             }
+            // Drawn as lo + u (hi − lo): a width that overflows draws infinities.
+            if (!std::isfinite(d.hi - d.lo)) ThrowViolation(key, Describe(q), "uniform = [lo, hi] needs hi - lo finite");
           },
           [&](const Normal& d) {
             finite(d.mean, "normal[0]");
@@ -157,6 +159,7 @@ void Validate(const Uncertain& q, const std::string& key) {
             finite(d.lo, "grid[0]");
             finite(d.hi, "grid[1]");
             if (!(d.lo < d.hi)) ThrowViolation(key, Describe(q), "grid = [lo, hi] needs lo < hi");
+            if (!std::isfinite(d.hi - d.lo)) ThrowViolation(key, Describe(q), "grid = [lo, hi] needs hi - lo finite");
             if (d.log && !(d.lo > 0.0)) ThrowViolation(key, Describe(q), "a log grid needs 0 < lo");
             if (d.levels < 2 || d.levels > kMaxGridLevels) {
               ThrowViolation(key + ".levels", d.levels, "2 <= levels <= " + std::to_string(kMaxGridLevels));

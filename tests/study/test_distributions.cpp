@@ -67,6 +67,9 @@ TEST_CASE("Invalid distributions are rejected with the key and the constraint", 
   REQUIRE_THROWS_WITH(Validate(Uniform{2.0, 1.0}, "actuator.c"),
                       Contains("actuator.c") && Contains("lo < hi"));
   REQUIRE_THROWS_WITH(Validate(Uniform{1.0, 1.0}, "b"), Contains("lo < hi"));
+  // Both ends finite but hi − lo not: every draw lo + u (hi − lo) would be infinite.
+  REQUIRE_THROWS_WITH(Validate(Uniform{-1e308, 1e308}, "b"), Contains("hi - lo finite"));
+  REQUIRE_THROWS_WITH(Validate(Uncertain{Grid{-1e308, 1e308, 3, false}}, "b"), Contains("hi - lo finite"));
   REQUIRE_THROWS_WITH(Validate(Normal{0.0, 0.0}, "m"), Contains("sd > 0"));
   REQUIRE_THROWS_WITH(Validate(LogUniform{0.0, 1.0}, "l"), Contains("0 < lo < hi"));
   REQUIRE_THROWS_WITH(Validate(Choice{{}}, "x"), Contains("not empty"));
