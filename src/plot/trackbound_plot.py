@@ -1255,6 +1255,12 @@ def fig_study_ratio_hist(study):
         if bins is None:
             ax.text(0.5, 0.5, "no finite ratio in any run", transform=ax.transAxes,
                     ha="center", va="center")
+        elif not np.isfinite(values).any():
+            # The other panel has ratios, this one none: an empty panel would look like a fault.
+            words = "no finite ratio in any run here"
+            if name == panels[-1][0] and len(panels) > 1:
+                words += f"\n(no run reached t = {transient:g} s, where the transient ends)"
+            ax.text(0.5, 0.5, words, transform=ax.transAxes, ha="center", va="center")
         ax.set_ylim(bottom=0)
         headroom(ax, 0.1)
         ax.set_ylabel("share of the group's runs\nper bin [%]")

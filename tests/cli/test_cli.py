@@ -48,11 +48,13 @@ def plot_module():
 
 
 def figure_texts(fig):
-    """Every legend entry and legend title, axes title and suptitle of a matplotlib figure."""
+    """Every legend entry and legend title, axes title, text in an axes and suptitle of a
+    matplotlib figure."""
     legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
     texts = [t.get_text() for leg in legends for t in leg.get_texts()]
     texts += [leg.get_title().get_text() for leg in legends]
     texts += [ax.get_title() for ax in fig.axes]
+    texts += [t.get_text() for ax in fig.axes for t in ax.texts]
     if fig._suptitle is not None:
         texts.append(fig._suptitle.get_text())
     return texts
@@ -1388,6 +1390,26 @@ class PlotTest(unittest.TestCase):
             self.assertTrue(any(f"_fig{n}_" in png and png.endswith(".png") for png in pngs),
                             f"no PNG for Fig. {n} in {pngs}")
         self.assertTrue(any(png.endswith("_error_log.png") for png in pngs))
+
+    def test_an_empty_histogram_panel_says_why(self):
+        # Every run stopped by its work budget before the transient ended: panel (b) has no
+        # ratio in any run, and said nothing, which looked like a fault of the figure.
+        with open(os.path.join(STUDIES, "quick.toml")) as f:
+            text = f.read()
+        study = os.path.join(WORK, "plots", "budget.toml")
+        os.makedirs(os.path.dirname(study), exist_ok=True)
+        with open(study, "w") as f:
+            f.write(text.replace("rtol = 1e-6", "rtol = 1e-6\nmax_rhs_evals = 10"))
+        out = os.path.join(WORK, "plots", "budget.h5")
+        p = run("run", study, "-o", out, "-q", "--force")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        tp = plot_module()
+        with h5py.File(out, "r") as f:
+            self.assertTrue(np.isnan(f["samples/ratio_certified_after_transient"][:]).all())
+            self.assertTrue(np.isfinite(f["samples/ratio_certified"][:]).any())
+            fig, _ = tp.fig_study_ratio_hist(tp.Study(f, out))
+        texts = figure_texts(fig)
+        self.assertTrue(any("no run reached t = 1 s, where the transient ends" in t for t in texts), texts)
 
     def test_plot_rejects_files_that_are_not_ours(self):
         foreign = os.path.join(WORK, "foreign.h5")
