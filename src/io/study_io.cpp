@@ -145,13 +145,28 @@ std::string FlagsOfInterruptedRun(const h5::File& old) {
 }
 }  // namespace
 
+namespace {
+// "PATH: a tune results file (format trackbound/tune), not a study's; WHAT": says what the file
+// is, so that the user knows which command reads it.
+std::string NotAStudyFile(const std::string& path, const h5::File& f, const std::string& what) {
+  const std::string format = f.HasAttribute("format") ? f.GetStringAttribute("format") : "";
+  std::string kind;
+  for (const char* k : {"tune", "falsify", "simulate", "hysteresis"}) {
+    if (format == std::string("trackbound/") + k) kind = std::string("a ") + k + " results file";
+  }
+  const std::string is = kind.empty() ? "not a trackbound study results file (format '" + format + "')"
+                                      : kind + " (format " + format + "), not a study's";
+  return path + ": " + is + "; " + what + " (plot draws every kind of results file, report pages study, tune and falsify results)";
+}
+}  // namespace
+
 void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& study) {
   const h5::File old = h5::File::OpenReadOnly(old_path);
   if (!old.HasAttribute("format")) {
     throw h5::Damaged(old_path, "no format attribute can be read (damaged, or not a trackbound results file)");
   }
   if (old.GetStringAttribute("format") != "trackbound/study") {
-    throw InvalidInput(old_path + ": not a trackbound study results file; cannot resume from it");
+    throw InvalidInput(NotAStudyFile(old_path, old, "--resume continues the results of run and sensitivity"));
   }
   if (!old.HasAttribute("study_hash") || !old.Has("samples") || !old.Has("envelope") || !old.Has("timing")) {
     throw h5::Damaged(old_path, "its study metadata or groups are missing");
@@ -793,8 +808,7 @@ nlohmann::json ReadStudySummary(const std::string& path) {
     throw h5::Damaged(path, "no format attribute can be read (damaged, or not a trackbound results file)");
   }
   if (f.GetStringAttribute("format") != "trackbound/study") {
-    throw InvalidInput(path + ": not a trackbound study results file (attribute format is not "
-                              "trackbound/study)");
+    throw InvalidInput(NotAStudyFile(path, f, "summary reads the results of run and sensitivity"));
   }
   if (!f.HasAttribute("summary_json")) {
     throw InvalidInput(path + ": the study in this file did not finish (no summary yet)");
@@ -934,7 +948,7 @@ std::string SampleColumnRole(const std::vector<std::string>& parameters, const s
 SampleTable ReadSampleTable(const std::string& path) {
   const h5::File f = h5::File::OpenReadOnly(path);
   if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
-    throw InvalidInput(path + ": not a trackbound study results file (export reads the files of run and sensitivity)");
+    throw InvalidInput(NotAStudyFile(path, f, "export reads the results of run and sensitivity"));
   }
   const StudySpec spec = ParseStudy(f.GetStringAttribute("study_text"), path + " (stored study)");
   const h5::Group samples = f.OpenGroup("samples");
@@ -1008,7 +1022,7 @@ StoredSample ReadStoredSample(const std::string& path, std::uint64_t i) {
     throw h5::Damaged(path, "no format attribute can be read (damaged, or not a trackbound results file)");
   }
   if (f.GetStringAttribute("format") != "trackbound/study") {
-    throw InvalidInput(path + ": not a trackbound study results file");
+    throw InvalidInput(NotAStudyFile(path, f, "replay re-runs a sample of run or sensitivity"));
   }
   StoredSample out;
   for (const char* attr : {"study_text", "study_name", "samples"}) {

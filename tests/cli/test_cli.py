@@ -676,6 +676,28 @@ MISSING_KEYS = [
 
 
 class BadInputTest(unittest.TestCase):
+    def test_a_results_file_of_another_kind_is_named_with_the_commands_that_read_it(self):
+        # summary, export, replay and --resume of a simulate or hysteresis file said only "not a
+        # trackbound study results file", as if it were not trackbound's at all.
+        where = os.path.join(WORK, "other_kinds")
+        os.makedirs(where, exist_ok=True)
+        files = {"simulate": os.path.join(where, "ex2.h5"), "hysteresis": os.path.join(where, "hys.h5")}
+        self.assertEqual(run("simulate", "--example", "2", "-o", files["simulate"], "--force").returncode, 0)
+        self.assertEqual(run("hysteresis", "-o", files["hysteresis"], "--force").returncode, 0)
+        for kind, path in files.items():
+            for args, what in ((["summary", path], "summary reads the results of run and sensitivity"),
+                               (["export", path, "-o", os.path.join(where, "x.csv")],
+                                "export reads the results of run and sensitivity"),
+                               (["replay", path, "--sample", "0", "-o", os.path.join(where, "r.h5")],
+                                "replay re-runs a sample of run or sensitivity")):
+                with self.subTest(kind=kind, command=args[0]):
+                    p = run(*args)
+                    self.assertEqual(p.returncode, 2, p.stderr)
+                    self.assertIn(f"a {kind} results file (format trackbound/{kind}), not a study's", p.stderr)
+                    self.assertIn(what, p.stderr)
+                    self.assertIn("plot draws every kind of results file", p.stderr)
+        self.assertEqual(sorted(os.listdir(where)), ["ex2.h5", "hys.h5"])
+
     def test_force_never_writes_over_a_file_the_command_reads(self):
         # -o naming the study file or the results file read, however spelled (./, a link), is
         # refused even with --force: it used to replace the study file with the results, or
