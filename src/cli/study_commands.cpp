@@ -277,10 +277,22 @@ int RunTuneCommand(const TuneArgs& args) {
     std::printf("  paper  sigma1 %.6g  sigma2 %.6g  l %.6g  gamma %.6g\n", j["paper"]["sigma1"].get<double>(),
                 j["paper"]["sigma2"].get<double>(), j["paper"]["l"].get<double>(), j["paper"]["gamma"].get<double>());
     std::printf("  worst case in sample: tuned %.6g, paper %.6g\n", outcome.in_sample_worst, outcome.paper_in_sample_worst);
+    // As the in-sample line: %.6g, and a word where the JSON has null (a failed run: said below).
+    const auto text = [&](const char* key) {
+      const nlohmann::json& v = oos[key];
+      if (!v.is_number()) return std::string(v.is_null() ? "none" : v.dump());
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%.6g", v.get<double>());
+      return std::string(buf);
+    };
+    const auto worst = [&](const char* who) {
+      const std::string w = text((std::string(who) + "_worst").c_str());
+      return w == "none" && oos[std::string(who) + "_failed"].get<bool>() ? std::string("none (a run failed)") : w;
+    };
     std::printf("  worst case on %llu fresh scenarios (seed %llu): tuned %s, paper %s, ratio %s\n",
                 static_cast<unsigned long long>(outcome.out_of_sample_count),
-                static_cast<unsigned long long>(tune->out_of_sample_seed), oos["tuned_worst"].dump().c_str(),
-                oos["paper_worst"].dump().c_str(), oos["ratio_tuned_to_paper"].dump().c_str());
+                static_cast<unsigned long long>(tune->out_of_sample_seed), worst("tuned").c_str(),
+                worst("paper").c_str(), text("ratio_tuned_to_paper").c_str());
     for (const char* who : {"tuned", "paper"}) {  // why a worst case is null
       const std::string failure = oos[std::string(who) + "_failure"].get<std::string>();
       if (oos[std::string(who) + "_failed"].get<bool>() && !failure.empty()) {

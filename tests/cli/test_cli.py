@@ -1268,6 +1268,17 @@ max_evaluations = 10
                 infeasible = np.flatnonzero(~np.isfinite(h["objective"][:]))
                 self.assertEqual(sorted(x["evaluation"] for x in failures), list(infeasible))
         self.assertEqual(results[0], results[1])
+        # The human summary prints the fresh-scenario worst cases as the in-sample ones (%.6g), and
+        # a word where the JSON has null; it printed the JSON itself ("null", 16 digits).
+        p = run("tune", study, "-o", os.path.join(WORK, "tune_human.h5"), "--force")
+        self.assertIn(p.returncode, (0, 1), p.stderr)
+        line = [x for x in p.stdout.splitlines() if "fresh scenarios" in x]
+        self.assertEqual(len(line), 1, p.stdout)
+        m = re.search(r"tuned (\S+)(?: \(a run failed\))?, paper (\S+?)(?: \(a run failed\))?, ratio (\S+)$", line[0])
+        self.assertIsNotNone(m, line[0])
+        for value, key in zip(m.groups(), ("tuned_worst", "paper_worst", "ratio_tuned_to_paper")):
+            expected = j["out_of_sample"][key]
+            self.assertEqual(value, "none" if expected is None else f"{expected:.6g}", line[0])
         # The convergence figure of the tuning run.
         p = run("plot", os.path.join(WORK, "tune_t1.h5"))
         self.assertEqual(p.returncode, 0, p.stderr)
