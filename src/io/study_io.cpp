@@ -31,6 +31,23 @@ constexpr std::size_t kColumnChunkRows = 1024;
 constexpr std::size_t kEnvelopeChunkRows = 512;
 constexpr std::size_t kColumnCache = 32u << 10;
 constexpr std::size_t kEnvelopeCache = 1u << 20;
+
+// A confidence bound in a sentence: 3 significant digits, rounded outward (up for an upper
+// bound, down for a lower one), so that the rounded statement is still true. The JSON keeps the
+// exact value.
+std::string BoundText(double x, bool upper) {
+  if (!std::isfinite(x) || x == 0.0) return FormatValue(x);
+  const double scale = std::pow(10.0, std::floor(std::log10(std::abs(x))) - 2.0);
+  const double rounded = (upper ? std::ceil(x / scale) : std::floor(x / scale)) * scale;
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", rounded);
+  // %.3g rounds to nearest; the product above can sit an ulp inside the bound, so step outward.
+  double back = std::strtod(buf, nullptr);
+  if (upper ? back < x : back > x) {
+    std::snprintf(buf, sizeof buf, "%.3g", upper ? rounded + scale : rounded - scale);
+  }
+  return buf;
+}
 }  // namespace
 
 namespace {
@@ -675,7 +692,7 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
         {"clopper_pearson_upper_95", upper},
         {"statement", (k == 0 ? "no " + what + " in " : std::to_string(k) + " " + what + " in ") +
                           std::to_string(trials) + " conclusive runs (excluded: " + excluded_text +
-                          "); rate below " + FormatValue(upper) +
+                          "); rate below " + BoundText(upper, /*upper=*/true) +
                           " with 95% confidence (exact one-sided Clopper-Pearson)"}};
   };
   s["violations"]["certified"] =
@@ -862,9 +879,10 @@ std::string FormatStudySummary(const nlohmann::json& s) {
   if (s.contains("outside_theorem") && s["outside_theorem"].value("runs", 0) > 0) {
     const nlohmann::json& o = s["outside_theorem"];
     os << "  outside the theorem (" << o["implementation"].get<std::string>() << "): " << o["runs"]
-       << " runs; diverged " << o["diverged"]["count"] << " (rate below " << num(o["diverged"]["clopper_pearson_upper_95"])
+       << " runs; diverged " << o["diverged"]["count"] << " (rate below "
+       << BoundText(num(o["diverged"]["clopper_pearson_upper_95"]), /*upper=*/true)
        << " with 95% confidence); within the bound (34) of the continuous loop " << o["within_bound"]["count"]
-       << " (rate above " << num(o["within_bound"]["clopper_pearson_lower_95"])
+       << " (rate above " << BoundText(num(o["within_bound"]["clopper_pearson_lower_95"]), /*upper=*/false)
        << " with 95% confidence, exact one-sided Clopper-Pearson)\n";
     if (o.contains("grid_points")) {
       os << "    per grid point: runs, diverged, within (34), its Clopper-Pearson lower bound (95%)\n";

@@ -98,6 +98,19 @@ def esc(value):
     return html.escape(str(value), quote=True)
 
 
+def bound(x, upper):
+    """A confidence bound as the page shows it (num(x, 3)), rounded outward, up for an upper
+    bound and down for a lower one, so that "rate below B" stays true as written."""
+    text = num(x, 3)
+    if not isinstance(x, float) or not math.isfinite(x) or x == 0:
+        return text
+    shown = float(text)
+    if (shown < x) if upper else (shown > x):
+        step = 10.0 ** (math.floor(math.log10(abs(x))) - 2)
+        text = num(shown + step if upper else shown - step, 3)
+    return text
+
+
 def num(x, digits=4):
     """A number as the page shows it: 4 significant digits, '-' for none."""
     if x is None:
@@ -225,9 +238,9 @@ def study_verdict(s, study):
         outside_text = (f" {tp.count_text(int(outside['runs']))} runs have an implementation "
                         f"({outside.get('implementation', '')}), which Theorem 1 does not cover: "
                         f"{tp.count_text(int(div.get('count', 0)))} diverged (rate below "
-                        f"{num(div.get('clopper_pearson_upper_95'), 3)} with 95% confidence), and "
+                        f"{bound(div.get('clopper_pearson_upper_95'), True)} with 95% confidence), and "
                         f"{tp.count_text(int(within.get('count', 0)))} stayed within the bound (34) of the "
-                        f"continuous loop (rate above {num(within.get('clopper_pearson_lower_95'), 3)} with 95% "
+                        f"continuous loop (rate above {bound(within.get('clopper_pearson_lower_95'), False)} with 95% "
                         "confidence, exact one-sided Clopper-Pearson).")
     if conclusive == 0 and outside_text:
         return "outside", (f"No run of study {name} is a test of Theorem 1." + outside_text +
@@ -246,7 +259,7 @@ def study_verdict(s, study):
     sentence = (f"Theorem 1's bound (34) held in all {tp.count_text(conclusive)} conclusive runs of "
                 f"study {name} ({excluded_text})")
     if upper is not None:
-        sentence += (f": the rate of violations of the certified bound is below {num(float(upper), 3)}"
+        sentence += (f": the rate of violations of the certified bound is below {bound(float(upper), True)}"
                      " with 95% confidence (exact one-sided Clopper-Pearson).")
     else:
         sentence += "."
@@ -393,7 +406,7 @@ def grid_points_html(s):
         return ""
     rows = [[num(c["at"].get(a)) for a in axes] +
             [num(int(c["runs"])), num(int(c["diverged"])), num(int(c["within_bound"])),
-             num(c.get("within_bound_clopper_pearson_lower_95"), 3)] for c in cells]
+             bound(c.get("within_bound_clopper_pearson_lower_95"), False)] for c in cells]
     return ("<h2 id=\"grid-points\">Per grid point (outside the theorem)</h2>\n"
             "<p>Runs that stayed within the bound (34) of the continuous loop and did not diverge, with "
             "the exact one-sided 95% Clopper-Pearson lower bound on their share.</p>\n" +

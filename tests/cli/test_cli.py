@@ -206,6 +206,13 @@ class StudyTest(unittest.TestCase):
                          + j["classes"]["violates_empirical_only"])
         if j["violations"]["certified"]["count"] == 0:
             self.assertAlmostEqual(up, 1 - 0.05 ** (1 / n), places=12)
+        # The sentence rounds the bound up to 3 significant digits (0.0722 for 0.072157...), so
+        # that it stays true as printed; it printed all 16 digits.
+        m = re.search(r"rate below ([0-9.e+-]+) with 95% confidence", j["violations"]["certified"]["statement"])
+        self.assertIsNotNone(m, j["violations"]["certified"]["statement"])
+        self.assertGreaterEqual(float(m.group(1)), up)
+        self.assertLess(float(m.group(1)), up * 1.01)
+        self.assertLessEqual(len(m.group(1).replace("0.", "").lstrip("0").replace(".", "")), 3)
         # Every row of the decision table is reported, and the rows account for every sample.
         rows = j["decision_table"]
         self.assertEqual([r["row"] for r in rows], list(range(1, 14)))

@@ -173,10 +173,16 @@ class ReportTest(unittest.TestCase):
         self.assertIn(f"all {summary['conclusive_runs']:,}".replace(",", " "), verdict)
         self.assertIn("Clopper-Pearson", verdict)
         upper = summary["violations"]["certified"]["clopper_pearson_upper_95"]
-        # As the page writes it: 4 significant digits, exponent form below 1e-3 (3.00e-04 at
-        # 10 000 runs, 0.00299 at the sanitizer stage's 1 000).
-        shown = f"{upper:.2e}" if upper < 1e-3 else f"{upper:.3g}"
-        self.assertIn(f"below {shown}", verdict)
+        # As the page writes it: 3 significant digits, exponent form below 1e-3 (3.00e-04 at
+        # 10 000 runs, 0.003 at the sanitizer stage's 1 000), rounded up: the rounded bound is
+        # still an upper bound.
+        m = re.search(r"the rate of violations of the certified bound is below ([0-9.e+-]+)", verdict)
+        self.assertIsNotNone(m, verdict)
+        shown = m.group(1).rstrip(".")
+        self.assertGreaterEqual(float(shown), upper)
+        self.assertLess(float(shown), upper * 1.01)
+        if upper < 1e-3:
+            self.assertRegex(shown, r"^\d\.\d\de-\d\d$")
         self.assertIn(f"{worst['ratio_certified']:.4g} (sample {worst['sample']}", verdict)
         self.assertIn(f"t = {t_max:.4g} s" if t_max >= 1e-3 else f"t = {t_max:.3e} s", verdict)
         for section in ("classes", "decision-table", "statistics", "worst-runs", "figures", "provenance"):
@@ -236,8 +242,26 @@ class ReportTest(unittest.TestCase):
         for row, c in zip(rows[1:], cells):
             self.assertEqual(float(row[0]), c["at"]["sample_period"])
             self.assertEqual([int(x) for x in row[1:4]], [c["runs"], c["diverged"], c["within_bound"]])
+            lower = c["within_bound_clopper_pearson_lower_95"]
+            if lower is not None and lower > 0:  # rounded down: still a lower bound as written
+                self.assertLessEqual(float(row[4]), lower)
+                self.assertGreater(float(row[4]), lower * 0.99)
         self.assertIn("diverged", facts["verdict"])
         self.assertNotIn("held in all", facts["verdict"])
+
+    def test_confidence_bounds_are_rounded_outward(self):
+        # "rate below B" must stay true as printed: an upper bound rounds up, a lower one down
+        # (to nearest, 0.07214 printed as 0.0721 would have claimed a smaller bound).
+        sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "src", "plot"))
+        import trackbound_report
+        cases = [(0.07214, True, "0.0722"), (0.0721, True, "0.0721"), (0.07216, False, "0.0721"),
+                 (2.994e-4, True, "3.00e-04"), (2.994e-4, False, "2.99e-04"), (0.9999, True, "1"),
+                 (0.0, True, "0")]
+        for x, upper, text in cases:
+            with self.subTest(x=x, upper=upper):
+                self.assertEqual(trackbound_report.bound(x, upper), text)
+                shown = float(trackbound_report.bound(x, upper))
+                self.assertTrue(shown >= x if upper else shown <= x)
 
     def test_output_rules_and_bad_input(self):
         study = self.files["tune"]
