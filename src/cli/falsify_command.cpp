@@ -15,12 +15,20 @@
 namespace trackbound::cli {
 
 namespace {
+// A figure of the human summary: 6 significant digits, as tune and run print them (the JSON and
+// the results file keep every digit; the point's coordinates below keep them too, to be copied).
+std::string Figure(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
 std::string Describe(const nlohmann::json& method) {
   char line[256];
-  const auto num = [](const nlohmann::json& v) { return v.is_null() ? std::string("-") : FormatValue(v.get<double>()); };
+  const auto num = [](const nlohmann::json& v) { return v.is_null() ? std::string("-") : Figure(v.get<double>()); };
   std::snprintf(line, sizeof line, "falsified %d of %d runs (rate %s), simulations to falsify: mean %s, median %s; best %s",
                 method["falsified"].get<int>(), method["runs"].get<int>(),
-                FormatValue(method["falsification_rate"].get<double>()).c_str(),
+                Figure(method["falsification_rate"].get<double>()).c_str(),
                 num(method["mean_simulations_to_falsify"]).c_str(), num(method["median_simulations_to_falsify"]).c_str(),
                 num(method["best_measure"]).c_str());
   return line;
@@ -149,9 +157,9 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   if (j.contains("random")) std::printf("  random: %s\n", Describe(j["random"]).c_str());
   const FalsifyEvaluation& b = outcome.best;
   std::printf("  best (%s): %s = %s%s; ratio_certified %s, ratio_certified_after_transient %s, ratio_empirical %s; class %s\n",
-              outcome.best_method.c_str(), ToString(falsify.measure).c_str(), FormatValue(b.measure).c_str(),
-              b.diverged ? " (diverged)" : "", FormatValue(b.ratio_certified).c_str(), FormatValue(b.ratio_certified_after_transient).c_str(),
-              FormatValue(b.ratio_empirical).c_str(), ToString(b.cls).c_str());
+              outcome.best_method.c_str(), ToString(falsify.measure).c_str(), Figure(b.measure).c_str(),
+              b.diverged ? " (diverged)" : "", Figure(b.ratio_certified).c_str(), Figure(b.ratio_certified_after_transient).c_str(),
+              Figure(b.ratio_empirical).c_str(), ToString(b.cls).c_str());
   std::string params;
   for (std::size_t i = 0; i < outcome.box.names.size(); ++i) {
     params += (i ? " " : "") + outcome.box.names[i] + "=" + FormatValue(b.x[i]);
@@ -159,10 +167,10 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
   std::printf("    at %s\n", params.c_str());
   if (b.confirmed) {
     std::printf("  %s, reproduced at 100x tighter tolerances (%s): written %s\n", what.c_str(),
-                FormatValue(b.confirm_measure).c_str(), falsified_file.c_str());
+                Figure(b.confirm_measure).c_str(), falsified_file.c_str());
   } else if (b.candidate) {
     std::printf("  the best point exceeds the threshold but a second integration does NOT reproduce it (%s): "
-                "not a %s\n", FormatValue(b.confirm_measure).c_str(), what.c_str());
+                "not a %s\n", Figure(b.confirm_measure).c_str(), what.c_str());
   } else {
     std::printf("  no %s: no simulated point exceeds the threshold\n", what.c_str());
   }

@@ -1307,6 +1307,19 @@ class FalsifyTest(unittest.TestCase):
         self.assertEqual(j["search"]["falsified"], 3)
         self.assertEqual(j["search"]["falsification_rate"], 1.0)
         self.assertTrue(j["best_confirmed"])
+        # The human summary: the figures at 6 significant digits, as tune and run print them
+        # ("mean 269.1111111111111" before); the point's coordinates keep every digit.
+        human = run("falsify", os.path.join(STUDIES, "falsify_planted.toml"), "-o",
+                    os.path.join(WORK, "planted_human.h5"), "--repeat", "3", "--force")
+        self.assertEqual(human.returncode, 0, human.stderr)
+        search = [x for x in human.stdout.splitlines() if x.startswith("  search: ")][0]
+        best = j["search"]["best_measure"]
+        self.assertTrue(search.endswith(f"; best {best:.6g}"), search)
+        mean = j["search"]["mean_simulations_to_falsify"]
+        self.assertIn(f"mean {mean:.6g},", search)
+        at = [x for x in human.stdout.splitlines() if x.startswith("    at ")][0]
+        shown = dict(token.split("=") for token in at.split()[1:])
+        self.assertEqual({k: float(v) for k, v in shown.items()}, j["best"]["parameters"])
         # A planted bound is not the paper's: what is found is "falsified", not a counterexample.
         self.assertEqual(j["falsified_kind"], "falsified")
         for key in ("random", "box", "best", "simulations", "confirmation_simulations"):
