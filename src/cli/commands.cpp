@@ -144,10 +144,18 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
   std::printf("  bound (35), (36)  theta_tilde_ratio %.4f, v_ratio %.4f\n", c.theta_tilde_ratio, c.v_ratio);
   const TrajectoryRecord& tr = s.trajectory;
   if (std::isfinite(tr.deviation_band)) {
-    std::printf("  %s      max %s = %.9g, band %.9g\n",
+    std::printf("  %s      max %s = %.9g, band %.9g",
                 loop.config().actuator.kind == ActuatorKind::kBacklashHysteresis ? "Lemma 1 band" : "Lemma 2 band",
                 loop.config().actuator.kind == ActuatorKind::kBacklashHysteresis ? "|u - c v|" : "|N(v) - m v|",
                 tr.deviation_max, tr.deviation_band);
+    // A maximum a little above the band, with no break: the overshoot the integration is allowed
+    // (docs/theory.md §10). Said, so that max > band is not read as a break.
+    const double over = tr.deviation_max - tr.deviation_band;
+    if (over > 0.0 && tr.broken == InvariantBreak::kNone) {
+      std::printf(" (above it by %.2g, %.2g of the band: within the check's tolerance (docs/theory.md §10), not a break)", over,
+                  over / tr.deviation_band);
+    }
+    std::printf("\n");
   }
   if (tr.broken != InvariantBreak::kNone) {
     std::printf("  INVARIANT BROKEN  %s\n", tr.broken_message.c_str());

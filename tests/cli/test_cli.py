@@ -81,6 +81,20 @@ def has_colour(png, rgb, tolerance=0.03):
 
 
 class SimulateTest(unittest.TestCase):
+    def test_a_deviation_just_above_its_band_is_said_not_to_be_a_break(self):
+        # Example 1's max |u - c v| ends 3.6e-6 above Lemma 1's band, within the check's
+        # tolerance; the summary printed both numbers and left max > band unexplained.
+        p, j = simulate_json("--example", "1", "--no-output")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertGreater(j["deviation_max"], j["deviation_band"])
+        self.assertEqual(j["invariant_break"], "none")
+        human = run("simulate", "--example", "1", "--no-output")
+        line = [x for x in human.stdout.splitlines() if "Lemma 1 band" in x]
+        self.assertEqual(len(line), 1, human.stdout)
+        over = j["deviation_max"] - j["deviation_band"]
+        self.assertIn(f"(above it by {over:.2g}, {over / j['deviation_band']:.2g} of the band: within the "
+                      "check's tolerance (docs/theory.md \u00a710), not a break)", line[0])
+
     def test_examples_meet_the_acceptance_criteria(self):
         for example in ("1", "2"):
             with self.subTest(example=example):
