@@ -275,6 +275,7 @@ std::vector<std::vector<double>> ReadWarmStarts(const std::string& path, const S
   if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
     throw InvalidInput("--from " + path + ": not a trackbound study results file (format trackbound/study)");
   }
+  CheckFormatVersion(f, "--from " + path);
   const StudySpec stored = ParseStudy(f.GetStringAttribute("study_text"), path + " (stored study)");
   const std::vector<std::string> names = ParameterNames(study), theirs = ParameterNames(stored);
   if (names != theirs) {

@@ -51,9 +51,17 @@ std::string Machine() {
 
 }  // namespace
 
+void CheckFormatVersion(const h5::File& file, const std::string& path) {
+  const double version = file.HasAttribute("format_version") ? file.GetDoubleAttribute("format_version") : 1.0;
+  if (!(version >= 1.0 && version <= static_cast<double>(kFormatVersion))) {
+    throw InvalidInput(path + ": written by a newer trackbound (format_version " + FormatValue(version) +
+                       "); this one reads format versions 1 to " + std::to_string(kFormatVersion));
+  }
+}
+
 void WriteProvenance(const h5::Group& file, const std::string& format) {
   file.SetAttribute("format", format);
-  file.SetAttribute("format_version", 2L);  // 2: code, flag and count columns of /samples are int64
+  file.SetAttribute("format_version", kFormatVersion);  // 2: code, flag and count columns of /samples are int64
   file.SetAttribute("tool", "trackbound");
   file.SetAttribute("tool_version", ToolVersion());
   file.SetAttribute("git_revision", GitRevision());

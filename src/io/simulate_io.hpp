@@ -28,6 +28,12 @@ void WriteTheoremGroup(const h5::Group& g, const ClosedLoop& loop, const Theorem
 void WriteSummaryAttributes(const h5::Group& g, const nlohmann::json& summary);
 void WriteTracesGroup(const h5::Group& g, const Trace& trace);
 void WriteProvenance(const h5::Group& file, const std::string& format);
+// The newest layout this build writes and reads (root attribute format_version; 1: before the
+// integer columns of /samples). A file of a newer one is refused by every reader: a newer
+// trackbound may lay it out otherwise, and misreading it would be worse than saying so.
+inline constexpr long kFormatVersion = 2;
+// InvalidInput naming path if its format_version is not one this build reads.
+void CheckFormatVersion(const h5::File& file, const std::string& path);
 // The one way results reach their final name: write(tmp) writes tmp = path + ".partial"
 // completely (and closes it); then it is renamed to path. If write throws, tmp is removed and the
 // exception rethrown; if the rename fails, tmp is removed and false returned.

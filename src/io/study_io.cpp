@@ -185,6 +185,7 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
   if (old.GetStringAttribute("format") != "trackbound/study") {
     throw InvalidInput(NotAStudyFile(old_path, old, "--resume continues the results of run and sensitivity"));
   }
+  CheckFormatVersion(old, old_path);
   if (!old.HasAttribute("study_hash") || !old.Has("samples") || !old.Has("envelope") || !old.Has("timing")) {
     throw h5::Damaged(old_path, "its study metadata or groups are missing");
   }
@@ -827,6 +828,7 @@ nlohmann::json ReadStudySummary(const std::string& path) {
   if (f.GetStringAttribute("format") != "trackbound/study") {
     throw InvalidInput(NotAStudyFile(path, f, "summary reads the results of run and sensitivity"));
   }
+  CheckFormatVersion(f, path);
   if (!f.HasAttribute("summary_json")) {
     throw InvalidInput(path + ": the study in this file did not finish (no summary yet)");
   }
@@ -968,6 +970,7 @@ SampleTable ReadSampleTable(const std::string& path) {
   if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
     throw InvalidInput(NotAStudyFile(path, f, "export reads the results of run and sensitivity"));
   }
+  CheckFormatVersion(f, path);
   const StudySpec spec = ParseStudy(f.GetStringAttribute("study_text"), path + " (stored study)");
   const h5::Group samples = f.OpenGroup("samples");
   SampleTable t;
@@ -1042,6 +1045,7 @@ StoredSample ReadStoredSample(const std::string& path, std::uint64_t i) {
   if (f.GetStringAttribute("format") != "trackbound/study") {
     throw InvalidInput(NotAStudyFile(path, f, "replay re-runs a sample of run or sensitivity"));
   }
+  CheckFormatVersion(f, path);
   StoredSample out;
   for (const char* attr : {"study_text", "study_name", "samples"}) {
     if (!f.HasAttribute(attr)) throw h5::Damaged(path, std::string("it has no '") + attr + "' attribute");

@@ -2337,6 +2337,10 @@ FIGURES = {
 }
 
 
+# The newest layout these scripts read (the root attribute format_version, docs/hdf5-schema.md).
+FORMAT_VERSION = 2
+
+
 def open_results(h5_path):
     """(open h5py file, its format) of a trackbound results file with figures, else NotOurs."""
     try:
@@ -2350,6 +2354,12 @@ def open_results(h5_path):
     if fmt not in FIGURES:
         h5.close()
         raise NotOurs(f"format '{fmt}' has no figures (known: {', '.join(FIGURES)})")
+    # A newer trackbound may lay the file out otherwise: refused, not misread (hdf5-schema.md).
+    version = h5.attrs.get("format_version", 1)
+    if not isinstance(version, (int, np.integer)) or not 1 <= int(version) <= FORMAT_VERSION:
+        h5.close()
+        raise NotOurs(f"written by a newer trackbound (format_version {version}); this one reads format "
+                      f"versions 1 to {FORMAT_VERSION}")
     return h5, fmt
 
 

@@ -697,6 +697,35 @@ MISSING_KEYS = [
 
 
 class BadInputTest(unittest.TestCase):
+    def test_a_file_of_a_newer_format_version_is_refused_by_every_reader(self):
+        # format_version was written and never read: a file of a newer layout would have been
+        # read as if it were this one's.
+        where = os.path.join(WORK, "newer_format")
+        shutil.rmtree(where, ignore_errors=True)
+        os.makedirs(where)
+        quick = os.path.join(STUDIES, "quick.toml")
+        study = os.path.join(where, "quick.h5")
+        self.assertEqual(run("run", quick, "-q", "-o", study).returncode, 0)
+        sim = os.path.join(where, "ex2.h5")
+        self.assertEqual(run("simulate", "--example", "2", "-o", sim).returncode, 0)
+        for path in (study, sim):
+            with h5py.File(path, "r+") as f:
+                self.assertEqual(f.attrs["format_version"], 2)
+                f.attrs["format_version"] = 3
+        before = sorted(os.listdir(where))
+        for args in (["summary", study], ["export", study, "-o", os.path.join(where, "x.csv")],
+                     ["replay", study, "--sample", "0", "-o", os.path.join(where, "r.h5")],
+                     ["falsify", quick, "--from", study, "--budget", "4", "--repeat", "1", "-o",
+                      os.path.join(where, "f.h5")],
+                     ["plot", study, "-o", os.path.join(where, "p")], ["plot", sim, "-o", os.path.join(where, "p")],
+                     ["report", study, "-o", os.path.join(where, "r.html")]):
+            with self.subTest(command=args[0], file=os.path.basename(args[1])):
+                p = run(*args)
+                self.assertEqual(p.returncode, 2, p.stderr)
+                self.assertIn("written by a newer trackbound (format_version 3); this one reads format versions "
+                              "1 to 2", p.stderr)
+        self.assertEqual(sorted(os.listdir(where)), before)
+
     def test_a_results_file_of_another_kind_is_named_with_the_commands_that_read_it(self):
         # summary, export, replay and --resume of a simulate or hysteresis file said only "not a
         # trackbound study results file", as if it were not trackbound's at all.

@@ -745,6 +745,28 @@ class Defects(Base):
         self.assertEqual(differences(os.path.join(d, "probe.h5"), os.path.join(d, "out.h5")), [])
 
 
+    def test_a_partial_of_a_newer_format_version_is_not_resumed(self):
+        # A partial left by a newer trackbound may be laid out otherwise: the resume refuses it
+        # (exit 2) and leaves it as it was, for the trackbound that wrote it.
+        d = self.fresh_dir("resume_newer")
+        points = fault_points(d, "run", STUDY, "-o", "probe.h5", *ARGS)
+        k = [k for k, what in points if what == "write rows"][1]
+        # A SIGTERM closes the partial cleanly, so that h5py can open it for writing.
+        p = run(d, "run", STUDY, "-o", "out.h5", *ARGS, env={"TRACKBOUND_FAULT_AT": f"{k}:sigterm"})
+        self.assertEqual(p.returncode, 128 + signal.SIGTERM, p.stderr)
+        partial = os.path.join(d, "out.h5.partial")
+        with h5py.File(partial, "r+") as f:
+            self.assertEqual(f.attrs["format_version"], 2)
+            f.attrs["format_version"] = 3
+        with open(partial, "rb") as f:
+            before = f.read()
+        p = run(d, "run", STUDY, "--resume", "out.h5", *ARGS)
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertIn("written by a newer trackbound (format_version 3)", p.stderr)
+        with open(partial, "rb") as f:
+            self.assertEqual(f.read(), before)
+        self.assertFalse(os.path.exists(os.path.join(d, "out.h5")))
+
 if __name__ == "__main__":
     EXE = os.path.abspath(sys.argv[1])
     WORK = os.path.abspath(sys.argv[2])
