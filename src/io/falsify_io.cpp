@@ -182,9 +182,10 @@ nlohmann::json FalsifyJson(const StudySpec& study, const FalsifySpec& spec, cons
   if (outside) j["outside_theorem"] = DescribeImplementation(study);
   // The second integration a candidate is rerun with (ConfirmationOptions; SampledMethod for the
   // plant side of a loop with an implementation).
-  j["confirmation_method"] = outside && SampledMethod(Method::kCvode) == "rkf78"
-                                 ? "Fehlberg 7(8) (the plant side between samples)"
-                                 : "CVODE";
+  const Method second = ConfirmationMethod(study.simulation.integrator.method);
+  j["confirmation_method"] = outside ? (SampledMethod(second) == "rkf78" ? "Fehlberg 7(8) (the plant side between samples)"
+                                                                        : "Dormand-Prince 5(4) (the plant side between samples)")
+                                     : (second == Method::kCvode ? "CVODE" : "trackbound NDF");
   long sims = 0, confirm = 0;
   for (const auto* runs : {&o.search, &o.random}) {
     for (const FalsifyRun& r : *runs) {

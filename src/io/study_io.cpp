@@ -642,6 +642,9 @@ nlohmann::json StudyWriter::Finish(const StudyOutcome& outcome) {
   s["decision_table"] = table;
   s["reruns"] = reruns;
   s["third_runs"] = third_runs;
+  // Never the first run's implementation (ConfirmationMethod), so a confirmed violation is seen by two.
+  s["first_method"] = ToString(spec.simulation.integrator.method);
+  s["confirmation_method"] = ToString(ConfirmationMethod(spec.simulation.integrator.method));
   s["missing_rows"] = missing;
   // Sanity counters of the first runs the theorem covers: a correct simulation has neither.
   s["first_runs_with_invariant_break"] = breaks;
@@ -859,7 +862,9 @@ std::string FormatStudySummary(const nlohmann::json& s) {
   os << "  classes:";
   for (const auto& [k, v] : s["classes"].items()) os << "  " << k << " " << v;
   os << "\n";
-  os << "  decision table (first run, rerun at 100x tighter tolerances -> class): " << s["reruns"]
+  // Files before first_method / confirmation_method were written: the NDF, then CVODE.
+  os << "  decision table (first run with " << s.value("first_method", "ndf") << ", rerun with "
+     << s.value("confirmation_method", "cvode") << " at 100x tighter tolerances -> class): " << s["reruns"]
      << " reruns, " << s["third_runs"] << " third runs\n";
   for (const auto& row : s["decision_table"]) {
     char line[320];

@@ -98,6 +98,10 @@ def esc(value):
     return html.escape(str(value), quote=True)
 
 
+# The summary's confirmation_method as the page names it (files before it was written: CVODE).
+CONFIRMATION_NAMES = {"cvode": "CVODE", "ndf": "trackbound's NDF"}
+
+
 def bound(x, upper):
     """A confidence bound as the page shows it (num(x, 3)), rounded outward, up for an upper
     bound and down for a lower one, so that "rate below B" stays true as written."""
@@ -251,7 +255,8 @@ def study_verdict(s, study):
     if n_cert > 0:
         sentence = (f"Theorem 1's bound (34) with the certified d0 is violated in "
                     f"{tp.count_text(n_cert)} of {tp.count_text(conclusive)} conclusive runs of study "
-                    f"{name}, each reproduced by a second, independent integration (CVODE at 100x "
+                    f"{name}, each reproduced by a second, independent integration "
+                    f"({CONFIRMATION_NAMES.get(s.get('confirmation_method', 'cvode'), 'CVODE')} at 100x "
                     f"tighter tolerances) before it was counted ({excluded_text}).")
         if cert.get("rate") is not None:
             sentence += f" Observed rate {num(float(cert['rate']))}."

@@ -40,8 +40,8 @@ struct SampledLog {
 // floor is 0: (34) is drawn for comparison only.
 // The explicit pair that integrates the plant side between stop points (v is held there, so the
 // stiffness of (21)'s gain is not in it): "dopri5" (Dormand–Prince 5(4)) for the ndf and dopri5
-// methods, "rkf78" (Fehlberg 7(8)) for cvode, the method of every confirmation run
-// (ConfirmationOptions), so a confirmation of an implementation run is a second, independent
+// methods, "rkf78" (Fehlberg 7(8)) for cvode. A confirmation run (ConfirmationOptions) never has
+// the first run's method, so a confirmation of an implementation run is a second, independent
 // method too.
 std::string SampledMethod(Method method);
 

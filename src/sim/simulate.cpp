@@ -26,9 +26,11 @@ void SimulationOptions::Validate() const {
   integrator.Validate();
 }
 
-SimulationOptions ConfirmationOptions(const SimulationOptions& options) {
+Method ConfirmationMethod(Method first) { return first == Method::kCvode ? Method::kNdf : Method::kCvode; }
+
+SimulationOptions ConfirmationOptions(const SimulationOptions& options, std::optional<Method> first) {
   SimulationOptions tight = options;
-  tight.integrator.method = Method::kCvode;
+  tight.integrator.method = ConfirmationMethod(first.value_or(options.integrator.method));
   // 100x tighter, but not below what double precision can deliver (IntegratorOptions::Validate).
   tight.integrator.rtol = std::max(options.integrator.rtol / 100.0, 1e-14);
   tight.integrator.atol = std::max(options.integrator.atol / 100.0, 1e-300);

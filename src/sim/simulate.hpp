@@ -2,6 +2,7 @@
 // One closed-loop simulation: integrate, evaluate every signal on an output grid, check (34).
 
 #include <limits>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -79,10 +80,16 @@ struct RunSummary {
 RunSummary Simulate(const ClosedLoop& loop, const TheoremBound& bound,
                     const SimulationOptions& options, Trace* trace = nullptr);
 
-// The settings of a confirmation run: BDF at 100x tighter rtol and atol (rtol not below 1e-14),
-// no envelope. A study reruns every run it cannot pass with them (study/verdict.hpp); the tuner
-// retries failed scenarios.
-SimulationOptions ConfirmationOptions(const SimulationOptions& options);
+// The implementation a confirmation run uses: never the first run's own, so that a violation is
+// reproduced by code that shares none with it. CVODE after the NDF (the default) or Dormand–Prince;
+// trackbound's NDF after CVODE.
+Method ConfirmationMethod(Method first);
+// The settings of a confirmation run: ConfirmationMethod(first) at 100x tighter rtol and atol
+// (rtol not below 1e-14), no envelope. first: the method of the study's first run, when options
+// are already a confirmation run's (the third run of the decision table keeps the rerun's
+// implementation); by default options' own. A study reruns every run it cannot pass with them
+// (study/verdict.hpp); the tuner retries failed scenarios.
+SimulationOptions ConfirmationOptions(const SimulationOptions& options, std::optional<Method> first = {});
 
 // The output grid 0, dt, 2 dt, …, horizon (the last point is the horizon exactly).
 std::vector<double> OutputGrid(double horizon, double dt);

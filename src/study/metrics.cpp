@@ -99,7 +99,7 @@ const std::vector<Metric> kMetrics = {
     {"steps", "1", "accepted steps of the first run", [](const SampleResult& r) { return static_cast<double>(r.summary.stats.steps); }, true},
     {"refinements", "1", "points evaluated inside steps to locate interior maxima",
      [](const SampleResult& r) { return static_cast<double>(r.summary.trajectory.refinements); }, false},
-    {"rerun", "0/1", "1 if re-simulated with BDF at 100x tighter tolerances (every first run that neither holds nor misses an assumption)",
+    {"rerun", "0/1", "1 if re-simulated at 100x tighter tolerances by the confirmation method (every first run that neither holds nor misses an assumption)",
      [](const SampleResult& r) { return Flag(r.rerun); }, false},
     {"rerun_status", "code", "status of the rerun (NaN: none)",
      [](const SampleResult& r) { return r.rerun ? Code(static_cast<int>(r.rerun_summary.status.code)) : kNaN; }, false},

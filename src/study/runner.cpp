@@ -270,7 +270,8 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
       r.decision = d.row;
       if (d.needs_third_run) {
         r.third = true;
-        r.third_summary = Simulate(loop, bound, ConfirmationOptions(tight));
+        // 100x tighter again, with the rerun's implementation (not the first run's).
+        r.third_summary = Simulate(loop, bound, ConfirmationOptions(tight, options.integrator.method));
         r.third_checks = CheckRun(loop, r.third_summary, d0, assumptions, &r.rerun_summary.grid_e_norm);
         if (spec.inject) spec.inject(index, 2, r.third_summary, r.third_checks);
         const Decision d3 = Decide(r.rerun_checks, r.third_checks, r.third_summary.status.t_reached);

@@ -220,6 +220,8 @@ class StudyTest(unittest.TestCase):
                          + j["classes"]["violates_empirical_only"])
         if j["violations"]["certified"]["count"] == 0:
             self.assertAlmostEqual(up, 1 - 0.05 ** (1 / n), places=12)
+        # The implementations of the first runs and of the confirmation runs, never the same.
+        self.assertEqual((j["first_method"], j["confirmation_method"]), ("ndf", "cvode"))
         # The sentence rounds the bound up to 3 significant digits (0.0722 for 0.072157...), so
         # that it stays true as printed; it printed all 16 digits.
         m = re.search(r"rate below ([0-9.e+-]+) with 95% confidence", j["violations"]["certified"]["statement"])
@@ -1341,6 +1343,25 @@ max_evaluations = 10
 
 
 class FalsifyTest(unittest.TestCase):
+    def test_a_study_integrated_by_cvode_is_confirmed_by_the_ndf(self):
+        # With method = "cvode" every confirmation rerun was CVODE's again: not an independent
+        # check. The summary and falsify's JSON name the other implementation.
+        with open(os.path.join(STUDIES, "quick.toml")) as f:
+            text = f.read()
+        study = os.path.join(WORK, "quick_cvode.toml")
+        with open(study, "w") as f:
+            f.write(text.replace("rtol = 1e-6", 'method = "cvode"\nrtol = 1e-6'))
+        p = run("run", study, "-q", "--json", "-o", os.path.join(WORK, "quick_cvode.h5"), "--force")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        j = json.loads(p.stdout)
+        self.assertEqual((j["first_method"], j["confirmation_method"]), ("cvode", "ndf"))
+        human = run("summary", os.path.join(WORK, "quick_cvode.h5"))
+        self.assertIn("decision table (first run with cvode, rerun with ndf at 100x tighter tolerances", human.stdout)
+        p = run("falsify", study, "--budget", "4", "--repeat", "1", "--json", "-o",
+                os.path.join(WORK, "quick_cvode_falsify.h5"), "--force")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertEqual(json.loads(p.stdout)["confirmation_method"], "trackbound NDF")
+
     def test_planted_violation_is_found_confirmed_and_reproduced(self):
         out = os.path.join(WORK, "planted.h5")
         p = run("falsify", os.path.join(STUDIES, "falsify_planted.toml"), "-o", out, "--repeat", "3",

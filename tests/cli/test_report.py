@@ -249,6 +249,26 @@ class ReportTest(unittest.TestCase):
         self.assertIn("diverged", facts["verdict"])
         self.assertNotIn("held in all", facts["verdict"])
 
+    def test_a_violated_study_names_the_implementation_that_confirmed_it(self):
+        # The sentence of a study with confirmed violations said "CVODE" whatever confirmed them;
+        # a study run with cvode is confirmed by the NDF. A summary as the runner writes it.
+        sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "src", "plot"))
+        import trackbound_report
+
+        class Study:
+            name, total = "s", 10
+        for method, second in (("ndf", "CVODE"), ("cvode", "trackbound's NDF"), (None, "CVODE")):
+            summary = {"study": "s", "samples": 10, "conclusive_runs": 10, "classes": {"violates_certified": 2},
+                       "excluded": {}, "violations": {"certified": {"count": 2, "rate": 0.2,
+                                                                    "clopper_pearson_upper_95": 0.5}}}
+            if method is not None:  # files before first_method and confirmation_method: CVODE
+                summary["first_method"] = method
+                summary["confirmation_method"] = "cvode" if method == "ndf" else "ndf"
+            with self.subTest(method=method):
+                kind, sentence = trackbound_report.study_verdict(summary, Study())
+                self.assertEqual(kind, "violated")
+                self.assertIn(f"independent integration ({second} at 100x tighter tolerances)", sentence)
+
     def test_confidence_bounds_are_rounded_outward(self):
         # "rate below B" must stay true as printed: an upper bound rounds up, a lower one down
         # (to nearest, 0.07214 printed as 0.0721 would have claimed a smaller bound).

@@ -169,13 +169,24 @@ TEST_CASE("Integrator options are validated", "[integrators]") {
   CHECK(ToString(Method::kNdf) == "ndf");
   CHECK(ToString(Method::kCvode) == "cvode");
   CHECK(IntegratorOptions{}.method == Method::kNdf);
-  // A confirmation rerun is CVODE's, whatever the first run used: an independent implementation.
+  // A confirmation rerun never uses the first run's implementation: CVODE after the NDF or
+  // Dormand-Prince, the NDF after CVODE (which was confirmed by CVODE itself).
   SimulationOptions first;
   first.integrator.method = Method::kNdf;
   const SimulationOptions tight = ConfirmationOptions(first);
   CHECK(tight.integrator.method == Method::kCvode);
   CHECK(tight.integrator.rtol == first.integrator.rtol / 100.0);
   CHECK(tight.integrator.atol == first.integrator.atol / 100.0);
+  first.integrator.method = Method::kDopri5;
+  CHECK(ConfirmationOptions(first).integrator.method == Method::kCvode);
+  first.integrator.method = Method::kCvode;
+  const SimulationOptions after_cvode = ConfirmationOptions(first);
+  CHECK(after_cvode.integrator.method == Method::kNdf);
+  // The third run of the decision table: 100x tighter than the rerun, with the rerun's method.
+  const SimulationOptions third = ConfirmationOptions(after_cvode, Method::kCvode);
+  CHECK(third.integrator.method == Method::kNdf);
+  CHECK(third.integrator.rtol == after_cvode.integrator.rtol / 100.0);
+  CHECK(ConfirmationOptions(tight, Method::kNdf).integrator.method == Method::kCvode);
   CHECK(ParseMethod("dopri5") == Method::kDopri5);
   CHECK_FALSE(ParseMethod("sdirk").has_value());
   CHECK_FALSE(ParseMethod("rk4").has_value());

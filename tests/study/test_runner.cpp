@@ -6,6 +6,7 @@
 #include <cstring>
 #include <new>
 
+#include "core/bounds.hpp"
 #include "core/examples.hpp"
 #include "sim/trajectory.hpp"
 #include "study/runner.hpp"
@@ -157,6 +158,42 @@ TEST_CASE("An ill-posed sample (alpha <= 0 drawn) is reported, not thrown", "[ru
       CHECK_THAT(r.summary.status.message, Catch::Matchers::Contains("alpha"));
     }
   }
+}
+
+TEST_CASE("A study run with CVODE is confirmed by the NDF, never by CVODE itself", "[runner]") {
+  // With method = "cvode" the confirmation rerun used CVODE again: a violation would have been
+  // "reproduced" by the implementation that made it. The rerun and the third run must be the
+  // NDF's, bit for bit the runs Simulate makes with those settings.
+  StudySpec spec = SmallStudy(2);
+  spec.simulation.integrator.method = Method::kCvode;
+  spec.inject = [](std::uint64_t index, int run, RunSummary&, RunChecks& c) {
+    if (index == 0 && run == 0) c.cls = RunClass::kNumericalFailure;     // a rerun
+    if (index == 0 && run == 1) c.cls = RunClass::kViolatesCertified;   // row 13: a third run
+  };
+  Collect rows;
+  RunStudy(spec, RunnerOptions{}, rows);
+  REQUIRE(rows.rows.size() == 2);
+  const SampleResult& r = rows.rows[0];
+  REQUIRE(r.rerun);
+  REQUIRE(r.third);
+  std::vector<double> values;
+  const ClosedLoopConfig config = SampleConfig(spec, MakeDesign(spec), 0, &values);
+  const ClosedLoop loop(config, /*enforce_assumptions=*/false);
+  const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop, spec.simulation.horizon));
+  SimulationOptions first = spec.simulation;
+  first.envelope_points = spec.envelope_points;
+  const SimulationOptions tight = ConfirmationOptions(first);
+  REQUIRE(tight.integrator.method == Method::kNdf);
+  const RunSummary rerun = Simulate(loop, bound, tight);
+  CHECK(Same(r.rerun_summary.theta_hat_final, rerun.theta_hat_final));
+  CHECK(r.rerun_summary.stats.rhs_evals == rerun.stats.rhs_evals);
+  const RunSummary third = Simulate(loop, bound, ConfirmationOptions(tight, Method::kCvode));
+  CHECK(Same(r.third_summary.theta_hat_final, third.theta_hat_final));
+  CHECK(r.third_summary.stats.rhs_evals == third.stats.rhs_evals);
+  // And not CVODE's at those tolerances.
+  SimulationOptions cvode_tight = tight;
+  cvode_tight.integrator.method = Method::kCvode;
+  CHECK(Simulate(loop, bound, cvode_tight).stats.rhs_evals != r.rerun_summary.stats.rhs_evals);
 }
 
 TEST_CASE("Running out of memory stops the study; it is never a sample's class", "[runner]") {
