@@ -193,9 +193,26 @@ class Ndf final : public DenseOutput {
         if (failures >= o_.max_error_test_failures) return StepOutcome::kErrorFailures;
         if (h_abs <= min_step) return StepOutcome::kUnderflow;
         double factor = std::max(kMinFactor, safety * std::pow(error_norm, -1.0 / (order_ + 1)));
-        if (failures >= kFailuresToOrderOne && order_ > 1) order_ = 1;
         const double h_next = std::max(factor * h_abs, min_step);
-        Rescale(order_, h_next / h_abs);
+        if (failures == kFailuresToOrderOne) {
+          // Restart at order 1 from y_n and a fresh f(t_n, y_n), as CVODE does after MXNEF1
+          // failures. Rescaling the old differences to order 1 keeps their first difference,
+          // which carries the curvature of the old, longer step: each later failure scales that
+          // error only by the step ratio, so the estimate fell like h instead of h², and at a
+          // kink with a tight rtol the step reached its minimum first (the hysteresis of (2) at
+          // rtol 1e-10 failed at t = 1921.89 s of a 5000 s horizon). D_1 = h f(t_n, y_n) is exact,
+          // and the linear rescaling of the failures after it keeps it so.
+          order_ = 1;
+          if (!Eval(t_, D_[0], f_)) {
+            if (over_budget_) return StepOutcome::kOverBudget;
+            return StepOutcome::kNonFinite;
+          }
+          D_[1] = h_next * f_;
+          for (int j = 2; j < kMaxNdfOrder + 3; ++j) D_[j].setZero();
+          inverse_c_ = std::numeric_limits<double>::quiet_NaN();
+        } else {
+          Rescale(order_, h_next / h_abs);
+        }
         h_abs = h_next;
         n_equal_steps_ = 0;
         continue;
@@ -549,7 +566,7 @@ IntegrationResult Run(const OdeSystem& system, const Eigen::VectorXd& z0, double
         break;
       case StepOutcome::kNonFinite:
         result.status.code = SimStatusCode::kNonFiniteState;
-        result.status.message = "state or right-hand side not finite near" + Where(t_left) +
+        result.status.message = "state or right-hand side not finite near t = " + std::to_string(t_left) +
                                 " with the step at its minimum";
         break;
       case StepOutcome::kErrorFailures:

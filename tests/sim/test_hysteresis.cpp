@@ -69,3 +69,20 @@ TEST_CASE("Fig. 1: the hysteresis loop is bounded and periodic", "[hysteresis]")
   }
   CHECK(u_at_zero_rising < -2.0);
 }
+
+TEST_CASE("Fig. 1's loop over a long horizon at rtol 1e-10 reaches its end", "[hysteresis]") {
+  // The NDF, after three error-test failures at one step, dropped to order 1 but kept the old
+  // differences, rescaled: their first difference carried the curvature of the longer step, so
+  // the error estimate fell only like h and the step reached its minimum (1e-12 T) first. Here it
+  // stopped at t = 1921.89 s of 5000 s with "step size underflow". It now restarts at order 1
+  // from a fresh f(t_n, y_n), as CVODE does, and runs to the end (0.6 s, 1.1e6 steps).
+  const BacklashHysteresis h{.alpha = 1.0, .c = 3.1635, .B1 = 0.345, .u0 = 0.0};
+  const HysteresisRun run = SimulateHysteresis(h, 6.5, 2.3, 5000.0, 1.0, Tight());
+  CHECK(run.status.ok());
+  CHECK(run.status.t_reached == 5000.0);
+  REQUIRE(run.t.size() == 5001);
+  // Lemma 1 to the end: the restart does not spoil the integration.
+  for (std::size_t i = 0; i < run.t.size(); ++i) {
+    CHECK(std::abs(run.u[i] - h.c * run.v[i]) <= (h.c - h.B1) / h.alpha + 1e-9);
+  }
+}

@@ -800,7 +800,7 @@ TEST_CASE("NDF: every failure ends with its status, never an exception", "[ndf]"
     const NanAfter sys(0.5);
     const Run r = Solve(sys, Vec::Constant(1, 1.0), 0.0, 2.0, o);
     CHECK(r.status().code == SimStatusCode::kNonFiniteState);
-    CHECK_THAT(r.status().message, Contains("not finite"));
+    CHECK_THAT(r.status().message, Contains("not finite near t = "));  // not "near at t ="
     // No step accepted past the point where F stops being finite …
     CHECK(r.status().t_reached <= 0.5);
     REQUIRE_FALSE(r.rec.t_rights.empty());
