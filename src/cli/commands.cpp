@@ -326,16 +326,18 @@ int RunHysteresis(const HysteresisArgs& args) {
   integrator.atol = 1e-12;
   const HysteresisRun run =
       SimulateHysteresis(params, args.amplitude, args.omega, args.horizon, args.output_dt, integrator);
-  io::HysteresisTrace trace{params, args.amplitude, args.omega, run.t, run.v, run.u};
+  io::HysteresisTrace trace{params, args.amplitude, args.omega, run.t, run.v, run.u, ToString(run.status.code),
+                            run.status.message, run.status.t_reached};
   try {
     EnsureParentDirectory(args.output);
     io::WriteHysteresisFile(args.output, trace);
   } catch (const std::exception& e) {
     return Error("hysteresis", e.what(), kExitRunFailed);
   }
-  std::printf("hysteresis (2): alpha %g, c %g, B1 %g, v = %g sin(%g t): %s, %zu points -> %s\n",
-              args.alpha, args.c, args.B1, args.amplitude, args.omega,
-              ToString(run.status.code).c_str(), run.t.size(), args.output.c_str());
+  std::printf("hysteresis (2): alpha %g, c %g, B1 %g, v = %g sin(%g t): %s%s%s, %zu points -> %s\n",
+              args.alpha, args.c, args.B1, args.amplitude, args.omega, ToString(run.status.code).c_str(),
+              run.status.ok() ? "" : " (", run.status.ok() ? "" : (run.status.message + "; the traces stop there)").c_str(),
+              run.t.size(), args.output.c_str());
   return run.status.ok() ? kExitOk : kExitRunFailed;
 }
 

@@ -267,6 +267,9 @@ void WriteHysteresisFile(const std::string& path, const HysteresisTrace& tr) {
     file.SetAttribute("u0", tr.params.u0);
     file.SetAttribute("amplitude", tr.amplitude);
     file.SetAttribute("omega", tr.omega);
+    file.SetAttribute("status", tr.status);
+    file.SetAttribute("status_message", tr.status_message);
+    file.SetAttribute("t_reached", tr.t_reached);
     const h5::Group g = file.CreateGroup("traces");
     g.WriteDataset("t", tr.t, "s", "time");
     g.WriteDataset("v", tr.v, "v", "hysteresis input v = amplitude sin(omega t)");

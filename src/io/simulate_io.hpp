@@ -52,6 +52,10 @@ struct HysteresisTrace {
   BacklashHysteresis params;
   double amplitude = 0.0, omega = 0.0;
   std::vector<double> t, v, u;
+  // How the integration ended: a run that stopped early is written with the points it reached,
+  // and says so.
+  std::string status = "reached_end", status_message;
+  double t_reached = 0.0;
 };
 void WriteHysteresisFile(const std::string& path, const HysteresisTrace& trace);
 

@@ -868,6 +868,22 @@ class BadInputTest(unittest.TestCase):
             self.assertEqual(p.returncode, 2, bad)
             self.assertIn(needle, p.stderr)
             self.assertFalse(os.path.exists(hys), bad)
+        # A drive the integration cannot follow: exit 1, and the file it writes says how the run
+        # ended and where its traces stop (it had the points and nothing else).
+        p = run("hysteresis", "--amplitude", "1e300", "-o", hys)
+        self.assertEqual(p.returncode, 1, p.stderr)
+        self.assertIn("non_finite_state (state or right-hand side not finite near t = ", p.stdout)
+        self.assertIn("the traces stop there)", p.stdout)
+        with h5py.File(hys, "r") as f:
+            self.assertEqual(f.attrs["status"], "non_finite_state")
+            self.assertIn("not finite near t = ", f.attrs["status_message"])
+            self.assertEqual(f.attrs["t_reached"], f["traces/t"][-1])
+        os.remove(hys)
+        self.assertEqual(run("hysteresis", "-o", hys).returncode, 0)
+        with h5py.File(hys, "r") as f:
+            self.assertEqual((f.attrs["status"], f.attrs["status_message"]), ("reached_end", ""))
+            self.assertEqual(f.attrs["t_reached"], 10.0)
+        os.remove(hys)
         p = run("simulate", "--horizon", "-1", "-o", hys)
         self.assertEqual(p.returncode, 2)
         self.assertIn("horizon = -1. Violated constraint: horizon > 0", p.stderr)
