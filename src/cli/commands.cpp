@@ -193,6 +193,12 @@ int Announce(int code) {
 
 int AwaitRoot() { return static_cast<int>(Dist()->Broadcast(0)); }
 
+std::string Figure(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
 std::string BesideInput(const std::string& file, const std::string& suffix) {
   const std::filesystem::path input(file);
   return (input.parent_path() / (input.stem().string() + suffix)).string();
@@ -334,10 +340,10 @@ int RunHysteresis(const HysteresisArgs& args) {
   } catch (const std::exception& e) {
     return Error("hysteresis", e.what(), kExitRunFailed);
   }
-  std::printf("hysteresis (2): alpha %g, c %g, B1 %g, v = %g sin(%g t): %s%s%s, %zu points -> %s\n",
-              args.alpha, args.c, args.B1, args.amplitude, args.omega, ToString(run.status.code).c_str(),
-              run.status.ok() ? "" : " (", run.status.ok() ? "" : (run.status.message + "; the traces stop there)").c_str(),
-              run.t.size(), args.output.c_str());
+  std::string ended = ToString(run.status.code);
+  if (!run.status.ok()) ended += " (" + run.status.message + "; the traces stop there)";
+  std::printf("hysteresis (2): alpha %g, c %g, B1 %g, v = %g sin(%g t): %s, %zu points -> %s\n", args.alpha,
+              args.c, args.B1, args.amplitude, args.omega, ended.c_str(), run.t.size(), args.output.c_str());
   return run.status.ok() ? kExitOk : kExitRunFailed;
 }
 

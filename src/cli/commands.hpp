@@ -163,6 +163,9 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
 // results file): --force replaces an earlier output, never an input.
 bool RefuseOverwrite(const std::string& command, const std::string& path, bool force,
                      std::initializer_list<std::string> inputs = {});
+// A figure of a human summary: 6 significant digits (%.6g), as every command prints them; the JSON
+// and the results files keep every digit.
+std::string Figure(double v);
 // The default output of a command that reads a results file: beside it, <stem><suffix>.
 std::string BesideInput(const std::string& file, const std::string& suffix);
 

@@ -15,14 +15,8 @@
 namespace trackbound::cli {
 
 namespace {
-// A figure of the human summary: 6 significant digits, as tune and run print them (the JSON and
-// the results file keep every digit; the point's coordinates below keep them too, to be copied).
-std::string Figure(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
-
+// The figures at 6 significant digits (Figure); the point's coordinates below keep every digit,
+// to be copied.
 std::string Describe(const nlohmann::json& method) {
   char line[256];
   const auto num = [](const nlohmann::json& v) { return v.is_null() ? std::string("-") : Figure(v.get<double>()); };

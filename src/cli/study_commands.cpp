@@ -277,17 +277,14 @@ int RunTuneCommand(const TuneArgs& args) {
     std::printf("  paper  sigma1 %.6g  sigma2 %.6g  l %.6g  gamma %.6g\n", j["paper"]["sigma1"].get<double>(),
                 j["paper"]["sigma2"].get<double>(), j["paper"]["l"].get<double>(), j["paper"]["gamma"].get<double>());
     std::printf("  worst case in sample: tuned %.6g, paper %.6g\n", outcome.in_sample_worst, outcome.paper_in_sample_worst);
-    // As the in-sample line: %.6g, and a word where the JSON has null (a failed run: said below).
-    const auto text = [&](const char* key) {
+    // As the in-sample line (Figure), and a word where the JSON has null (a failed run: said below).
+    const auto text = [&](const std::string& key) {
       const nlohmann::json& v = oos[key];
-      if (!v.is_number()) return std::string(v.is_null() ? "none" : v.dump());
-      char buf[32];
-      std::snprintf(buf, sizeof buf, "%.6g", v.get<double>());
-      return std::string(buf);
+      return v.is_number() ? Figure(v.get<double>()) : v.is_null() ? std::string("none") : v.dump();
     };
-    const auto worst = [&](const char* who) {
-      const std::string w = text((std::string(who) + "_worst").c_str());
-      return w == "none" && oos[std::string(who) + "_failed"].get<bool>() ? std::string("none (a run failed)") : w;
+    const auto worst = [&](const std::string& who) {
+      const bool failed = oos[who + "_worst"].is_null() && oos[who + "_failed"].get<bool>();
+      return failed ? std::string("none (a run failed)") : text(who + "_worst");
     };
     std::printf("  worst case on %llu fresh scenarios (seed %llu): tuned %s, paper %s, ratio %s\n",
                 static_cast<unsigned long long>(outcome.out_of_sample_count),

@@ -175,6 +175,16 @@ std::string NotAStudyFile(const std::string& path, const h5::File& f, const std:
                                       : kind + " (format " + format + "), not a study's";
   return path + ": " + is + "; " + what + " (plot draws every kind of results file, report pages study, tune and falsify results)";
 }
+
+// The checks every reader of a study results file makes on its root: the format (NotAStudyFile,
+// with what), then its version (CheckFormatVersion). A missing format attribute is the
+// caller's to judge (damaged, or simply not ours).
+void RequireStudyFormat(const h5::File& f, const std::string& path, const std::string& what) {
+  if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
+    throw InvalidInput(NotAStudyFile(path, f, what));
+  }
+  CheckFormatVersion(f, path);
+}
 }  // namespace
 
 void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& study) {
@@ -182,10 +192,7 @@ void StudyWriter::Impl::CopyFrom(const std::string& old_path, const StudySpec& s
   if (!old.HasAttribute("format")) {
     throw h5::Damaged(old_path, "no format attribute can be read (damaged, or not a trackbound results file)");
   }
-  if (old.GetStringAttribute("format") != "trackbound/study") {
-    throw InvalidInput(NotAStudyFile(old_path, old, "--resume continues the results of run and sensitivity"));
-  }
-  CheckFormatVersion(old, old_path);
+  RequireStudyFormat(old, old_path, "--resume continues the results of run and sensitivity");
   if (!old.HasAttribute("study_hash") || !old.Has("samples") || !old.Has("envelope") || !old.Has("timing")) {
     throw h5::Damaged(old_path, "its study metadata or groups are missing");
   }
@@ -828,10 +835,7 @@ nlohmann::json ReadStudySummary(const std::string& path) {
   if (!f.HasAttribute("format")) {
     throw h5::Damaged(path, "no format attribute can be read (damaged, or not a trackbound results file)");
   }
-  if (f.GetStringAttribute("format") != "trackbound/study") {
-    throw InvalidInput(NotAStudyFile(path, f, "summary reads the results of run and sensitivity"));
-  }
-  CheckFormatVersion(f, path);
+  RequireStudyFormat(f, path, "summary reads the results of run and sensitivity");
   if (!f.HasAttribute("summary_json")) {
     throw InvalidInput(path + ": the study in this file did not finish (no summary yet)");
   }
@@ -972,10 +976,7 @@ std::string SampleColumnRole(const std::vector<std::string>& parameters, const s
 
 SampleTable ReadSampleTable(const std::string& path) {
   const h5::File f = h5::File::OpenReadOnly(path);
-  if (!f.HasAttribute("format") || f.GetStringAttribute("format") != "trackbound/study") {
-    throw InvalidInput(NotAStudyFile(path, f, "export reads the results of run and sensitivity"));
-  }
-  CheckFormatVersion(f, path);
+  RequireStudyFormat(f, path, "export reads the results of run and sensitivity");
   const StudySpec spec = ParseStudy(f.GetStringAttribute("study_text"), path + " (stored study)");
   const h5::Group samples = f.OpenGroup("samples");
   SampleTable t;
@@ -1047,10 +1048,7 @@ StoredSample ReadStoredSample(const std::string& path, std::uint64_t i) {
   if (!f.HasAttribute("format")) {
     throw h5::Damaged(path, "no format attribute can be read (damaged, or not a trackbound results file)");
   }
-  if (f.GetStringAttribute("format") != "trackbound/study") {
-    throw InvalidInput(NotAStudyFile(path, f, "replay re-runs a sample of run or sensitivity"));
-  }
-  CheckFormatVersion(f, path);
+  RequireStudyFormat(f, path, "replay re-runs a sample of run or sensitivity");
   StoredSample out;
   for (const char* attr : {"study_text", "study_name", "samples"}) {
     if (!f.HasAttribute(attr)) throw h5::Damaged(path, std::string("it has no '") + attr + "' attribute");

@@ -38,11 +38,15 @@ SimulationOptions ConfirmationOptions(const SimulationOptions& options, std::opt
   return tight;
 }
 
+std::size_t OutputGridSize(double horizon, double dt) {
+  return static_cast<std::size_t>(std::ceil(horizon / dt - 1e-9)) + 1;
+}
+
 std::vector<double> OutputGrid(double horizon, double dt) {
-  const auto steps = static_cast<long>(std::ceil(horizon / dt - 1e-9));
+  const std::size_t points = OutputGridSize(horizon, dt);
   std::vector<double> grid;
-  grid.reserve(static_cast<std::size_t>(steps) + 1);
-  for (long i = 0; i < steps; ++i) grid.push_back(static_cast<double>(i) * dt);
+  grid.reserve(points);
+  for (std::size_t i = 0; i + 1 < points; ++i) grid.push_back(static_cast<double>(i) * dt);
   grid.push_back(horizon);
   return grid;
 }

@@ -1,6 +1,7 @@
 #pragma once
 // One closed-loop simulation: integrate, evaluate every signal on an output grid, check (34).
 
+#include <cstddef>
 #include <limits>
 #include <optional>
 #include <span>
@@ -93,6 +94,8 @@ SimulationOptions ConfirmationOptions(const SimulationOptions& options, std::opt
 
 // The output grid 0, dt, 2 dt, …, horizon (the last point is the horizon exactly).
 std::vector<double> OutputGrid(double horizon, double dt);
+// Its number of points, without making it.
+std::size_t OutputGridSize(double horizon, double dt);
 // The indices of `points` output times spread evenly over a grid of `grid_size` times.
 std::vector<std::size_t> EnvelopeIndices(std::size_t grid_size, int points);
 // The empirical decay rate of RunSummary::decay_rate: minus the least-squares slope of the log of

@@ -207,14 +207,14 @@ SampleResult UnpackSampleResult(const std::string& bytes) {
 std::string OutOfMemoryMessage(const std::string& where, const SimulationOptions& options, bool traces) {
   // Per output point a run keeps t, ‖e‖ and the three window arrays of (34): 5 doubles; the
   // traces of every signal (sim/simulate.hpp, Trace) 12 + 3 n more.
-  const double points = std::ceil(options.horizon / options.output_dt) + 1.0;
-  const double bytes = 5.0 * sizeof(double) * points;
+  const std::size_t points = OutputGridSize(options.horizon, options.output_dt);
+  const double bytes = 5.0 * sizeof(double) * static_cast<double>(points);
   char size[32];
   if (bytes >= 1e9) std::snprintf(size, sizeof size, "%.1f GB", bytes / 1e9);
   else std::snprintf(size, sizeof size, "%.1f MB", bytes / 1e6);
   char buf[480];
   std::snprintf(buf, sizeof buf,
-                "out of memory in %s: every run holds its output grid, here %.0f points (horizon / output_dt), "
+                "out of memory in %s: every run holds its output grid, here %zu points (horizon / output_dt), "
                 "about %s per run%s; raise output_dt (the study's simulation.output_dt, simulate's --output-dt)%s",
                 where.c_str(), points, size,
                 traces ? " and several times that for the traces of every signal kept"

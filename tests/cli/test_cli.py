@@ -39,6 +39,20 @@ PLOT_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..
                            "trackbound_plot.py")
 
 
+def shipped_study_with(source, path, *replace):
+    """studies/<source> with each (old, new) of replace applied (old must be there), written to
+    path (its directory made); returns path."""
+    with open(os.path.join(STUDIES, source)) as f:
+        text = f.read()
+    for old, new in replace:
+        assert old in text, old
+        text = text.replace(old, new)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        f.write(text)
+    return path
+
+
 def plot_module():
     """The plotting script as a module, to look inside the figures it draws."""
     spec = importlib.util.spec_from_file_location("trackbound_plot", PLOT_SCRIPT)
@@ -1362,11 +1376,8 @@ class FalsifyTest(unittest.TestCase):
     def test_a_study_integrated_by_cvode_is_confirmed_by_the_ndf(self):
         # With method = "cvode" every confirmation rerun was CVODE's again: not an independent
         # check. The summary and falsify's JSON name the other implementation.
-        with open(os.path.join(STUDIES, "quick.toml")) as f:
-            text = f.read()
-        study = os.path.join(WORK, "quick_cvode.toml")
-        with open(study, "w") as f:
-            f.write(text.replace("rtol = 1e-6", 'method = "cvode"\nrtol = 1e-6'))
+        study = shipped_study_with("quick.toml", os.path.join(WORK, "quick_cvode.toml"),
+                                   ("rtol = 1e-6", 'method = "cvode"\nrtol = 1e-6'))
         p = run("run", study, "-q", "--json", "-o", os.path.join(WORK, "quick_cvode.h5"), "--force")
         self.assertEqual(p.returncode, 0, p.stderr)
         j = json.loads(p.stdout)
@@ -1527,12 +1538,8 @@ class PlotTest(unittest.TestCase):
     def test_an_empty_histogram_panel_says_why(self):
         # Every run stopped by its work budget before the transient ended: panel (b) has no
         # ratio in any run, and said nothing, which looked like a fault of the figure.
-        with open(os.path.join(STUDIES, "quick.toml")) as f:
-            text = f.read()
-        study = os.path.join(WORK, "plots", "budget.toml")
-        os.makedirs(os.path.dirname(study), exist_ok=True)
-        with open(study, "w") as f:
-            f.write(text.replace("rtol = 1e-6", "rtol = 1e-6\nmax_rhs_evals = 10"))
+        study = shipped_study_with("quick.toml", os.path.join(WORK, "plots", "budget.toml"),
+                                   ("rtol = 1e-6", "rtol = 1e-6\nmax_rhs_evals = 10"))
         out = os.path.join(WORK, "plots", "budget.h5")
         p = run("run", study, "-o", out, "-q", "--force")
         self.assertEqual(p.returncode, 0, p.stderr)
