@@ -1,8 +1,10 @@
 #include "cli/commands.hpp"
 
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
@@ -192,6 +194,87 @@ int Announce(int code) {
 }
 
 int AwaitRoot() { return static_cast<int>(Dist()->Broadcast(0)); }
+
+namespace {
+// What EndOnInterrupt's handler writes, prepared before it is installed: a handler may only make
+// async-signal-safe calls (write, _exit), so nothing is formatted or allocated there.
+struct InterruptLines {
+  std::string err[2], out[2];  // [0] SIGINT, [1] SIGTERM
+};
+InterruptLines* g_interrupt_lines = nullptr;
+std::atomic<int> g_final_write{0};     // a FinalWrite is in scope
+std::atomic<int> g_deferred_signal{0}; // the signal that came during it
+struct sigaction g_previous_int {}, g_previous_term {};
+std::string g_interrupt_command;
+
+void WriteAll(int fd, const std::string& text) {
+  const char* p = text.data();
+  std::size_t left = text.size();
+  while (left > 0) {
+    const ssize_t n = write(fd, p, left);
+    if (n <= 0) return;
+    p += n;
+    left -= static_cast<std::size_t>(n);
+  }
+}
+
+extern "C" void EndOnSignal(int sig) {
+  if (g_final_write.load() != 0) {
+    g_deferred_signal.store(sig);
+    return;
+  }
+  if (g_interrupt_lines != nullptr) {
+    const int k = sig == SIGTERM ? 1 : 0;
+    WriteAll(STDERR_FILENO, g_interrupt_lines->err[k]);
+    WriteAll(STDOUT_FILENO, g_interrupt_lines->out[k]);
+  }
+  _exit(128 + sig);
+}
+}  // namespace
+
+EndOnInterrupt::EndOnInterrupt(const std::string& command, const std::string& advice) {
+  static InterruptLines lines;
+  for (int k = 0; k < 2; ++k) {
+    const int sig = k == 0 ? SIGINT : SIGTERM;
+    const std::string message = std::string("interrupted (") + (k == 0 ? "SIGINT" : "SIGTERM") +
+                                ") before it ended; nothing was written. " + advice;
+    // A progress line may be open on a terminal: the message starts on a line of its own.
+    const bool progress_line = isatty(STDERR_FILENO) != 0;
+    lines.err[k] = Root() ? std::string(progress_line ? "\n" : "") + "trackbound " + command + ": " + message + "\n"
+                          : std::string();
+    lines.out[k].clear();
+    if (g_json_errors && Root()) {
+      const nlohmann::json j = {{"error", message}, {"exit_code", 128 + sig}, {"command", command}};
+      lines.out[k] = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+    }
+  }
+  g_interrupt_lines = &lines;
+  g_interrupt_command = command;
+  g_deferred_signal.store(0);
+  std::fflush(stdout);  // nothing buffered is lost by _exit, nor written twice
+  std::fflush(stderr);
+  struct sigaction sa {};
+  sa.sa_handler = EndOnSignal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, &g_previous_int);
+  sigaction(SIGTERM, &sa, &g_previous_term);
+}
+
+EndOnInterrupt::~EndOnInterrupt() {
+  sigaction(SIGINT, &g_previous_int, nullptr);
+  sigaction(SIGTERM, &g_previous_term, nullptr);
+  g_interrupt_lines = nullptr;
+}
+
+EndOnInterrupt::FinalWrite::FinalWrite() { g_final_write.store(1); }
+
+EndOnInterrupt::FinalWrite::~FinalWrite() {
+  g_final_write.store(0);
+  if (const int sig = g_deferred_signal.exchange(0); sig != 0 && Root()) {
+    std::fprintf(stderr, "trackbound %s: %s came during the final write, which was finished first: the results are complete\n",
+                 g_interrupt_command.c_str(), sig == SIGTERM ? "SIGTERM" : "SIGINT");
+  }
+}
 
 std::string Figure(double v) {
   char buf[32];

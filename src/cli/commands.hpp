@@ -34,6 +34,28 @@ inline bool Distributed() { return Dist() != nullptr && Dist()->size() > 1; }
 int Announce(int code);
 int AwaitRoot();
 
+// SIGINT and SIGTERM in a command that cannot resume (tune, falsify): its search ends at once,
+// with one line on stderr that says so and what was kept (nothing: the results are written only
+// at the end, and atomically), and the exit code 128 + signal (130, 143). With --json the line is
+// also the command's one object on stdout, as every error's. The signal's default action would
+// end the process as quickly, but without a word. A signal that arrives during the final write
+// (a FinalWrite in scope) waits for it: the write is finished, the command ends as it would have,
+// and a line on stderr says so. Under MPI, rank 0 alone says it; every rank ends.
+class EndOnInterrupt {
+ public:
+  EndOnInterrupt(const std::string& command, const std::string& advice);
+  ~EndOnInterrupt();
+  EndOnInterrupt(const EndOnInterrupt&) = delete;
+  EndOnInterrupt& operator=(const EndOnInterrupt&) = delete;
+  class FinalWrite {
+   public:
+    FinalWrite();
+    ~FinalWrite();
+    FinalWrite(const FinalWrite&) = delete;
+    FinalWrite& operator=(const FinalWrite&) = delete;
+  };
+};
+
 // The progress line of a long command: done/total, rate and ETA, redrawn in place on stderr
 // when stderr is a terminal; nothing when it is not (piped, redirected) or when quiet.
 // Update may be called from several threads.

@@ -88,6 +88,8 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
                            : kind == "suspected"       ? "suspected violation (empirical d0)"
                            : kind == "outside_theorem" ? "falsifying point of the implemented loop (outside Theorem 1)"
                                                        : "falsifying point";
+  const EndOnInterrupt interrupt(
+      "falsify", "A falsify does not resume: run it again (a smaller --budget or --repeat ends sooner).");
   try {
     Progress progress(0, "simulations", args.quiet || Distributed());
     outcome = Falsify(spec, falsify, warm, threads, Dist(), [&](long done, long total) { progress.Update(done, total); });
@@ -119,6 +121,7 @@ int RunFalsifyCommand(const FalsifyArgs& args) {
       j["falsified_file"] = falsified_file;
     }
     // The results file first; the study files only once it is complete.
+    const EndOnInterrupt::FinalWrite writing;
     io::WriteFalsifyFile(output, spec, falsify, outcome, j);
     io::WriteTextAtomically(worst_file, worst_text);
     if (!falsified_text.empty()) {

@@ -250,11 +250,14 @@ int RunTuneCommand(const TuneArgs& args) {
   }
   const int threads = args.threads > 0 ? args.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   TuneOutcome outcome;
+  const EndOnInterrupt interrupt(
+      "tune", "A tune does not resume: run it again (a smaller [tune] max_evaluations, or max_seconds, ends sooner).");
   try {
     Progress progress(static_cast<std::uint64_t>(tune->optimizer.max_evaluations + 2), "evaluations",
                       args.quiet || Distributed());
     outcome = Tune(spec, *tune, threads, Dist(), [&](long done, long total) { progress.Update(done, total); });
     if (!Root()) return outcome.optimization.feasible ? kExitOk : kExitRunFailed;
+    const EndOnInterrupt::FinalWrite writing;
     io::WriteTuneFile(output, spec, *tune, outcome);
   } catch (const InvalidInput& e) {
     return BadInput("tune", e.what());  // raised on every rank alike (e.g. max_seconds under MPI)

@@ -767,6 +767,86 @@ class Defects(Base):
             self.assertEqual(f.read(), before)
         self.assertFalse(os.path.exists(os.path.join(d, "out.h5")))
 
+class SignalsInCommandsThatDoNotResume(unittest.TestCase):
+    """tune and falsify write their results only at the end, and cannot resume. SIGINT and SIGTERM
+    used to end them by the signal's default action: exit 130 or 143 without a word. They now say
+    that nothing was written, with the same exit codes; during the final write the signal waits
+    until the write is finished."""
+
+    SHIPPED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "studies")
+
+    def small_tune(self, d):
+        with open(os.path.join(self.SHIPPED, "quick.toml")) as f:
+            text = f.read()
+        path = os.path.join(d, "tune.toml")
+        with open(path, "w") as f:
+            f.write(text + '\n[tune]\nvariables = ["sigma1", "gamma"]\nsigma1 = [0.005, 0.05]\n'
+                    'gamma = [0.5, 20]\nscenarios = 2\nmax_evaluations = 4\nout_of_sample_factor = 10\n')
+        return path
+
+    def signal_after(self, d, args, sig, seconds=1.5):
+        env = {k: v for k, v in os.environ.items() if not k.startswith("TRACKBOUND_FAULT")}
+        proc = subprocess.Popen([EXE, *args], cwd=d, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        time.sleep(seconds)
+        self.assertIsNone(proc.poll(), f"{args[0]} ended before the signal; the test needs a longer search")
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+        return proc.returncode, out, err
+
+    def test_a_signal_during_the_search_says_nothing_was_written(self):
+        searches = {
+            "tune": ["tune", os.path.join(self.SHIPPED, "example1_tune.toml"), "-o", "t.h5", "--threads", "2"],
+            "falsify": ["falsify", os.path.join(self.SHIPPED, "example1_uncertain.toml"), "-o", "f.h5",
+                        "--budget", "100000", "--repeat", "1", "--threads", "2"],
+        }
+        for command, args in searches.items():
+            for sig, name in ((signal.SIGINT, "SIGINT"), (signal.SIGTERM, "SIGTERM")):
+                with self.subTest(command=command, signal=name):
+                    d = os.path.join(WORK, f"nores_{command}_{name}")
+                    shutil.rmtree(d, ignore_errors=True)
+                    os.makedirs(d)
+                    code, out, err = self.signal_after(d, args + ["--json"] * (sig == signal.SIGTERM), sig)
+                    self.assertEqual(code, 128 + sig, err)
+                    self.assertIn(f"trackbound {command}: interrupted ({name}) before it ended; nothing was "
+                                  f"written. A {command} does not resume", err)
+                    self.assertEqual(os.listdir(d), [], "an interrupted search left files")
+                    if sig == signal.SIGTERM:  # --json: the one object on stdout, as every error's
+                        j = json.loads(out)
+                        self.assertEqual((j["command"], j["exit_code"]), (command, 128 + sig))
+                        self.assertIn("nothing was written", j["error"])
+                    shutil.rmtree(d, ignore_errors=True)
+
+    def test_a_signal_during_the_final_write_waits_for_it(self):
+        base = os.path.join(WORK, "nores_write")
+        shutil.rmtree(base, ignore_errors=True)
+        os.makedirs(base)
+        cases = {
+            "tune": (["tune", self.small_tune(base), "-o", "out.h5", "--threads", "1"], "trackbound/tune"),
+            "falsify": (["falsify", os.path.join(self.SHIPPED, "quick.toml"), "-o", "out.h5", "--budget", "3",
+                         "--repeat", "1", "--threads", "1"], "trackbound/falsify"),
+        }
+        for command, (args, fmt) in cases.items():
+            probe = os.path.join(base, command + "_probe")
+            os.makedirs(probe)
+            points = fault_points(probe, *args)
+            self.assertGreater(len(points), 3, command)
+            ks = [k for k, _ in points]
+            for k in sorted({ks[0], ks[len(ks) // 2], ks[-1]}):
+                for sig in ("sigint", "sigterm"):
+                    with self.subTest(command=command, point=k, signal=sig):
+                        d = os.path.join(base, f"{command}_{sig}_{k}")
+                        os.makedirs(d)
+                        p = run(d, *args, env={"TRACKBOUND_FAULT_AT": f"{k}:{sig}"})
+                        self.assertIn(p.returncode, (0, 1), p.stderr)
+                        self.assertIn(f"{sig.upper()} came during the final write, which was finished first",
+                                      p.stderr)
+                        with h5py.File(os.path.join(d, "out.h5"), "r") as f:
+                            self.assertEqual(f.attrs["format"], fmt)
+                        self.assertEqual([x for x in os.listdir(d) if x.endswith(".partial")], [])
+                        shutil.rmtree(d)
+
+
 if __name__ == "__main__":
     EXE = os.path.abspath(sys.argv[1])
     WORK = os.path.abspath(sys.argv[2])
