@@ -191,11 +191,15 @@ class Parser {
       }
     }
   }
+  // What a refusal of the nesting says: the limit, and what counts as a level.
+  inline static const std::string kTooDeep =
+      "expression nested too deeply: more than " + std::to_string(kMaxExpressionStack) +
+      " levels of parentheses, function calls, signs and powers";
   // -x^2 is −(x²), as in mathematics.
   int ParseUnary() {
     SkipSpace();
     const int column = Column();
-    if (++depth_ > kMaxExpressionStack) Fail(column, "expression nested too deeply");
+    if (++depth_ > kMaxExpressionStack) Fail(column, kTooDeep);
     int r;
     if (Accept('-')) {
       r = Operation(Op::kNeg, column, ParseUnary());
@@ -222,7 +226,7 @@ class Parser {
     const char c = text_[pos_];
     if (c == '(') {
       ++pos_;
-      if (++depth_ > kMaxExpressionStack) Fail(column, "expression nested too deeply");
+      if (++depth_ > kMaxExpressionStack) Fail(column, kTooDeep);
       const int inner = ParseSum();
       --depth_;
       if (!Accept(')')) Fail(Column(), "missing ')' for the '(' at column " + std::to_string(column));
@@ -270,7 +274,7 @@ class Parser {
         if (name == g.name) f = &g;
       }
       if (f == nullptr) Fail(column, "unknown function '" + name + "'" + Known());
-      if (++depth_ > kMaxExpressionStack) Fail(column, "expression nested too deeply");
+      if (++depth_ > kMaxExpressionStack) Fail(column, kTooDeep);
       std::vector<int> args;
       SkipSpace();
       if (!(pos_ < text_.size() && text_[pos_] == ')')) {

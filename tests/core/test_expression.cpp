@@ -183,7 +183,7 @@ TEST_CASE("Expressions: every refusal names its column", "[expression]") {
   for (int i = 0; i < 40; ++i) deep += "(";
   deep += "x1";
   for (int i = 0; i < 40; ++i) deep += ")";
-  CHECK_THAT(Refusal(deep).second, Contains("nested too deeply"));
+  CHECK_THAT(Refusal(deep).second, Contains("nested too deeply: more than 32 levels of parentheses"));
   std::string deep_sin;
   for (int i = 0; i < 40; ++i) deep_sin += "sin(";
   deep_sin += "x1";
