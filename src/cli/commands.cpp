@@ -289,8 +289,34 @@ std::string BesideInput(const std::string& file, const std::string& suffix) {
 
 bool RefuseOverwrite(const std::string& command, const std::string& path, bool force,
                      std::initializer_list<std::string> inputs) {
+  namespace fs = std::filesystem;
   std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) return false;
+  if (path == "-") {
+    return BadInput(command, "-o -: this output cannot go to stdout (an HDF5 file, a page or a study file "
+                             "is written to a file and renamed into place): give a file name") != 0;
+  }
+  // export alone can write to stdout.
+  const std::string stdout_hint = command == "export" ? " (-o - writes the table to stdout)" : "";
+  const fs::file_status link = fs::symlink_status(path, ec);
+  if (fs::is_symlink(link)) {
+    const fs::path target = fs::read_symlink(path, ec);
+    return BadInput(command, "output '" + path + "' is a symbolic link (to '" + target.string() +
+                                 "'): the output is written beside its name and renamed into place, which "
+                                 "would replace the link, not what it points to; give the file itself with -o" +
+                                 stdout_hint) != 0;
+  }
+  if (fs::exists(link) && !fs::is_regular_file(link)) {
+    const char* kind = fs::is_directory(link)        ? "a directory"
+                       : fs::is_character_file(link) ? "a character device"
+                       : fs::is_block_file(link)     ? "a block device"
+                       : fs::is_fifo(link)           ? "a FIFO"
+                       : fs::is_socket(link)         ? "a socket"
+                                                     : "not a regular file";
+    return BadInput(command, "output '" + path + "' is " + kind +
+                                 ": outputs are regular files, written beside their name and renamed into "
+                                 "place, so --force would replace it; give a file name with -o" + stdout_hint) != 0;
+  }
+  if (!fs::exists(link)) return false;
   for (const std::string& input : inputs) {
     // The same file however it is named (a relative path, a link): equivalent() compares what
     // the paths resolve to, and is false where the input does not exist.
@@ -300,10 +326,7 @@ bool RefuseOverwrite(const std::string& command, const std::string& path, bool f
     return true;
   }
   if (force) return false;
-  std::fprintf(stderr,
-               "trackbound %s: error: output file '%s' exists; use --force to overwrite it or -o "
-               "to choose another\n",
-               command.c_str(), path.c_str());
+  BadInput(command, "output file '" + path + "' exists; use --force to overwrite it or -o to choose another");
   return true;
 }
 

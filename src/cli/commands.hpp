@@ -182,7 +182,11 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
 
 // Refuses (exit 2, message on stderr) to overwrite an existing file without --force, and, with or
 // without it, to write over one of the files the command reads (`inputs`: the study file, the
-// results file): --force replaces an earlier output, never an input.
+// results file): --force replaces an earlier output, never an input. Every output is written
+// beside its name and renamed into place, so an output that is not a regular file is refused
+// too, --force or not: a rename would replace a device (/dev/full), a FIFO or a symbolic link
+// itself, not write through it. "-" (stdout) is refused: the commands that can write there
+// (export) handle it before.
 bool RefuseOverwrite(const std::string& command, const std::string& path, bool force,
                      std::initializer_list<std::string> inputs = {});
 // A figure of a human summary: 6 significant digits (%.6g), as every command prints them; the JSON

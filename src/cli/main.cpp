@@ -221,7 +221,7 @@ int Main(int argc, char** argv) {
   CLI::App* export_cmd = app.add_subcommand("export", "the per-sample table of a study results file as CSV (roles in the first header row)");
   export_cmd->add_option("file", export_file, "study results file (run, sensitivity)")->required();
   export_cmd->add_option("--format", export_format, "csv")->capture_default_str();
-  export_cmd->add_option("-o,--output", export_output, "output file (default: beside FILE, <stem>.csv)");
+  export_cmd->add_option("-o,--output", export_output, "output file, - for stdout (default: beside FILE, <stem>.csv)");
   export_cmd->add_flag("--force", export_force, "overwrite an existing output file");
 
   std::string replay_file, replay_output;

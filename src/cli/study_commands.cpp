@@ -368,16 +368,22 @@ int RunExportCommand(const std::string& file, const std::string& format, const s
   } catch (const h5::Error& e) {
     return BadInput("export", e.what());
   }
-  if (RefuseOverwrite("export", output, force, {file})) return kExitBadInput;
+  const bool to_stdout = output == "-";
+  if (!to_stdout && RefuseOverwrite("export", output, force, {file})) return kExitBadInput;
   try {
-    EnsureParentDirectory(output);
-    io::WriteSampleTableCsv(table, output);
+    if (to_stdout) {
+      io::WriteSampleTableCsv(table, std::cout);
+    } else {
+      EnsureParentDirectory(output);
+      io::WriteSampleTableCsv(table, output);
+    }
   } catch (const std::exception& e) {
-    return Error("export", e.what(), kExitRunFailed);
+    return Error("export", to_stdout ? std::string("stdout: ") + e.what() : std::string(e.what()), kExitRunFailed);
   }
-  std::printf("%llu rows x %zu columns (%llu unfinished rows left out) -> %s\n",
+  // With -o - the table is stdout: the line that says what was written goes to stderr.
+  std::fprintf(to_stdout ? stderr : stdout, "%llu rows x %zu columns (%llu unfinished rows left out) -> %s\n",
               static_cast<unsigned long long>(table.rows), table.names.size(),
-              static_cast<unsigned long long>(table.unfinished), output.c_str());
+              static_cast<unsigned long long>(table.unfinished), to_stdout ? "stdout" : output.c_str());
   return kExitOk;
 }
 

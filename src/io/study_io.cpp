@@ -1003,37 +1003,48 @@ SampleTable ReadSampleTable(const std::string& path) {
   return t;
 }
 
+void WriteSampleTableCsv(const SampleTable& t, std::ostream& out) {
+  for (std::size_t j = 0; j < t.names.size(); ++j) out << (j ? "," : "") << t.roles[j];
+  out << "\n";
+  for (std::size_t j = 0; j < t.names.size(); ++j) out << (j ? "," : "") << t.names[j];
+  out << "\n";
+  char field[40];
+  for (std::uint64_t r = 0; r < t.rows && out; ++r) {
+    for (std::size_t j = 0; j < t.names.size(); ++j) {
+      const double v = t.columns[j][r];
+      if (j) out << ',';
+      if (std::isnan(v)) continue;  // empty: pandas reads NaN
+      // Shortest form that reads back to the same double.
+      std::snprintf(field, sizeof field, "%.17g", v);
+      for (int precision = 1; precision < 17; ++precision) {
+        char shorter[40];
+        std::snprintf(shorter, sizeof shorter, "%.*g", precision, v);
+        if (std::strtod(shorter, nullptr) == v) {
+          std::snprintf(field, sizeof field, "%s", shorter);
+          break;
+        }
+      }
+      out << field;
+    }
+    out << '\n';
+  }
+  out.flush();
+  if (!out) throw h5::Error("the table could not be written completely (disk full, or the reader went away?)");
+}
+
 void WriteSampleTableCsv(const SampleTable& t, const std::string& path) {
   const std::string tmp = path + ".partial";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) throw h5::Error("cannot write '" + path + "': " + std::strerror(errno));
-    for (std::size_t j = 0; j < t.names.size(); ++j) out << (j ? "," : "") << t.roles[j];
-    out << "\n";
-    for (std::size_t j = 0; j < t.names.size(); ++j) out << (j ? "," : "") << t.names[j];
-    out << "\n";
-    char field[40];
-    for (std::uint64_t r = 0; r < t.rows; ++r) {
-      for (std::size_t j = 0; j < t.names.size(); ++j) {
-        const double v = t.columns[j][r];
-        if (j) out << ',';
-        if (std::isnan(v)) continue;  // empty: pandas reads NaN
-        // Shortest form that reads back to the same double.
-        std::snprintf(field, sizeof field, "%.17g", v);
-        for (int precision = 1; precision < 17; ++precision) {
-          char shorter[40];
-          std::snprintf(shorter, sizeof shorter, "%.*g", precision, v);
-          if (std::strtod(shorter, nullptr) == v) {
-            std::snprintf(field, sizeof field, "%s", shorter);
-            break;
-          }
-        }
-        out << field;
-      }
-      out << '\n';
+    try {
+      WriteSampleTableCsv(t, out);
+    } catch (const h5::Error&) {
+      out.close();
+      std::error_code ec;
+      std::filesystem::remove(tmp, ec);
+      throw h5::Error("cannot write '" + tmp + "' (disk full?)");
     }
-    out.flush();
-    if (!out) throw h5::Error("cannot write '" + tmp + "' (disk full?)");
   }
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);

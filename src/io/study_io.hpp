@@ -6,6 +6,7 @@
 #include <memory>
 #include <string_view>
 #include <nlohmann/json.hpp>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -78,6 +79,8 @@ SampleTable ReadSampleTable(const std::string& path);
 // CSV with two header rows (role, then name), one row per finished sample; NaN as an empty
 // field. Written to a temporary name and renamed.
 void WriteSampleTableCsv(const SampleTable& table, const std::string& path);
+// The same table to a stream (export -o -: stdout). Throws h5::Error if the stream fails.
+void WriteSampleTableCsv(const SampleTable& table, std::ostream& out);
 
 // The row of a fresh result in the same order and names as ReadStoredSample.
 std::vector<std::pair<std::string, double>> SampleRow(const StudySpec& spec, const SampleResult& r);

@@ -8,6 +8,7 @@ import json
 import re
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import unittest
@@ -713,6 +714,75 @@ MISSING_KEYS = [
 
 
 class BadInputTest(unittest.TestCase):
+    def test_an_output_that_is_not_a_regular_file_is_refused_even_with_force(self):
+        # Every output is written beside its name and renamed into place. `export -o /dev/full
+        # --force` (as root) replaced the device by a regular file and said it had written the
+        # table; a symbolic link was replaced by a file, its target left as it was. FIFOs and
+        # links stand in for devices here: a regression must not replace a device of the machine.
+        where = os.path.join(WORK, "not_regular")
+        shutil.rmtree(where, ignore_errors=True)
+        os.makedirs(where)
+        study = os.path.join(where, "quick.h5")
+        self.assertEqual(run("run", os.path.join(STUDIES, "quick.toml"), "-q", "-o", study).returncode, 0)
+        fifo = os.path.join(where, "fifo")
+        os.mkfifo(fifo)
+        target = os.path.join(where, "target.csv")
+        with open(target, "w") as f:
+            f.write("mine\n")
+        link = os.path.join(where, "link.csv")
+        os.symlink(target, link)
+        commands = {
+            "export": ["export", study],
+            "report": ["report", study],
+            "simulate": ["simulate", "--example", "2", "--horizon", "2"],
+            "run": ["run", os.path.join(STUDIES, "quick.toml"), "-q"],
+        }
+        for name, args in commands.items():
+            for output, needle in ((fifo, "is a FIFO"), (link, "is a symbolic link (to '" + target + "')"),
+                                   (where, "is a directory")):
+                with self.subTest(command=name, output=output):
+                    json_flag = ["--json"] if name in ("simulate", "run") else []  # export, report have none
+                    p = run(*args, "-o", output, "--force", *json_flag)
+                    self.assertEqual(p.returncode, 2, p.stderr)
+                    self.assertIn(needle, p.stderr)
+                    if json_flag:  # the error object, as for every refusal
+                        self.assertEqual(json.loads(p.stdout)["exit_code"], 2)
+                    self.assertTrue(stat.S_ISFIFO(os.stat(fifo).st_mode))
+                    self.assertTrue(os.path.islink(link))
+                    with open(target) as f:
+                        self.assertEqual(f.read(), "mine\n")
+        self.assertEqual(sorted(os.listdir(where)), ["fifo", "link.csv", "quick.h5", "target.csv"])
+        # "-" is stdout for export, and refused by the commands whose output cannot go there.
+        p = run("run", os.path.join(STUDIES, "quick.toml"), "-q", "-o", "-")
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertIn("-o -: this output cannot go to stdout", p.stderr)
+        self.assertFalse(os.path.exists(os.path.join(WORK, "-")))
+        # An existing output without --force: with --json, the error object as for every refusal
+        # (it was a line on stderr only).
+        p = run("simulate", "--example", "2", "--horizon", "2", "-o", target, "--json")
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertIn("exists; use --force", json.loads(p.stdout)["error"])
+
+    def test_export_to_stdout(self):
+        where = os.path.join(WORK, "export_stdout")
+        shutil.rmtree(where, ignore_errors=True)
+        os.makedirs(where)
+        study = os.path.join(where, "quick.h5")
+        self.assertEqual(run("run", os.path.join(STUDIES, "quick.toml"), "-q", "-o", study).returncode, 0)
+        self.assertEqual(run("export", study, "-o", os.path.join(where, "table.csv")).returncode, 0)
+        p = subprocess.run([EXE, "export", study, "-o", "-"], capture_output=True, cwd=where)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        with open(os.path.join(where, "table.csv"), "rb") as f:
+            self.assertEqual(p.stdout, f.read())
+        self.assertIn(b"40 rows x", p.stderr)  # what was written: on stderr, stdout is the table
+        self.assertIn(b"-> stdout", p.stderr)
+        self.assertEqual(sorted(os.listdir(where)), ["quick.h5", "table.csv"])
+        # A stdout that cannot take the table is an error, not a success.
+        with open("/dev/full", "wb") as full:
+            p = subprocess.run([EXE, "export", study, "-o", "-"], stdout=full, stderr=subprocess.PIPE, cwd=where)
+        self.assertEqual(p.returncode, 1, p.stderr)
+        self.assertIn(b"trackbound export: error: stdout: the table could not be written completely", p.stderr)
+
     def test_a_file_of_a_newer_format_version_is_refused_by_every_reader(self):
         # format_version was written and never read: a file of a newer layout would have been
         # read as if it were this one's.
