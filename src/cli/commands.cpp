@@ -295,6 +295,18 @@ bool RefuseOverwrite(const std::string& command, const std::string& path, bool f
     return BadInput(command, "-o -: this output cannot go to stdout (an HDF5 file, a page or a study file "
                              "is written to a file and renamed into place): give a file name") != 0;
   }
+  // An input named as the output (however spelled, through a link too) first: the most
+  // specific refusal.
+  if (fs::exists(path, ec)) {
+    for (const std::string& input : inputs) {
+      // The same file however it is named (a relative path, a link): equivalent() compares what
+      // the paths resolve to, and is false where the input does not exist.
+      if (input.empty() || !fs::equivalent(input, path, ec)) continue;
+      BadInput(command, "output file '" + path + "' is the file it reads, '" + input +
+                            "'; --force replaces an earlier output, never an input: choose another with -o");
+      return true;
+    }
+  }
   // export alone can write to stdout.
   const std::string stdout_hint = command == "export" ? " (-o - writes the table to stdout)" : "";
   const fs::file_status link = fs::symlink_status(path, ec);
@@ -317,14 +329,6 @@ bool RefuseOverwrite(const std::string& command, const std::string& path, bool f
                                  "place, so --force would replace it; give a file name with -o" + stdout_hint) != 0;
   }
   if (!fs::exists(link)) return false;
-  for (const std::string& input : inputs) {
-    // The same file however it is named (a relative path, a link): equivalent() compares what
-    // the paths resolve to, and is false where the input does not exist.
-    if (input.empty() || !std::filesystem::equivalent(input, path, ec)) continue;
-    BadInput(command, "output file '" + path + "' is the file it reads, '" + input +
-                          "'; --force replaces an earlier output, never an input: choose another with -o");
-    return true;
-  }
   if (force) return false;
   BadInput(command, "output file '" + path + "' exists; use --force to overwrite it or -o to choose another");
   return true;
