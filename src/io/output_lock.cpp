@@ -6,13 +6,18 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
+#include <string>
+#include <thread>
 #include <cstring>
 
 #include "core/validate.hpp"
 
 namespace trackbound::io {
 
-OutputLock::OutputLock(const std::string& path, bool keep_file) : lock_path_(path + ".lock"), keep_file_(keep_file) {
+OutputLock::OutputLock(const std::string& path, bool keep_file, double wait_seconds)
+    : lock_path_(path + ".lock"), keep_file_(keep_file) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(wait_seconds);
   // The holder unlinks the lock file before releasing it, so a lock taken on a file that was
   // unlinked meanwhile is not the lock of this path: try again with the file now there.
   for (int attempt = 0; attempt < 100; ++attempt) {
@@ -24,6 +29,16 @@ OutputLock::OutputLock(const std::string& path, bool keep_file) : lock_path_(pat
     if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
       const int err = errno;
       ::close(fd);
+      if (err == EWOULDBLOCK && std::chrono::steady_clock::now() < deadline) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        --attempt;  // waiting is not a replaced lock file
+        continue;
+      }
+      if (err == EWOULDBLOCK && wait_seconds > 0.0) {
+        throw InvalidInput("another trackbound process is still writing '" + path + "' (it holds '" + lock_path_ +
+                           "') after " + std::to_string(static_cast<int>(wait_seconds)) +
+                           " s; wait for it to end, or write elsewhere with -o");
+      }
       if (err == EWOULDBLOCK) {
         throw InvalidInput("another trackbound run is writing '" + path + "' (it holds '" + lock_path_ +
                            "'); wait for it to end, or write elsewhere with -o");

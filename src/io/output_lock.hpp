@@ -15,7 +15,9 @@ class OutputLock {
   // keep_file: leave the lock file in place at the end (the lock of a file only read, in a
   // directory this run must not change). A read-only directory then means no lock is needed,
   // since no one can write there either.
-  explicit OutputLock(const std::string& path, bool keep_file = false);
+  // wait_seconds > 0: wait up to that long for another holder to release it (the short final
+  // write of a command's one file), then throw as above.
+  explicit OutputLock(const std::string& path, bool keep_file = false, double wait_seconds = 0.0);
   OutputLock(const OutputLock&) = delete;
   OutputLock& operator=(const OutputLock&) = delete;
   // Removes the lock file, then releases the lock.

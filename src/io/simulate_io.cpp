@@ -5,11 +5,13 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <thread>
 
 #include <sys/utsname.h>
 
 #include "io/h5.hpp"
+#include "io/output_lock.hpp"
 #include "study/metrics.hpp"
 
 namespace trackbound::io {
@@ -123,6 +125,15 @@ void WriteParametersGroup(const h5::Group& g, const ClosedLoop& loop) {
 }
 
 bool CommitThroughPartial(const std::string& path, const std::function<void(const std::string& tmp)>& write) {
+  // One writer at a time: a second process writing the same output (two `simulate -o X --force`
+  // at once) truncated the first's temporary file, or removed it on its own failure, and both
+  // failed. It now waits for the first's write, then writes its own: the last one wins whole.
+  std::optional<OutputLock> lock;
+  try {
+    lock.emplace(path, false, kCommitWaitSeconds);
+  } catch (const InvalidInput& e) {
+    throw h5::Error(e.what());
+  }
   const std::string tmp = path + ".partial";
   std::error_code ec;
   try {

@@ -36,7 +36,10 @@ inline constexpr long kFormatVersion = 2;
 void CheckFormatVersion(const h5::File& file, const std::string& path);
 // The one way results reach their final name: write(tmp) writes tmp = path + ".partial"
 // completely (and closes it); then it is renamed to path. If write throws, tmp is removed and the
-// exception rethrown; if the rename fails, tmp is removed and false returned.
+// exception rethrown; if the rename fails, tmp is removed and false returned. All of it under
+// path's OutputLock (path + ".lock"), waited for up to kCommitWaitSeconds while another process
+// holds it (h5::Error after that).
+inline constexpr double kCommitWaitSeconds = 60.0;
 bool CommitThroughPartial(const std::string& path, const std::function<void(const std::string& tmp)>& write);
 // CommitThroughPartial for an HDF5 file that fill writes (h5::Error if it cannot be renamed).
 void WriteAtomically(const std::string& path, const std::function<void(h5::File&)>& fill);

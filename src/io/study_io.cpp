@@ -1033,25 +1033,16 @@ void WriteSampleTableCsv(const SampleTable& t, std::ostream& out) {
 }
 
 void WriteSampleTableCsv(const SampleTable& t, const std::string& path) {
-  const std::string tmp = path + ".partial";
-  {
+  const bool moved = CommitThroughPartial(path, [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) throw h5::Error("cannot write '" + path + "': " + std::strerror(errno));
     try {
       WriteSampleTableCsv(t, out);
     } catch (const h5::Error&) {
-      out.close();
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
       throw h5::Error("cannot write '" + tmp + "' (disk full?)");
     }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw h5::Error("cannot move the table into '" + path + "'");
-  }
+  });
+  if (!moved) throw h5::Error("cannot move the table into '" + path + "'");
 }
 
 StoredSample ReadStoredSample(const std::string& path, std::uint64_t i) {

@@ -625,6 +625,33 @@ class Defects(Base):
         self.assertIn("another trackbound run is writing", second.stderr)
         self.assertEqual(run(d, "summary", "out.h5").returncode, 0)
 
+    def test_two_commands_writing_one_output_at_once_both_finish(self):
+        # Two `simulate -o X --force` at once: the second truncated the first's X.partial, or
+        # removed it when its own create failed; both ended with exit 1 and no X. The commit now
+        # takes X's lock, waiting for the other's write.
+        d = self.fresh_dir("one_output_two_writers")
+        procs = [subprocess.Popen([EXE, "simulate", "--example", "1", "-o", "same.h5", "--force"], cwd=d,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for _ in range(3)]
+        for proc in procs:
+            _, err = proc.communicate(timeout=120)
+            self.assertEqual(proc.returncode, 0, err)
+        with h5py.File(os.path.join(d, "same.h5"), "r") as f:
+            self.assertEqual(f.attrs["format"], "trackbound/simulate")
+        self.assertEqual(os.listdir(d), ["same.h5"])
+        # A writer that holds the lock delays the commit, which then happens.
+        with open(os.path.join(d, "same.h5.lock"), "w") as held:
+            fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            proc = subprocess.Popen([EXE, "simulate", "--example", "2", "--horizon", "2", "-o", "same.h5",
+                                     "--force"], cwd=d, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            time.sleep(1.5)
+            self.assertIsNone(proc.poll(), "the commit did not wait for the lock's holder")
+            os.remove(os.path.join(d, "same.h5.lock"))  # as a holder does before it lets go
+        _, err = proc.communicate(timeout=120)
+        self.assertEqual(proc.returncode, 0, err)
+        with h5py.File(os.path.join(d, "same.h5"), "r") as f:
+            self.assertEqual(f.attrs["horizon"], 2.0)
+        self.assertEqual(os.listdir(d), ["same.h5"])
+
     def test_d8_replay_of_an_inconsistent_file_is_refused(self):
         d = self.fresh_dir("d8")
         for name, change in (("attr.h5", lambda f: f.attrs.modify("samples", 10**9)),
