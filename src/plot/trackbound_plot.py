@@ -2415,6 +2415,14 @@ def main(argv):
     args = parser.parse_args(argv[1:])
     Options.directory, Options.format, Options.dpi = args.output_dir, args.format, args.dpi
     Options.size, Options.force = args.size, args.force
+    out = args.output_dir
+    if out is not None and (os.path.lexists(out) and not os.path.isdir(out)):
+        # makedirs said only "File exists" here.
+        what = (f"a symbolic link to '{os.readlink(out)}', which is not a directory" if os.path.islink(out)
+                else "not a directory")
+        print(f"trackbound_plot: error: -o '{out}' is {what}: plot writes its figures into a directory "
+              "(and makes it if it does not exist); nothing was written", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         plot_file(args.file)
         commit_staged()

@@ -1570,6 +1570,24 @@ class FalsifyTest(unittest.TestCase):
 
 
 class PlotTest(unittest.TestCase):
+    def test_an_output_directory_that_is_a_file_is_named_as_such(self):
+        # makedirs said only "'afile' File exists".
+        where = os.path.join(WORK, "plot_not_a_dir")
+        shutil.rmtree(where, ignore_errors=True)
+        os.makedirs(where)
+        sim = os.path.join(where, "ex2.h5")
+        self.assertEqual(run("simulate", "--example", "2", "--horizon", "2", "-o", sim).returncode, 0)
+        afile = os.path.join(where, "afile")
+        open(afile, "w").close()
+        dangling = os.path.join(where, "dangling")
+        os.symlink(os.path.join(where, "nowhere"), dangling)
+        for out, what in ((afile, "is not a directory"), (dangling, "is a symbolic link to '")):
+            p = run("plot", sim, "-o", out)
+            self.assertEqual(p.returncode, 2, p.stderr)
+            self.assertIn(f"-o '{out}' {what}", p.stderr)
+            self.assertIn("plot writes its figures into a directory", p.stderr)
+        self.assertEqual(sorted(os.listdir(where)), ["afile", "dangling", "ex2.h5"])
+
     def test_figures_1_to_9(self):
         for example in ("1", "2"):
             self.assertEqual(run("simulate", "--example", example, "-o",
