@@ -318,13 +318,7 @@ bool RefuseOverwrite(const std::string& command, const std::string& path, bool f
                                  stdout_hint) != 0;
   }
   if (fs::exists(link) && !fs::is_regular_file(link)) {
-    const char* kind = fs::is_directory(link)        ? "a directory"
-                       : fs::is_character_file(link) ? "a character device"
-                       : fs::is_block_file(link)     ? "a block device"
-                       : fs::is_fifo(link)           ? "a FIFO"
-                       : fs::is_socket(link)         ? "a socket"
-                                                     : "not a regular file";
-    return BadInput(command, "output '" + path + "' is " + kind +
+    return BadInput(command, "output '" + path + "' is " + h5::KindOf(link) +
                                  ": outputs are regular files, written beside their name and renamed into "
                                  "place, so --force would replace it; give a file name with -o" + stdout_hint) != 0;
   }

@@ -114,6 +114,13 @@ int RunStudyCommand(const RunArgs& args) {
   }
   if (!resume_final.empty()) {
     const std::string partial = resume_final + ".partial";
+    for (const std::string& path : {partial, resume_final}) {
+      const std::filesystem::file_status st = std::filesystem::status(path, ec);
+      if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st)) {
+        return Announce(BadInput("run", "--resume " + args.resume + ": '" + path + "' is " + h5::KindOf(st) +
+                                            ", not a results file"));
+      }
+    }
     if (std::filesystem::exists(partial, ec)) {
       resume_from = partial;
     } else if (std::filesystem::exists(partial + ".new", ec)) {

@@ -265,7 +265,11 @@ void WriteTextAtomically(const std::string& path, const std::string& text) {
 std::vector<std::vector<double>> ReadWarmStarts(const std::string& path, const StudySpec& study,
                                                 const std::string& column, int k) {
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw InvalidInput("--from " + path + ": no such file");
+  const std::filesystem::file_status st = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(st)) throw InvalidInput("--from " + path + ": no such file");
+  if (!std::filesystem::is_regular_file(st)) {
+    throw InvalidInput("--from " + path + ": it is " + h5::KindOf(st) + ", not a study results file");
+  }
   const h5::File f = [&] {
     try {
       return h5::File::OpenReadOnly(path);

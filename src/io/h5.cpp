@@ -515,8 +515,35 @@ File File::Create(const std::string& path) {
   return File(id);
 }
 
+namespace {
+// A results file must be a regular file: opening a FIFO blocks until some process writes to it
+// (summary, export, report, plot and --resume hung on one), and a directory opens as an empty
+// stream. Throws Error naming what path is instead; a missing path is left to the open.
+void RequireRegularFile(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::file_status st = fs::status(path, ec);
+  if (ec || !fs::exists(st) || fs::is_regular_file(st)) return;
+  throw Error("'" + path + "' is " + KindOf(st) + ", not a results file");
+}
+}  // namespace
+
+std::string KindOf(const std::filesystem::file_status& st) {
+  namespace fs = std::filesystem;
+  return fs::is_regular_file(st)     ? "a regular file"
+         : fs::is_directory(st)      ? "a directory"
+         : fs::is_symlink(st)        ? "a symbolic link"
+         : fs::is_fifo(st)           ? "a FIFO"
+         : fs::is_character_file(st) ? "a character device"
+         : fs::is_block_file(st)     ? "a block device"
+         : fs::is_socket(st)         ? "a socket"
+         : fs::exists(st)            ? "not a regular file"
+                                     : "missing";
+}
+
 File File::OpenReadOnly(const std::string& path) {
   Point("open file", false);
+  RequireRegularFile(path);
   std::FILE* probe = std::fopen(path.c_str(), "rb");
   if (probe == nullptr) throw Error("cannot read '" + path + "': " + std::strerror(errno));
   std::fclose(probe);
@@ -535,6 +562,7 @@ File File::OpenReadOnly(const std::string& path) {
 
 File File::OpenReadWrite(const std::string& path) {
   Point("open file for writing", true);
+  RequireRegularFile(path);
   const hid_t fapl = WriteAccess();
   const hid_t id = H5Fopen(path.c_str(), H5F_ACC_RDWR, fapl);
   H5Pclose(fapl);
@@ -544,6 +572,7 @@ File File::OpenReadWrite(const std::string& path) {
 
 File File::CopyOf(const std::string& from, const std::string& to) {
   Point("copy file", true);
+  RequireRegularFile(from);
   std::error_code ec;
   std::filesystem::copy_file(from, to, std::filesystem::copy_options::overwrite_existing, ec);
   if (ec) {

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <stdexcept>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -30,6 +31,10 @@ class Damaged : public Error {
 // instead, N:sigint and N:sigterm send that signal; TRACKBOUND_FAULT_TRACE=1 prints every point
 // ("fault point N: WHAT", with " [no write]" after a point where nothing is written) to stderr.
 void FaultPoint(const char* what);
+
+// What a file is, for a message: "a directory", "a FIFO", "a character device", ... ("a regular
+// file", "missing"). Of std::filesystem::status (links followed) or symlink_status.
+std::string KindOf(const std::filesystem::file_status& st);
 // A fault point where nothing is written: TRACKBOUND_FAULT_AT=N kills or signals there, and a
 // full disk injected at it fails the next write after it, if any.
 void KillPoint(const char* what);

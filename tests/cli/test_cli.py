@@ -763,6 +763,36 @@ class BadInputTest(unittest.TestCase):
         self.assertEqual(p.returncode, 2, p.stderr)
         self.assertIn("exists; use --force", json.loads(p.stdout)["error"])
 
+    def test_an_input_that_is_a_fifo_or_a_directory_is_named_and_never_waited_on(self):
+        # summary, export, report, plot and run --resume opened a FIFO and blocked until some
+        # process wrote to it: a hang. --resume said a FIFO "is complete", falsify --from that it
+        # did not exist.
+        where = os.path.join(WORK, "fifo_inputs")
+        shutil.rmtree(where, ignore_errors=True)
+        os.makedirs(where)
+        fifo = os.path.join(where, "in.h5")
+        os.mkfifo(fifo)
+        os.mkfifo(os.path.join(where, "r.h5.partial"))
+        quick = os.path.join(STUDIES, "quick.toml")
+        cases = [
+            (["summary", fifo], f"'{fifo}' is a FIFO, not a results file"),
+            (["export", fifo, "-o", os.path.join(where, "t.csv")], f"'{fifo}' is a FIFO, not a results file"),
+            (["report", fifo], f"'{fifo}' is a FIFO, not a results file"),
+            (["plot", fifo], f"'{fifo}' is a FIFO, not a results file"),
+            (["replay", fifo, "--sample", "0"], f"'{fifo}' is a FIFO, not a results file"),
+            (["summary", where], f"'{where}' is a directory, not a results file"),
+            (["run", quick, "-q", "--resume", fifo], f"--resume {fifo}: '{fifo}' is a FIFO, not a results file"),
+            (["run", quick, "-q", "--resume", os.path.join(where, "r.h5")], "r.h5.partial' is a FIFO, not a results file"),
+            (["falsify", quick, "--from", fifo, "-o", os.path.join(where, "f.h5")],
+             f"--from {fifo}: it is a FIFO, not a study results file"),
+        ]
+        for args, needle in cases:
+            with self.subTest(args=args[0:2]):
+                p = subprocess.run([EXE, *args], capture_output=True, text=True, cwd=WORK, timeout=30)
+                self.assertEqual(p.returncode, 2, p.stderr)
+                self.assertIn(needle, p.stderr)
+        self.assertEqual(sorted(os.listdir(where)), ["in.h5", "r.h5.partial"])
+
     def test_export_to_stdout(self):
         where = os.path.join(WORK, "export_stdout")
         shutil.rmtree(where, ignore_errors=True)
