@@ -243,7 +243,15 @@ std::optional<std::vector<double>> WellPosedDesign(const StudySpec& spec, const 
 }
 }  // namespace
 
+namespace {
+[[noreturn]] void StudyTooLarge(const std::string& source_name, std::uintmax_t bytes) {
+  throw InvalidInput(source_name + ": the study file is " + std::to_string(bytes) + " bytes. Violated constraint: at most " +
+                     std::to_string(kMaxStudyBytes) + " bytes (1 MiB)");
+}
+}  // namespace
+
 StudySpec ParseStudy(const std::string& text, const std::string& source_name) {
+  if (text.size() > kMaxStudyBytes) StudyTooLarge(source_name, text.size());
   const Reader r(source_name);
   toml::table root;
   try {
@@ -1000,6 +1008,10 @@ StudySpec LoadStudyFile(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) {
     throw InvalidInput(path + ": cannot read the study file (no such file, or not a regular file)");
+  }
+  // Said before it is read, not after 300 MB of it.
+  if (const std::uintmax_t bytes = std::filesystem::file_size(path, ec); !ec && bytes > kMaxStudyBytes) {
+    StudyTooLarge(path, bytes);
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InvalidInput(path + ": cannot read the study file (permission denied?)");

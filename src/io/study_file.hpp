@@ -18,6 +18,10 @@ namespace trackbound::io {
 inline constexpr std::int64_t kMaxSamples = 100'000'000;
 // A study's name is at most this long (it names results/NAME.h5).
 inline constexpr std::size_t kMaxNameLength = 100;
+// A study file is at most this many bytes. The shipped ones are 1–3 kB, and every results file
+// stores its study's text: a 300 MB file of comments was read, parsed and would have been copied
+// into every results file.
+inline constexpr std::size_t kMaxStudyBytes = 1u << 20;
 
 // Parses and validates a study. Throws InvalidInput with "FILE:LINE: key: value. Violated
 // constraint: ..." for every malformed, unknown, mistyped or out-of-range entry.

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <catch2/catch.hpp>
 #include <filesystem>
+#include <fstream>
 
 #include "core/bounds.hpp"
 #include "core/examples.hpp"
@@ -147,6 +148,18 @@ TEST_CASE("Bad study files are rejected with file, key, line and constraint", "[
   Rejects("[plant]\nexample = 2\n", "[study]", "missing");
   Rejects(With("[disturbance]\nkind = \"wind\"\n"), "disturbance.kind");
   Rejects(With("[study2]\n"), "study2", "unknown key");
+  // A study file over 1 MiB (300 MB of comments was read, parsed and stored in every results file).
+  const std::string padded = With(std::string(io::kMaxStudyBytes, '#') + "\n");
+  Rejects(padded, "bad.toml: the study file is " + std::to_string(padded.size()) + " bytes",
+          "at most 1048576 bytes (1 MiB)");
+  CHECK_NOTHROW(io::ParseStudy(With("#" + std::string(io::kMaxStudyBytes - kMinimal.size() - 2, 'x') + "\n"), "ok.toml"));
+  const std::string path = (std::filesystem::temp_directory_path() / "trackbound_big_study.toml").string();
+  {
+    std::ofstream out(path);
+    out << padded;
+  }
+  CHECK_THROWS_WITH(io::LoadStudyFile(path), Contains("the study file is " + std::to_string(padded.size()) + " bytes"));
+  std::filesystem::remove(path);
 }
 
 TEST_CASE("A general plant written out in full is Example 2", "[study_file]") {
