@@ -201,7 +201,7 @@ namespace {
 struct InterruptLines {
   std::string err[2], out[2];  // [0] SIGINT, [1] SIGTERM
 };
-InterruptLines* g_interrupt_lines = nullptr;
+std::atomic<InterruptLines*> g_interrupt_lines{nullptr};  // read by the handler
 std::atomic<int> g_final_write{0};     // a FinalWrite is in scope
 std::atomic<int> g_deferred_signal{0}; // the signal that came during it
 struct sigaction g_previous_int {}, g_previous_term {};
@@ -223,10 +223,10 @@ extern "C" void EndOnSignal(int sig) {
     g_deferred_signal.store(sig);
     return;
   }
-  if (g_interrupt_lines != nullptr) {
+  if (const InterruptLines* lines = g_interrupt_lines.load(); lines != nullptr) {
     const int k = sig == SIGTERM ? 1 : 0;
-    WriteAll(STDERR_FILENO, g_interrupt_lines->err[k]);
-    WriteAll(STDOUT_FILENO, g_interrupt_lines->out[k]);
+    WriteAll(STDERR_FILENO, lines->err[k]);
+    WriteAll(STDOUT_FILENO, lines->out[k]);
   }
   _exit(128 + sig);
 }
@@ -248,7 +248,7 @@ EndOnInterrupt::EndOnInterrupt(const std::string& command, const std::string& ad
       lines.out[k] = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
     }
   }
-  g_interrupt_lines = &lines;
+  g_interrupt_lines.store(&lines);
   g_interrupt_command = command;
   g_deferred_signal.store(0);
   std::fflush(stdout);  // nothing buffered is lost by _exit, nor written twice
@@ -263,7 +263,7 @@ EndOnInterrupt::EndOnInterrupt(const std::string& command, const std::string& ad
 EndOnInterrupt::~EndOnInterrupt() {
   sigaction(SIGINT, &g_previous_int, nullptr);
   sigaction(SIGTERM, &g_previous_term, nullptr);
-  g_interrupt_lines = nullptr;
+  g_interrupt_lines.store(nullptr);
 }
 
 EndOnInterrupt::FinalWrite::FinalWrite() { g_final_write.store(1); }
