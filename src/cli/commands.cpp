@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <sstream>
 #include <filesystem>
 #include <iostream>
@@ -287,6 +288,30 @@ std::string BesideInput(const std::string& file, const std::string& suffix) {
   return (input.parent_path() / (input.stem().string() + suffix)).string();
 }
 
+namespace {
+// Why the directory of an output could not be made or written, or empty: the nearest existing
+// ancestor of the output's directory must be a directory this process may write in. Nothing is
+// made here; the command makes the directories when it writes.
+std::string UnwritableDirectory(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::path dir = fs::path(path).parent_path();
+  for (;;) {
+    const fs::path probe = dir.empty() ? fs::path(".") : dir;
+    const fs::file_status st = fs::status(probe, ec);
+    if (fs::exists(st)) {
+      if (!fs::is_directory(st)) return "'" + probe.string() + "' is " + h5::KindOf(st) + ", not a directory";
+      if (access(probe.c_str(), W_OK | X_OK) != 0) {
+        return "the directory '" + probe.string() + "' cannot be written in: " + std::strerror(errno);
+      }
+      return "";
+    }
+    if (dir.empty() || dir.parent_path() == dir) return "";
+    dir = dir.parent_path();
+  }
+}
+}  // namespace
+
 bool RefuseOverwrite(const std::string& command, const std::string& path, bool force,
                      std::initializer_list<std::string> inputs) {
   namespace fs = std::filesystem;
@@ -294,6 +319,11 @@ bool RefuseOverwrite(const std::string& command, const std::string& path, bool f
   if (path == "-") {
     return BadInput(command, "-o -: this output cannot go to stdout (an HDF5 file, a page or a study file "
                              "is written to a file and renamed into place): give a file name") != 0;
+  }
+  // Said before the work, which a failed final write would lose (a tune of an hour, with a file
+  // named `results` where the directory should be).
+  if (const std::string why = UnwritableDirectory(path); !why.empty()) {
+    return BadInput(command, "output '" + path + "' cannot be written: " + why + "; nothing was done") != 0;
   }
   // An input named as the output (however spelled, through a link too) first: the most
   // specific refusal.

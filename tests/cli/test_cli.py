@@ -1338,9 +1338,16 @@ class ExportAndSnippetTest(unittest.TestCase):
         with open(blocker, "w") as f:
             f.write("x\n")
         p = run("export", study, "-o", os.path.join(blocker, "rows.csv"))
-        self.assertEqual(p.returncode, 1, p.stderr)
-        self.assertIn("Not a directory", p.stderr)
-        self.assertIn("a_file", p.stderr)
+        self.assertEqual(p.returncode, 2, p.stderr)  # said before the work, as bad input
+        self.assertIn(f"'{blocker}' is a regular file, not a directory; nothing was done", p.stderr)
+        # tune and falsify said it only after their search, whose work was lost: now before it.
+        for args in (["tune", tune], ["falsify", os.path.join(STUDIES, "quick.toml"), "--budget", "2", "--repeat", "1"],
+                     ["simulate", "--example", "2", "--horizon", "2"], ["hysteresis"]):
+            out = os.path.join(blocker, "sub", "out.h5")
+            p = run(*args, "-o", out)
+            self.assertEqual(p.returncode, 2, p.stderr)
+            self.assertIn(f"output '{out}' cannot be written: '{blocker}' is a regular file, not a directory",
+                          p.stderr)
         p = run("export", study)
         self.assertEqual(p.returncode, 0, p.stderr)
         csv = os.path.join(where, "results/example2_uncertain.csv")

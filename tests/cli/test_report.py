@@ -335,7 +335,8 @@ class ReportTest(unittest.TestCase):
         for page in (os.path.join(blocker, "page.html"), os.path.join(blocker, "sub", "page.html")):
             p = run("report", study, "-o", page)
             self.assertEqual(p.returncode, 2, p.stderr)
-            self.assertIn(f"'{page}' cannot write the page: Not a directory", p.stderr)
+            self.assertIn(f"output '{page}' cannot be written: '{blocker}' is a regular file, not a directory",
+                          p.stderr)
             self.assertNotIn("Traceback", p.stderr)
         self.assertEqual([n for n in os.listdir(WORK) if n.startswith(".trackbound_report")], [])
 
