@@ -526,10 +526,16 @@ int RunScript(const char* command, const std::string& python, const std::string&
     _exit(127);
   }
   int status = 0;
-  if (pid < 0 || waitpid(pid, &status, 0) < 0) return kExitInternal;
+  if (pid < 0 || waitpid(pid, &status, 0) < 0) {
+    return Error(command, std::string("cannot start '") + python + "': " + std::strerror(errno), kExitInternal);
+  }
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return kExitOk;
-  if (WIFEXITED(status) && WEXITSTATUS(status) == kExitBadInput) return kExitBadInput;
-  return kExitRunFailed;
+  if (WIFEXITED(status) && WEXITSTATUS(status) == kExitBadInput) return kExitBadInput;  // it said why
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 127) return kExitRunFailed;  // "cannot run", said above
+  // Anything else may have ended without a word (a crash, a kill, another interpreter): say it.
+  const std::string how = WIFSIGNALED(status) ? "was killed by signal " + std::to_string(WTERMSIG(status))
+                                              : "ended with exit " + std::to_string(WEXITSTATUS(status));
+  return Error(command, "'" + python + " " + script + "' " + how, kExitRunFailed);
 }
 
 }  // namespace

@@ -1607,6 +1607,28 @@ class FalsifyTest(unittest.TestCase):
 
 
 class PlotTest(unittest.TestCase):
+    def test_a_script_that_fails_without_a_word_is_named(self):
+        # A python that ended with exit 1 and printed nothing (or was killed) left plot and
+        # report to end with exit 1 in silence.
+        where = os.path.join(WORK, "silent_script")
+        shutil.rmtree(where, ignore_errors=True)
+        os.makedirs(where)
+        sim = os.path.join(where, "ex2.h5")
+        self.assertEqual(run("simulate", "--example", "2", "--horizon", "2", "-o", sim).returncode, 0)
+        killer = os.path.join(where, "killed.sh")
+        with open(killer, "w") as f:
+            f.write("#!/bin/sh\nkill -9 $$\n")
+        os.chmod(killer, 0o755)
+        study = os.path.join(where, "quick.h5")
+        self.assertEqual(run("run", os.path.join(STUDIES, "quick.toml"), "-q", "-o", study).returncode, 0)
+        for command, args in (("plot", [sim, "-o", os.path.join(where, "figs")]),
+                              ("report", [study, "-o", os.path.join(where, "r.html")])):
+            for python, how in (("/bin/false", "ended with exit 1"), (killer, "was killed by signal 9")):
+                p = run(command, *args, "--python", python)
+                self.assertEqual(p.returncode, 1, p.stderr)
+                self.assertIn(f"trackbound {command}: error: '{python} ", p.stderr)
+                self.assertIn(how, p.stderr)
+
     def test_an_output_directory_that_is_a_file_is_named_as_such(self):
         # makedirs said only "'afile' File exists".
         where = os.path.join(WORK, "plot_not_a_dir")
