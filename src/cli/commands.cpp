@@ -413,6 +413,7 @@ int RunSimulate(const SimulateArgs& args) {
   spec.envelope_points = 0;
   Trace trace;
   SampleResult result;
+  const EndOnInterrupt interrupt("simulate", "A simulate does not resume: run it again.");
   try {
     result = RunLoop(spec, loop->config(), 0, {}, &trace);
   } catch (const OutOfMemory&) {  // RunLoop names a sample; simulate runs one loop
@@ -421,6 +422,7 @@ int RunSimulate(const SimulateArgs& args) {
 
   if (!args.no_output) {
     try {
+      const EndOnInterrupt::FinalWrite writing;
       EnsureParentDirectory(output);
       io::WriteSimulationFile(output, *loop, bound, options, result, trace);
     } catch (const std::exception& e) {
@@ -464,11 +466,13 @@ int RunHysteresis(const HysteresisArgs& args) {
   IntegratorOptions integrator;
   integrator.rtol = 1e-10;
   integrator.atol = 1e-12;
+  const EndOnInterrupt interrupt("hysteresis", "A hysteresis run does not resume: run it again.");
   const HysteresisRun run =
       SimulateHysteresis(params, args.amplitude, args.omega, args.horizon, args.output_dt, integrator);
   io::HysteresisTrace trace{params, args.amplitude, args.omega, run.t, run.v, run.u, ToString(run.status.code),
                             run.status.message, run.status.t_reached};
   try {
+    const EndOnInterrupt::FinalWrite writing;
     EnsureParentDirectory(args.output);
     io::WriteHysteresisFile(args.output, trace);
   } catch (const std::exception& e) {

@@ -34,7 +34,8 @@ inline bool Distributed() { return Dist() != nullptr && Dist()->size() > 1; }
 int Announce(int code);
 int AwaitRoot();
 
-// SIGINT and SIGTERM in a command that cannot resume (tune, falsify): its search ends at once,
+// SIGINT and SIGTERM in a command that cannot resume (tune, falsify; simulate, hysteresis and
+// replay too, whose one loop can be long): its work ends at once,
 // with one line on stderr that says so and what was kept (nothing: the results are written only
 // at the end, and atomically), and the exit code 128 + signal (130, 143). With --json the line is
 // also the command's one object on stdout, as every error's. The signal's default action would

@@ -411,6 +411,7 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   std::vector<double> values;
   const ClosedLoopConfig config = SampleConfig(spec, design, static_cast<std::uint64_t>(sample), &values);
   Trace trace;
+  const EndOnInterrupt interrupt("replay", "A replay does not resume: run it again.");
   const SampleResult r = RunLoop(spec, config, static_cast<std::uint64_t>(sample), values, &trace);
   const auto row = io::SampleRow(spec, r);
   std::vector<std::string> differ;
@@ -426,6 +427,7 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   if (!no_output) try {
     const ClosedLoop loop(config, false);
     const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop, spec.simulation.horizon));
+    const EndOnInterrupt::FinalWrite writing;
     EnsureParentDirectory(output);
     io::WriteSimulationFile(output, loop, bound, spec.simulation, r, trace);
   } catch (const std::exception& e) {

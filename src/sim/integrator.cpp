@@ -353,7 +353,6 @@ IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd&
   }
 
   stepper->SetStopTime(t_end);
-  stepper->SetMinStep(IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_end)));
   observer.OnStart(t0, yp);
   double t_left = t0;
   for (long steps = 0;; ++steps) {
@@ -364,6 +363,8 @@ IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd&
       break;
     }
     double t_ret = t_left;
+    // The floor of the step at the current time, as the NDF's (IntegratorOptions::kRelativeMinStep).
+    stepper->SetMinStep(IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_left)));
     const int flag = stepper->Step(t_end, &t_ret);
     const FlagClass fc = Classify(flag);
     bool finite = true;

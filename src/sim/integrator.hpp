@@ -53,9 +53,12 @@ struct IntegratorOptions {
   // reversals late in the horizon; with 20 the one examined (sample 1423) reaches the end, and
   // runs that never fail are unchanged bit for bit.
   int max_error_test_failures = 20;
-  // The smallest step is 1e-12 max(1, |t_end|): below it t + h is within a few ulps of t. A step
-  // that fails there ends the run with kStepSizeUnderflow (or kNonFiniteState if the right-hand
-  // side was not finite), instead of creeping toward a singularity forever.
+  // The smallest step at time t is 1e-12 max(1, |t|): far above the few ulps of t below which
+  // t + h would be t, and the same at t whatever the horizon (it was 1e-12 max(1, |t_end|), so
+  // a long horizon ended runs early: Example 2 over 20 000 s at t = 66.8 s, where over 200 s it
+  // passed t = 200 s). A step that fails there ends the run with kStepSizeUnderflow (or
+  // kNonFiniteState if the right-hand side was not finite), instead of creeping toward a
+  // singularity forever. CVODE gets it as its hmin before every step.
   static constexpr double kRelativeMinStep = 1e-12;
 
   void Validate() const;  // throws InvalidInput naming the field

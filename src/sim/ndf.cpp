@@ -75,7 +75,7 @@ class Ndf final : public DenseOutput {
   using Vec = Eigen::Matrix<double, N, 1>;
   using Mat = Eigen::Matrix<double, N, N>;
 
-  Ndf(const OdeSystem& system, const IntegratorOptions& o, double t_end)
+  Ndf(const OdeSystem& system, const IntegratorOptions& o)
       : system_(system),
         n_(system.size()),
         o_(o),
@@ -86,7 +86,6 @@ class Ndf final : public DenseOutput {
     }
     J_ = Mat::Zero(n_, n_);
     inverse_ = Mat::Zero(n_, n_);
-    h_min_ = IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_end));
     // The Newton iteration stops when the estimated remaining correction is below this fraction
     // of the error tolerance (IntegratorOptions::newton_coefficient), but never asks for less
     // than round-off can give.
@@ -97,6 +96,7 @@ class Ndf final : public DenseOutput {
   // False if F(t0, z0) is not finite (or the budget is gone).
   bool Start(double t0, const Eigen::VectorXd& z0, double t_end) {
     t_ = t0;
+    h_min_ = IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t0));  // the first step's
     for (int i = 0; i < n_; ++i) y_[i] = z0[i];
     if (!Eval(t0, y_, f_)) return false;
     double h = o_.initial_step > 0.0 ? o_.initial_step : InitialStep(t0, t_end);
@@ -118,14 +118,11 @@ class Ndf final : public DenseOutput {
       Rescale(order_, rescale_factor_);
       rescale_pending_ = false;
     }
-    // Ten units in the last place of t_, or h_min_ where that is larger: an ulp of t_ is at most
-    // |t_| 2⁻⁵², and rounding is monotone, so where 10 |t_| 2⁻⁵² ≤ h_min_ the answer is h_min_
-    // without the call to nextafter (about 40 instructions a step).
-    constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
-    const double min_step =
-        10.0 * std::abs(t_) * kEpsilon <= h_min_
-            ? h_min_
-            : std::max(h_min_, 10.0 * (std::nextafter(t_, std::numeric_limits<double>::infinity()) - t_));
+    // 1e-12 max(1, |t|) at the current time (IntegratorOptions::kRelativeMinStep): far above the
+    // ten units in the last place of t_ (at most 10 |t_| 2⁻⁵² ≈ 2.2e-15 |t_|) that t + h needs
+    // to differ from t, and, unlike a floor set by the horizon's end, the same for a time
+    // whatever the horizon.
+    const double min_step = IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_));
     double h_abs = h_abs_;
     if (o_.max_step > 0.0 && h_abs > o_.max_step) {
       Rescale(order_, o_.max_step / h_abs);
@@ -526,7 +523,7 @@ IntegrationResult Run(const OdeSystem& system, const Eigen::VectorXd& z0, double
                       double t_end, const IntegratorOptions& options, StepObserver& observer) {
   IntegrationResult result;
   result.status.t_reached = t0;
-  Ndf<N> ndf(system, options, t_end);
+  Ndf<N> ndf(system, options);
   const auto budget_message = [&](double t) {
     return "work budget max_rhs_evals = " + std::to_string(options.max_rhs_evals) + " used up" +
            Where(t);

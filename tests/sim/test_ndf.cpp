@@ -325,8 +325,8 @@ TEST_CASE("NDF: closed-form problems to a stated multiple of rtol", "[ndf]") {
   }
 
   SECTION("a start time other than 0") {
-    // The minimum step is relative to max(1, |t_end|), the step sizes to the interval: a start
-    // far from 0 (t0 = 1000) and a negative one (t0 = −3, t_end = 2) give the same accuracy.
+    // The minimum step is relative to max(1, |t|), the step sizes to the interval: a start far
+    // from 0 (t0 = 1000) and a negative one (t0 = −3, t_end = 2) give the same accuracy.
     const double t0 = GENERATE(1000.0, -3.0);
     const double t_end = t0 + 5.0;
     const ProtheroRobinson sys(-10.0, ProtheroRobinson::G::kCos);
@@ -436,9 +436,9 @@ TEST_CASE("NDF: Robertson to t = 40 against the published values", "[ndf]") {
 }
 
 TEST_CASE("NDF: Robertson to t = 1e5 conserves y1 + y2 + y3", "[ndf]") {
-  // The reference in two runs: the minimum step is 1e-12 max(1, |t_end|), 1e-7 for t_end = 1e5,
-  // longer than the first steps at rtol 1e-11 must be (CVODE fails at t = 0 with it). From 1
-  // on the steps are far longer.
+  // The reference in two runs, from when the minimum step was 1e-12 max(1, |t_end|), 1e-7 for
+  // t_end = 1e5, longer than the first steps at rtol 1e-11 must be (CVODE failed at t = 0 with
+  // it); it is 1e-12 max(1, |t|) now. From 1 on the steps are far longer.
   static const Vec ref = CvodeReference(
       Robertson(), CvodeReference(Robertson(), Robertson::Start(), 0.0, 1.0, 1e-11, 1e-20), 1.0,
       1e5, 1e-11, 1e-20);
@@ -844,7 +844,7 @@ TEST_CASE("NDF: every failure ends with its status, never an exception", "[ndf]"
     CHECK(std::abs(t + 1.0 / y - 1.0) <= 1e-4);
     CHECK(t > 1.0 - 1e-4);
     // The min-step rule: the step needed near a pole is h ≈ c (t* − t), c = O(rtol^{1/(q+1)}),
-    // so the run stops only when that reaches the minimum 1e-12 max(1, |t_end|) = 2e-12, with y
+    // so the run stops only when that reaches the minimum 1e-12 max(1, |t|) = 1e-12, with y
     // ~ 1e9 or more: y ≥ 1e8 and a last accepted step ≤ 1e-9 show it got there and did not give
     // up early. (And it stopped: not by the guard budgets.)
     CHECK(y >= 1e8);
@@ -884,6 +884,31 @@ TEST_CASE("NDF: every failure ends with its status, never an exception", "[ndf]"
 // ---------------------------------------------------------------------------------------------
 // 5. Dense output and the observer
 // ---------------------------------------------------------------------------------------------
+
+TEST_CASE("The minimum step is set by the current time, not by the horizon", "[ndf]") {
+  // The floor was 1e-12 max(1, |t_end|): a run over a long horizon could not take the short
+  // steps a kink early on needs, and a loop failed at t = 66.8 s over 20 000 s where it passed
+  // t = 200 s over 200 s. Now it is 1e-12 max(1, |t|) at the step's time. The kink of y' = ±1 at
+  // t = 0.5, at rtol 1e-10 and atol 1e-12, needs steps near 1e-10 there (y ≈ 0.5): below the old
+  // floor for a horizon of 10⁴ (1e-8), above the new one at t = 0.5 (1e-12).
+  const Method method = GENERATE(Method::kNdf, Method::kCvode);
+  INFO("method " << ToString(method));
+  const Kink sys;
+  for (const double t_end : {1.0, 1e4}) {
+    INFO("t_end " << t_end);
+    double z_at_1 = std::numeric_limits<double>::quiet_NaN();
+    const Run r = Solve(sys, Vec::Constant(1, 0.0), 0.0, t_end, Options(method, 1e-10, 1e-12),
+                        [&](double t_left, double t_right, const double*, const DenseOutput& dense) {
+                          if (t_left < 1.0 && 1.0 <= t_right) dense.At(1.0, 0, &z_at_1);
+                        });
+    INFO("status " << ToString(r.status().code) << " at t = " << r.status().t_reached << ": "
+                   << r.status().message);
+    REQUIRE(r.status().ok());
+    CHECK(r.status().t_reached == t_end);
+    // y(1) = 0 exactly (0.5 up, 0.5 down): both horizons resolve the kink to the tolerances.
+    CHECK(std::abs(z_at_1) <= 1e-8);
+  }
+}
 
 TEST_CASE("NDF: dense output against the closed form", "[ndf]") {
   const Method method = GENERATE(Method::kNdf, Method::kCvode);
