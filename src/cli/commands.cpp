@@ -510,16 +510,42 @@ std::string ResultsFormat(const char* command, const std::string& file) {
   }
 }
 
+// The script's process while RunScript waits for it: SIGINT and SIGTERM sent to trackbound are
+// passed on, so that the script cleans up and says so (a Ctrl-C at a terminal reaches both; the
+// script takes the first and ignores the repeat).
+std::atomic<pid_t> g_script_pid{0};
+extern "C" void ForwardToScript(int sig) {
+  if (const pid_t pid = g_script_pid.load(); pid > 0) kill(pid, sig);
+}
+
 // Runs python on script with args and maps its exit: 0 ok, its own 2 (it said why) bad input,
-// anything else a failed run.
+// its 130 and 143 (stopped by SIGINT, SIGTERM; it said so) as they are, anything else a failed
+// run.
 int RunScript(const char* command, const std::string& python, const std::string& script,
               std::vector<std::string> args) {
   if (!std::filesystem::exists(script)) {
     return BadInput(command, "script '" + script + "' not found (use --script)");
   }
   std::fflush(stdout);
+  struct sigaction forward {}, previous_int {}, previous_term {};
+  forward.sa_handler = ForwardToScript;
+  sigemptyset(&forward.sa_mask);
+  sigaction(SIGINT, &forward, &previous_int);
+  sigaction(SIGTERM, &forward, &previous_term);
+  struct Restore {
+    struct sigaction *i, *t;
+    ~Restore() {
+      g_script_pid.store(0);
+      sigaction(SIGINT, i, nullptr);
+      sigaction(SIGTERM, t, nullptr);
+    }
+  } restore{&previous_int, &previous_term};
   const pid_t pid = fork();
   if (pid == 0) {
+    // Ignored until the script takes them over in its first lines: a Python that starts with
+    // SIGINT at its default turns it into a KeyboardInterrupt traceback from its start-up.
+    signal(SIGINT, SIG_IGN);
+    signal(SIGTERM, SIG_IGN);
     std::vector<std::string> argv = {python, script};
     argv.insert(argv.end(), args.begin(), args.end());
     std::vector<char*> c_argv;
@@ -529,12 +555,19 @@ int RunScript(const char* command, const std::string& python, const std::string&
     std::fprintf(stderr, "trackbound %s: error: cannot run '%s'\n", command, python.c_str());
     _exit(127);
   }
+  if (pid < 0) return Error(command, std::string("cannot start '") + python + "': " + std::strerror(errno), kExitInternal);
+  g_script_pid.store(pid);
   int status = 0;
-  if (pid < 0 || waitpid(pid, &status, 0) < 0) {
-    return Error(command, std::string("cannot start '") + python + "': " + std::strerror(errno), kExitInternal);
-  }
+  pid_t waited;
+  do {
+    waited = waitpid(pid, &status, 0);
+  } while (waited < 0 && errno == EINTR);  // a signal passed on: wait for the script to end
+  if (waited < 0) return Error(command, std::string("cannot wait for '") + python + "': " + std::strerror(errno), kExitInternal);
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return kExitOk;
   if (WIFEXITED(status) && WEXITSTATUS(status) == kExitBadInput) return kExitBadInput;  // it said why
+  if (WIFEXITED(status) && (WEXITSTATUS(status) == 128 + SIGINT || WEXITSTATUS(status) == 128 + SIGTERM)) {
+    return WEXITSTATUS(status);  // stopped by the signal; it said so
+  }
   if (WIFEXITED(status) && WEXITSTATUS(status) == 127) return kExitRunFailed;  // "cannot run", said above
   // Anything else may have ended without a word (a crash, a kill, another interpreter): say it.
   const std::string how = WIFSIGNALED(status) ? "was killed by signal " + std::to_string(WTERMSIG(status))

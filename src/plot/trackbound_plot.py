@@ -48,18 +48,39 @@ confirmed point above it marked. Such a point is called a counterexample only
 when the file's falsified_kind is "counterexample" (the paper's bound (34) with
 the certified d0); otherwise it is a falsified point (a scaled, planted bound)
 or a suspected violation (the empirical reading).
-Exit status: 0 on success, 2 when FILE.h5 is not a trackbound result.
+Exit status: 0 on success, 2 when FILE.h5 is not a trackbound result, 130 or 143 when SIGINT or
+SIGTERM stopped it (nothing written).
 """
+
+import os
+import signal
+import sys
+
+
+
+def end_in_silence_on_signals():
+    """Until main() takes over (stop_on_signals), SIGINT and SIGTERM end the script in silence:
+    the imports take a second, and Python's own SIGINT would print a KeyboardInterrupt traceback
+    from inside them. Nothing has been written yet. Only when run as a script: a test that
+    imports this module keeps its own handlers."""
+    def handler(signum, frame):
+        name = signal.Signals(signum).name
+        os.write(2, f"trackbound_plot: interrupted ({name}) before it ended; nothing was written\n".encode())
+        os._exit(128 + signum)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+
+
+if __name__ == "__main__":
+    end_in_silence_on_signals()
 
 import argparse
 import contextlib
 import json
 import math
-import os
 import pathlib
 import re
 import shutil
-import sys
 import tempfile
 import tomllib
 import warnings
@@ -92,6 +113,47 @@ OTHER_NUMBERS = ("a", "b", "c", "d", "e")
 
 class NotOurs(Exception):
     """The input file is not a trackbound result this script can draw."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM (a BaseException, as KeyboardInterrupt: no `except Exception` takes it)."""
+
+    def __init__(self, signum):
+        super().__init__(signum)
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+
+
+_SIGNALS = {"holding": False, "held": None}
+
+
+def stop_on_signals():
+    """SIGINT and SIGTERM raise Interrupted, once: a repeat (the terminal's Ctrl-C reaches this
+    script and trackbound, which forwards it too) is ignored, so the cleanup runs to its end.
+    Inside final_write() the signal waits until the write is done."""
+    def handler(signum, frame):
+        if _SIGNALS["holding"]:
+            _SIGNALS["held"] = signum
+            return
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+        raise Interrupted(signum)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+
+
+@contextlib.contextmanager
+def final_write(prog):
+    """The moves into place: a signal that comes now is held until they are done, and said."""
+    _SIGNALS["holding"] = True
+    try:
+        yield
+    finally:
+        _SIGNALS["holding"] = False
+    if _SIGNALS["held"] is not None:
+        name = signal.Signals(_SIGNALS["held"]).name
+        print(f"{prog}: {name} came during the final write, which was finished first: the output is "
+              "complete", file=sys.stderr)
 
 
 def raised_by_h5py(err):
@@ -248,6 +310,7 @@ class Options:
 # so a failed or refused plot leaves no figure half-written and replaces none.
 STAGED = []          # (staged path, final path)
 STAGING_DIR = {}     # output directory -> its staging directory
+CREATED_DIRS = []    # output directories made by save(), outermost first
 
 
 def figure_path(h5_path, name):
@@ -267,6 +330,11 @@ def save(fig, path, rect=None):
         fig.tight_layout(rect=rect)
     directory = os.path.dirname(path) or "."
     if directory not in STAGING_DIR:
+        missing, d = [], os.path.abspath(directory)
+        while not os.path.exists(d):  # the directories made here: removed again if nothing lands
+            missing.append(d)
+            d = os.path.dirname(d)
+        CREATED_DIRS.extend(reversed(missing))
         os.makedirs(directory, exist_ok=True)
         STAGING_DIR[directory] = tempfile.mkdtemp(prefix=".trackbound_plot.", dir=directory)
     staged = os.path.join(STAGING_DIR[directory], os.path.basename(path))
@@ -281,8 +349,14 @@ def save(fig, path, rect=None):
 def discard_staged():
     for staging in STAGING_DIR.values():
         shutil.rmtree(staging, ignore_errors=True)
+    for d in reversed(CREATED_DIRS):  # made for figures that never came: empty, so removed
+        try:
+            os.rmdir(d)
+        except OSError:
+            pass
     STAGED.clear()
     STAGING_DIR.clear()
+    CREATED_DIRS.clear()
 
 
 def commit_staged():
@@ -292,9 +366,10 @@ def commit_staged():
     if existing and not Options.force:
         discard_staged()
         raise Exists(", ".join(existing))
-    for staged, final in STAGED:
-        os.replace(staged, final)
-        print(final)
+    with final_write("trackbound_plot"):
+        for staged, final in STAGED:
+            os.replace(staged, final)
+            print(final)
     discard_staged()
 
 
@@ -2415,6 +2490,7 @@ def main(argv):
     args = parser.parse_args(argv[1:])
     Options.directory, Options.format, Options.dpi = args.output_dir, args.format, args.dpi
     Options.size, Options.force = args.size, args.force
+    stop_on_signals()
     out = args.output_dir
     if out is not None and (os.path.lexists(out) and not os.path.isdir(out)):
         # makedirs said only "File exists" here.
@@ -2434,6 +2510,11 @@ def main(argv):
         discard_staged()
         print(f"trackbound_plot: error: '{args.file}': {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Interrupted as err:
+        discard_staged()
+        print(f"trackbound_plot: interrupted ({err.name}) before it ended; nothing was written",
+              file=sys.stderr)
+        return 128 + err.signum
     except OSError as err:
         discard_staged()
         # An unwritable directory, a full disk, a file h5py cannot read: say which, no traceback.

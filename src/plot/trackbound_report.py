@@ -16,7 +16,8 @@ link to anything outside itself. It gives, from the top:
 The page goes beside FILE.h5 as <stem>_report.html unless -o says where; an existing page is
 replaced only with --force. It is written to a temporary file and moved into place, so a
 failed report leaves nothing behind. Exit status: 0 on success, 2 when FILE.h5 is not a
-results file this script can report on or the page exists.
+results file this script can report on or the page exists, 130 or 143 when SIGINT or SIGTERM
+stopped it (nothing written).
 """
 
 import html
@@ -26,8 +27,17 @@ import math
 import os
 import re
 import shlex
+import signal
 import sys
 import tempfile
+
+if __name__ == "__main__":  # as trackbound_plot's: silent until main() takes over
+    def _early(signum, frame):
+        os.write(2, f"trackbound_report: interrupted ({signal.Signals(signum).name}) before it ended; "
+                    "nothing was written\n".encode())
+        os._exit(128 + signum)
+    for _sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_sig, _early)
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import trackbound_plot as tp  # noqa: E402  (beside this script)
@@ -646,9 +656,15 @@ def main(argv):
         print(f"trackbound_report: error: '{out}' exists (use --force to replace it; nothing was "
               "written)", file=sys.stderr)
         return EXIT_BAD_INPUT
+    tp.stop_on_signals()
     try:
         page = report_html(args.file)
-        write_atomically(out, page)
+        with tp.final_write("trackbound_report"):
+            write_atomically(out, page)
+    except tp.Interrupted as err:
+        print(f"trackbound_report: interrupted ({err.name}) before it ended; nothing was written",
+              file=sys.stderr)
+        return 128 + err.signum
     except (tp.NotOurs, NotReported) as err:
         print(f"trackbound_report: error: '{args.file}': {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

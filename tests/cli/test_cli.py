@@ -8,9 +8,11 @@ import json
 import re
 import os
 import shutil
+import signal
 import stat
 import subprocess
 import sys
+import time
 import unittest
 
 import h5py
@@ -1607,6 +1609,81 @@ class FalsifyTest(unittest.TestCase):
 
 
 class PlotTest(unittest.TestCase):
+    def test_ctrl_c_during_plot_or_report_says_nothing_was_written(self):
+        # A Ctrl-C printed Python's KeyboardInterrupt traceback (from inside matplotlib), and
+        # trackbound died by the signal in silence.
+        where = os.path.join(WORK, "plot_sigint")
+        shutil.rmtree(where, ignore_errors=True)
+        os.makedirs(where)
+        study = os.path.join(where, "q.h5")
+        self.assertEqual(run("run", os.path.join(STUDIES, "quick.toml"), "-q", "--samples", "400", "-o",
+                             study).returncode, 0)
+        figs = os.path.join(where, "new", "figs")
+
+        def interrupt(args, sig, group, when):
+            proc = subprocess.Popen([EXE, *args], cwd=where, start_new_session=True, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+            when(proc)
+            self.assertIsNone(proc.poll(), f"{args[0]} ended before the signal")
+            (os.killpg if group else os.kill)(proc.pid, sig)  # group: a terminal's Ctrl-C
+            _, err = proc.communicate(timeout=60)
+            return proc.returncode, err
+
+        def while_importing(proc):  # the python child is there (trackbound has forked), no figure yet
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and proc.poll() is None:
+                for pid in filter(str.isdigit, os.listdir("/proc")):
+                    try:
+                        with open(f"/proc/{pid}/stat") as f:
+                            ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                    except (OSError, IndexError, ValueError):
+                        continue
+                    if ppid == proc.pid:  # the script's first lines take its signals within
+                        time.sleep(0.3)   # some ms of its start; its imports last about a second
+                        return
+                time.sleep(0.005)
+
+        def while_drawing(proc):  # the staging directory of the first figure is there
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and proc.poll() is None:
+                if os.path.isdir(figs) and any(n.startswith(".trackbound_plot") for n in os.listdir(figs)):
+                    return
+                time.sleep(0.01)
+
+        cases = [("plot", ["plot", study, "-o", figs], while_drawing), ("plot", ["plot", study, "-o", figs], while_importing),
+                 ("report", ["report", study, "-o", os.path.join(where, "r.html")], while_importing)]
+        for name, args, when in cases:
+            for sig, group in ((signal.SIGINT, True), (signal.SIGINT, False), (signal.SIGTERM, False)):
+                with self.subTest(command=name, when=when.__name__, signal=sig.name, group=group):
+                    code, err = interrupt(args, sig, group, when)
+                    self.assertEqual(code, 128 + sig, err)
+                    self.assertIn(f"trackbound_{name}: interrupted ({sig.name}) before it ended; nothing was written",
+                                  err)
+                    self.assertNotIn("Traceback", err)
+                    self.assertEqual(sorted(os.listdir(where)), ["q.h5"])  # no figure, page or directory made
+        # The report's main, stopped while it builds the page, and a signal during its final write.
+        harness = (
+            "import os, signal, sys, time; sys.path.insert(0, sys.argv[1]); import trackbound_report as tr\n"
+            "build, write = tr.report_html, tr.write_atomically\n"
+            "if sys.argv[2] == 'build':\n"
+            "    tr.report_html = lambda f: (os.kill(os.getpid(), signal.SIGINT), time.sleep(5), build(f))[2]\n"
+            "else:\n"
+            "    tr.write_atomically = lambda p, t: (os.kill(os.getpid(), signal.SIGTERM), write(p, t))[1]\n"
+            "sys.exit(tr.main(['trackbound_report', sys.argv[3], '-o', sys.argv[4]]))\n")
+        scripts = os.path.dirname(PLOT_SCRIPT)
+        page = os.path.join(where, "h.html")
+        p = subprocess.run([sys.executable, "-c", harness, scripts, "build", study, page], capture_output=True,
+                           text=True, timeout=120)
+        self.assertEqual(p.returncode, 130, p.stderr)
+        self.assertIn("trackbound_report: interrupted (SIGINT) before it ended; nothing was written", p.stderr)
+        self.assertFalse(os.path.exists(page))
+        p = subprocess.run([sys.executable, "-c", harness, scripts, "write", study, page], capture_output=True,
+                           text=True, timeout=120)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertIn("trackbound_report: SIGTERM came during the final write, which was finished first", p.stderr)
+        self.assertTrue(os.path.isfile(page))
+        self.assertEqual([n for n in os.listdir(where) if n.startswith(".trackbound")], [])
+
     def test_a_script_that_fails_without_a_word_is_named(self):
         # A python that ended with exit 1 and printed nothing (or was killed) left plot and
         # report to end with exit 1 in silence.
