@@ -15,8 +15,10 @@
 
 namespace trackbound::io {
 
-OutputLock::OutputLock(const std::string& path, bool keep_file, double wait_seconds)
+OutputLock::OutputLock(const std::string& path, bool keep_file, double wait_seconds,
+                       const std::function<void()>& on_wait)
     : lock_path_(path + ".lock"), keep_file_(keep_file) {
+  bool waited = false;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(wait_seconds);
   // The holder unlinks the lock file before releasing it, so a lock taken on a file that was
   // unlinked meanwhile is not the lock of this path: try again with the file now there.
@@ -30,6 +32,8 @@ OutputLock::OutputLock(const std::string& path, bool keep_file, double wait_seco
       const int err = errno;
       ::close(fd);
       if (err == EWOULDBLOCK && std::chrono::steady_clock::now() < deadline) {
+        if (!waited && on_wait) on_wait();
+        waited = true;
         std::this_thread::sleep_for(std::chrono::milliseconds(20));
         --attempt;  // waiting is not a replaced lock file
         continue;

@@ -4,6 +4,7 @@
 // which the kernel releases when the holder exits, however it exits (SIGKILL included), so a
 // killed run never leaves a stale lock behind.
 
+#include <functional>
 #include <string>
 
 namespace trackbound::io {
@@ -16,8 +17,10 @@ class OutputLock {
   // directory this run must not change). A read-only directory then means no lock is needed,
   // since no one can write there either.
   // wait_seconds > 0: wait up to that long for another holder to release it (the short final
-  // write of a command's one file), then throw as above.
-  explicit OutputLock(const std::string& path, bool keep_file = false, double wait_seconds = 0.0);
+  // write of a command's one file), then throw as above; on_wait is called once when the
+  // waiting starts (to say so).
+  explicit OutputLock(const std::string& path, bool keep_file = false, double wait_seconds = 0.0,
+                      const std::function<void()>& on_wait = {});
   OutputLock(const OutputLock&) = delete;
   OutputLock& operator=(const OutputLock&) = delete;
   // Removes the lock file, then releases the lock.

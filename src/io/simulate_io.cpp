@@ -130,7 +130,10 @@ bool CommitThroughPartial(const std::string& path, const std::function<void(cons
   // failed. It now waits for the first's write, then writes its own: the last one wins whole.
   std::optional<OutputLock> lock;
   try {
-    lock.emplace(path, false, kCommitWaitSeconds);
+    lock.emplace(path, false, kCommitWaitSeconds, [&] {
+      std::fprintf(stderr, "trackbound: another trackbound process is writing '%s'; waiting for it (at most %.0f s)\n",
+                   path.c_str(), kCommitWaitSeconds);
+    });
   } catch (const InvalidInput& e) {
     throw h5::Error(e.what());
   }

@@ -648,6 +648,7 @@ class Defects(Base):
             os.remove(os.path.join(d, "same.h5.lock"))  # as a holder does before it lets go
         _, err = proc.communicate(timeout=120)
         self.assertEqual(proc.returncode, 0, err)
+        self.assertIn("another trackbound process is writing 'same.h5'; waiting for it (at most 60 s)", err)
         with h5py.File(os.path.join(d, "same.h5"), "r") as f:
             self.assertEqual(f.attrs["horizon"], 2.0)
         self.assertEqual(os.listdir(d), ["same.h5"])
