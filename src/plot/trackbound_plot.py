@@ -57,12 +57,11 @@ import signal
 import sys
 
 
-
-def end_in_silence_on_signals():
-    """Until main() takes over (stop_on_signals), SIGINT and SIGTERM end the script in silence:
-    the imports take a second, and Python's own SIGINT would print a KeyboardInterrupt traceback
-    from inside them. Nothing has been written yet. Only when run as a script: a test that
-    imports this module keeps its own handlers."""
+def end_at_once_on_signals():
+    """Until main() takes over (stop_on_signals), SIGINT and SIGTERM end the script at once with
+    one line: the imports take a second, and Python's own SIGINT would print a KeyboardInterrupt
+    traceback from inside them. Nothing has been written yet. Only when run as a script: a test
+    that imports this module keeps its own handlers."""
     def handler(signum, frame):
         name = signal.Signals(signum).name
         os.write(2, f"trackbound_plot: interrupted ({name}) before it ended; nothing was written\n".encode())
@@ -72,7 +71,7 @@ def end_in_silence_on_signals():
 
 
 if __name__ == "__main__":
-    end_in_silence_on_signals()
+    end_at_once_on_signals()
 
 import argparse
 import contextlib

@@ -31,7 +31,7 @@ import signal
 import sys
 import tempfile
 
-if __name__ == "__main__":  # as trackbound_plot's: silent until main() takes over
+if __name__ == "__main__":  # as trackbound_plot's end_at_once_on_signals, until main() takes over
     def _early(signum, frame):
         os.write(2, f"trackbound_report: interrupted ({signal.Signals(signum).name}) before it ended; "
                     "nothing was written\n".encode())
