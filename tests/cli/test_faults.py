@@ -827,6 +827,8 @@ class SignalsInCommandsThatDoNotResume(unittest.TestCase):
             "tune": ["tune", os.path.join(self.SHIPPED, "example1_tune.toml"), "-o", "t.h5", "--threads", "2"],
             "falsify": ["falsify", os.path.join(self.SHIPPED, "example1_uncertain.toml"), "-o", "f.h5",
                         "--budget", "100000", "--repeat", "1", "--threads", "2"],
+            # One loop that creeps to its step budget (docs/theory.md §12): about 9 s.
+            "simulate": ["simulate", "--example", "1", "--horizon", "3000", "-o", "s.h5"],
         }
         for command, args in searches.items():
             for sig, name in ((signal.SIGINT, "SIGINT"), (signal.SIGTERM, "SIGTERM")):
