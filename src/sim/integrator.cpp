@@ -363,8 +363,7 @@ IntegrationResult IntegrateSteps(const OdeSystem& system, const Eigen::VectorXd&
       break;
     }
     double t_ret = t_left;
-    // The floor of the step at the current time, as the NDF's (IntegratorOptions::kRelativeMinStep).
-    stepper->SetMinStep(IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_left)));
+    stepper->SetMinStep(IntegratorOptions::MinStep(t_left));  // the floor at the current time, as the NDF's
     const int flag = stepper->Step(t_end, &t_ret);
     const FlagClass fc = Classify(flag);
     bool finite = true;

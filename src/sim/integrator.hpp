@@ -5,6 +5,8 @@
 // Dormand–Prince 5(4). A run returns a status, never throws.
 
 #include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
 #include <functional>
 #include <optional>
 #include <span>
@@ -60,6 +62,7 @@ struct IntegratorOptions {
   // kNonFiniteState if the right-hand side was not finite), instead of creeping toward a
   // singularity forever. CVODE gets it as its hmin before every step.
   static constexpr double kRelativeMinStep = 1e-12;
+  static double MinStep(double t) { return kRelativeMinStep * std::max(1.0, std::abs(t)); }
 
   void Validate() const;  // throws InvalidInput naming the field
 };

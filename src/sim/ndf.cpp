@@ -96,13 +96,12 @@ class Ndf final : public DenseOutput {
   // False if F(t0, z0) is not finite (or the budget is gone).
   bool Start(double t0, const Eigen::VectorXd& z0, double t_end) {
     t_ = t0;
-    h_min_ = IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t0));  // the first step's
     for (int i = 0; i < n_; ++i) y_[i] = z0[i];
     if (!Eval(t0, y_, f_)) return false;
     double h = o_.initial_step > 0.0 ? o_.initial_step : InitialStep(t0, t_end);
     if (o_.max_step > 0.0) h = std::min(h, o_.max_step);
     h = std::min(h, t_end - t0);
-    h_abs_ = std::max(h, h_min_);
+    h_abs_ = std::max(h, IntegratorOptions::MinStep(t0));
     D_[0] = y_;
     D_[1] = f_ * h_abs_;
     order_ = 1;
@@ -118,11 +117,11 @@ class Ndf final : public DenseOutput {
       Rescale(order_, rescale_factor_);
       rescale_pending_ = false;
     }
-    // 1e-12 max(1, |t|) at the current time (IntegratorOptions::kRelativeMinStep): far above the
-    // ten units in the last place of t_ (at most 10 |t_| 2⁻⁵² ≈ 2.2e-15 |t_|) that t + h needs
-    // to differ from t, and, unlike a floor set by the horizon's end, the same for a time
-    // whatever the horizon.
-    const double min_step = IntegratorOptions::kRelativeMinStep * std::max(1.0, std::abs(t_));
+    // 1e-12 max(1, |t|) at the current time (IntegratorOptions::MinStep): far above the ten units
+    // in the last place of t_ (at most 10 |t_| 2⁻⁵² ≈ 2.2e-15 |t_|) that t + h needs to differ
+    // from t, and, unlike a floor set by the horizon's end, the same for a time whatever the
+    // horizon.
+    const double min_step = IntegratorOptions::MinStep(t_);
     double h_abs = h_abs_;
     if (o_.max_step > 0.0 && h_abs > o_.max_step) {
       Rescale(order_, o_.max_step / h_abs);
@@ -484,7 +483,7 @@ class Ndf final : public DenseOutput {
     double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
     h0 = std::min(h0, t_end - t0);
     work_ = y_ + h0 * f_;
-    if (!Eval(t0 + h0, work_, dy_)) return std::max(h0 * 1e-3, h_min_);
+    if (!Eval(t0 + h0, work_, dy_)) return std::max(h0 * 1e-3, IntegratorOptions::MinStep(t0));
     const double d2 = Norm(dy_ - f_) / h0;
     const double h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? std::max(1e-6, h0 * 1e-3)
                                                    : std::sqrt(0.01 / std::max(d1, d2));
@@ -494,7 +493,7 @@ class Ndf final : public DenseOutput {
   const OdeSystem& system_;
   const int n_;
   const IntegratorOptions& o_;
-  double t_ = 0.0, h_abs_ = 0.0, h_min_ = 0.0, newton_tol_ = 1e-3;
+  double t_ = 0.0, h_abs_ = 0.0, newton_tol_ = 1e-3;
   int order_ = 1, n_equal_steps_ = 0;
   std::array<Vec, kMaxNdfOrder + 3> D_;
   Vec y_, y_pred_, y_new_, d_, dy_, f_, psi_, inv_scale_, work_;
