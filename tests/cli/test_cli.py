@@ -42,6 +42,21 @@ PLOT_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..
                            "trackbound_plot.py")
 
 
+def fresh_dir(name):
+    """WORK/name, emptied (made if missing); returns its path."""
+    where = os.path.join(WORK, name)
+    shutil.rmtree(where, ignore_errors=True)
+    os.makedirs(where)
+    return where
+
+
+def quick_results(test, path, *extra):
+    """`run studies/quick.toml -q -o path` (with extra flags), asserted to succeed; returns path."""
+    p = run("run", os.path.join(STUDIES, "quick.toml"), "-q", *extra, "-o", path)
+    test.assertEqual(p.returncode, 0, p.stderr)
+    return path
+
+
 def shipped_study_with(source, path, *replace):
     """studies/<source> with each (old, new) of replace applied (old must be there), written to
     path (its directory made); returns path."""
@@ -721,11 +736,8 @@ class BadInputTest(unittest.TestCase):
         # --force` (as root) replaced the device by a regular file and said it had written the
         # table; a symbolic link was replaced by a file, its target left as it was. FIFOs and
         # links stand in for devices here: a regression must not replace a device of the machine.
-        where = os.path.join(WORK, "not_regular")
-        shutil.rmtree(where, ignore_errors=True)
-        os.makedirs(where)
-        study = os.path.join(where, "quick.h5")
-        self.assertEqual(run("run", os.path.join(STUDIES, "quick.toml"), "-q", "-o", study).returncode, 0)
+        where = fresh_dir("not_regular")
+        study = quick_results(self, os.path.join(where, "quick.h5"))
         fifo = os.path.join(where, "fifo")
         os.mkfifo(fifo)
         target = os.path.join(where, "target.csv")
@@ -769,9 +781,7 @@ class BadInputTest(unittest.TestCase):
         # summary, export, report, plot and run --resume opened a FIFO and blocked until some
         # process wrote to it: a hang. --resume said a FIFO "is complete", falsify --from that it
         # did not exist.
-        where = os.path.join(WORK, "fifo_inputs")
-        shutil.rmtree(where, ignore_errors=True)
-        os.makedirs(where)
+        where = fresh_dir("fifo_inputs")
         fifo = os.path.join(where, "in.h5")
         os.mkfifo(fifo)
         os.mkfifo(os.path.join(where, "r.h5.partial"))
@@ -796,11 +806,8 @@ class BadInputTest(unittest.TestCase):
         self.assertEqual(sorted(os.listdir(where)), ["in.h5", "r.h5.partial"])
 
     def test_export_to_stdout(self):
-        where = os.path.join(WORK, "export_stdout")
-        shutil.rmtree(where, ignore_errors=True)
-        os.makedirs(where)
-        study = os.path.join(where, "quick.h5")
-        self.assertEqual(run("run", os.path.join(STUDIES, "quick.toml"), "-q", "-o", study).returncode, 0)
+        where = fresh_dir("export_stdout")
+        study = quick_results(self, os.path.join(where, "quick.h5"))
         self.assertEqual(run("export", study, "-o", os.path.join(where, "table.csv")).returncode, 0)
         p = subprocess.run([EXE, "export", study, "-o", "-"], capture_output=True, cwd=where)
         self.assertEqual(p.returncode, 0, p.stderr)
@@ -818,12 +825,9 @@ class BadInputTest(unittest.TestCase):
     def test_a_file_of_a_newer_format_version_is_refused_by_every_reader(self):
         # format_version was written and never read: a file of a newer layout would have been
         # read as if it were this one's.
-        where = os.path.join(WORK, "newer_format")
-        shutil.rmtree(where, ignore_errors=True)
-        os.makedirs(where)
+        where = fresh_dir("newer_format")
         quick = os.path.join(STUDIES, "quick.toml")
-        study = os.path.join(where, "quick.h5")
-        self.assertEqual(run("run", quick, "-q", "-o", study).returncode, 0)
+        study = quick_results(self, os.path.join(where, "quick.h5"))
         sim = os.path.join(where, "ex2.h5")
         self.assertEqual(run("simulate", "--example", "2", "-o", sim).returncode, 0)
         for path in (study, sim):
@@ -1612,12 +1616,8 @@ class PlotTest(unittest.TestCase):
     def test_ctrl_c_during_plot_or_report_says_nothing_was_written(self):
         # A Ctrl-C printed Python's KeyboardInterrupt traceback (from inside matplotlib), and
         # trackbound died by the signal in silence.
-        where = os.path.join(WORK, "plot_sigint")
-        shutil.rmtree(where, ignore_errors=True)
-        os.makedirs(where)
-        study = os.path.join(where, "q.h5")
-        self.assertEqual(run("run", os.path.join(STUDIES, "quick.toml"), "-q", "--samples", "400", "-o",
-                             study).returncode, 0)
+        where = fresh_dir("plot_sigint")
+        study = quick_results(self, os.path.join(where, "q.h5"), "--samples", "400")
         figs = os.path.join(where, "new", "figs")
 
         def interrupt(args, sig, group, when):
@@ -1687,17 +1687,14 @@ class PlotTest(unittest.TestCase):
     def test_a_script_that_fails_without_a_word_is_named(self):
         # A python that ended with exit 1 and printed nothing (or was killed) left plot and
         # report to end with exit 1 in silence.
-        where = os.path.join(WORK, "silent_script")
-        shutil.rmtree(where, ignore_errors=True)
-        os.makedirs(where)
+        where = fresh_dir("silent_script")
         sim = os.path.join(where, "ex2.h5")
         self.assertEqual(run("simulate", "--example", "2", "--horizon", "2", "-o", sim).returncode, 0)
         killer = os.path.join(where, "killed.sh")
         with open(killer, "w") as f:
             f.write("#!/bin/sh\nkill -9 $$\n")
         os.chmod(killer, 0o755)
-        study = os.path.join(where, "quick.h5")
-        self.assertEqual(run("run", os.path.join(STUDIES, "quick.toml"), "-q", "-o", study).returncode, 0)
+        study = quick_results(self, os.path.join(where, "quick.h5"))
         for command, args in (("plot", [sim, "-o", os.path.join(where, "figs")]),
                               ("report", [study, "-o", os.path.join(where, "r.html")])):
             for python, how in (("/bin/false", "ended with exit 1"), (killer, "was killed by signal 9")):
@@ -1708,9 +1705,7 @@ class PlotTest(unittest.TestCase):
 
     def test_an_output_directory_that_is_a_file_is_named_as_such(self):
         # makedirs said only "'afile' File exists".
-        where = os.path.join(WORK, "plot_not_a_dir")
-        shutil.rmtree(where, ignore_errors=True)
-        os.makedirs(where)
+        where = fresh_dir("plot_not_a_dir")
         sim = os.path.join(where, "ex2.h5")
         self.assertEqual(run("simulate", "--example", "2", "--horizon", "2", "-o", sim).returncode, 0)
         afile = os.path.join(where, "afile")
