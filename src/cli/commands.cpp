@@ -540,12 +540,19 @@ int RunScript(const char* command, const std::string& python, const std::string&
       sigaction(SIGTERM, t, nullptr);
     }
   } restore{&previous_int, &previous_term};
+  // Blocked from before the fork until the script has its own handlers: the child inherits the
+  // mask through exec, and a signal that comes in the meantime stays pending (the parent's is
+  // passed on once the child's pid is known) until the script unblocks both in its first lines.
+  // Ignoring them instead lost a Ctrl-C during Python's start-up, and the command then finished;
+  // leaving them at their default turned it into a KeyboardInterrupt traceback. A script given
+  // with --script must unblock them itself, as trackbound_plot.py and trackbound_report.py do.
+  sigset_t held, unheld;
+  sigemptyset(&held);
+  sigaddset(&held, SIGINT);
+  sigaddset(&held, SIGTERM);
+  sigprocmask(SIG_BLOCK, &held, &unheld);
   const pid_t pid = fork();
   if (pid == 0) {
-    // Ignored until the script takes them over in its first lines: a Python that starts with
-    // SIGINT at its default turns it into a KeyboardInterrupt traceback from its start-up.
-    signal(SIGINT, SIG_IGN);
-    signal(SIGTERM, SIG_IGN);
     std::vector<std::string> argv = {python, script};
     argv.insert(argv.end(), args.begin(), args.end());
     std::vector<char*> c_argv;
@@ -555,8 +562,13 @@ int RunScript(const char* command, const std::string& python, const std::string&
     std::fprintf(stderr, "trackbound %s: error: cannot run '%s'\n", command, python.c_str());
     _exit(127);
   }
-  if (pid < 0) return Error(command, std::string("cannot start '") + python + "': " + std::strerror(errno), kExitInternal);
+  if (pid < 0) {
+    const int fork_errno = errno;
+    sigprocmask(SIG_SETMASK, &unheld, nullptr);
+    return Error(command, std::string("cannot start '") + python + "': " + std::strerror(fork_errno), kExitInternal);
+  }
   g_script_pid.store(pid);
+  sigprocmask(SIG_SETMASK, &unheld, nullptr);  // a signal held since the fork is passed on now
   int status = 0;
   pid_t waited;
   do {

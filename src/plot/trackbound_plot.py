@@ -68,6 +68,9 @@ def end_at_once_on_signals():
         os._exit(128 + signum)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, handler)
+    # trackbound starts this script with both blocked, so that one sent during Python's start-up
+    # waits, pending, for the handler above instead of being lost: it is delivered here.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ if __name__ == "__main__":  # as trackbound_plot's end_at_once_on_signals, until
         os._exit(128 + signum)
     for _sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(_sig, _early)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))  # held by trackbound
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import trackbound_plot as tp  # noqa: E402  (beside this script)

@@ -1636,13 +1636,39 @@ class PlotTest(unittest.TestCase):
                     return
                 time.sleep(0.01)
 
-        # A signal while the script imports is not asserted: under load (ctest -j2) it was at times
-        # handled only after the script had finished, and the command ended 0 (the closing note of
-        # 2026-12-21).
-        cases = [("plot", ["plot", study, "-o", figs], while_drawing)]
+        def child_of(proc):  # the pid of trackbound's child (forked, maybe not yet the script), or None
+            for pid in filter(str.isdigit, os.listdir("/proc")):
+                try:
+                    with open(f"/proc/{pid}/stat") as f:
+                        if int(f.read().rsplit(")", 1)[1].split()[1]) == proc.pid:
+                            return int(pid)
+                except (OSError, IndexError, ValueError):
+                    continue
+            return None
+
+        def at_fork(proc):  # at once when the child is there: Python's start-up, before the script's handlers
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and proc.poll() is None and child_of(proc) is None:
+                time.sleep(0.001)
+
+        def while_importing(proc):  # some way into the script's imports (about a second), no figure yet
+            at_fork(proc)
+            time.sleep(0.3)
+
+        # A signal in the first milliseconds was ignored by the script's Python until 2026-12-21,
+        # and the command then finished with exit 0: trackbound now holds both blocked through the
+        # exec until the script's handlers are in place (at_fork), so none is lost.
+        report = ["report", study, "-o", os.path.join(where, "r.html")]
+        cases = [("plot", ["plot", study, "-o", figs], while_drawing), ("plot", ["plot", study, "-o", figs], at_fork),
+                 ("plot", ["plot", study, "-o", figs], while_importing), ("report", report, at_fork),
+                 ("report", report, while_importing)]
         for name, args, when in cases:
             for sig, group in ((signal.SIGINT, True), (signal.SIGINT, False), (signal.SIGTERM, False)):
                 with self.subTest(command=name, when=when.__name__, signal=sig.name, group=group):
+                    # A failure must not leave its figures to the next case: each starts clean.
+                    shutil.rmtree(os.path.join(where, "new"), ignore_errors=True)
+                    if os.path.exists(os.path.join(where, "r.html")):
+                        os.remove(os.path.join(where, "r.html"))
                     code, err = interrupt(args, sig, group, when)
                     self.assertEqual(code, 128 + sig, err)
                     self.assertIn(f"trackbound_{name}: interrupted ({sig.name}) before it ended; nothing was written",
