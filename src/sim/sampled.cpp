@@ -199,7 +199,6 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
     double v_last = 0.0;           // the last computed value (after saturation and rate limit)
     double t = 0.0;
     double dt = std::min({T, options.output_dt, horizon}) * 0.1;
-    const double h_min = IntegratorOptions::kRelativeMinStep * std::max(1.0, horizon);
     const auto sample_time = [&](std::uint64_t j) { return static_cast<double>(j) * T; };
     const auto stop = [&](SimStatusCode code, const std::string& message) {
       sum.status.code = code;
@@ -278,6 +277,9 @@ RunSummary SimulateSampled(const ClosedLoop& loop, const TheoremBound& bound, co
       // v_a or the state jumped: no first-same-as-last derivative across a stop (Dormand–Prince).
       if constexpr (requires { stepper.reset(); }) stepper.reset();
       while (t < t_next) {
+        // The floor of the step at its own time, as for the NDF and CVODE (docs/theory.md §12):
+        // never set by the horizon, so a longer horizon does not change the run before it.
+        const double h_min = IntegratorOptions::MinStep(t);
         double h = std::min(dt, t_next - t);
         if (t_next - (t + h) < h_min) h = t_next - t;
         const bool cut = h < dt;  // shortened to land on the stop point: keep the longer proposal

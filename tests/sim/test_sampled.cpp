@@ -209,3 +209,26 @@ TEST_CASE("An implementation is validated field by field", "[sampled]") {
   c.implementation.sample_period = std::nan("");
   CHECK_THROWS_WITH(c.Validate(), Catch::Matchers::Contains("implementation.sample_period"));
 }
+
+TEST_CASE("The minimum step of a sampled run is set by its time, not by its horizon", "[sampled]") {
+  // A lag of 1 ns makes Dormand–Prince step by about 3 ns. With the floor 1e-12 max(1, horizon)
+  // of before 2026-12-21, a horizon of 2e4 s made the floor 2e-8 s: the run ended at t = 0 with
+  // step_size_underflow, while over 20 s it ran on to its step budget.
+  ClosedLoopConfig c = Sampled(2, 1e-3);
+  c.implementation.actuator_lag = 1e-9;
+  const ClosedLoop loop(c);
+  const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+  const auto run = [&](double horizon) {
+    SimulationOptions s;
+    s.horizon = horizon;
+    s.output_dt = 0.5;  // the same stop points for both horizons
+    s.integrator.max_steps = 20000;
+    return SimulateSampled(loop, bound, s);
+  };
+  const RunSummary short_run = run(20.0), long_run = run(2e4);
+  CHECK(short_run.status.code == SimStatusCode::kMaxStepsExceeded);
+  CHECK(long_run.status.code == SimStatusCode::kMaxStepsExceeded);
+  CHECK(long_run.status.t_reached == short_run.status.t_reached);
+  CHECK(long_run.stats.steps == short_run.stats.steps);
+  CHECK(long_run.e_norm_final == short_run.e_norm_final);
+}
