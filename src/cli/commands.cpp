@@ -527,6 +527,19 @@ int RunScript(const char* command, const std::string& python, const std::string&
     return BadInput(command, "script '" + script + "' not found (use --script)");
   }
   std::fflush(stdout);
+  // SIGINT and SIGTERM are blocked before the forwarding handlers go in (a signal between the two
+  // would find no child to pass it to, and be dropped) and stay blocked until the script has its
+  // own handlers: the child inherits the mask through exec, and a signal that comes in the
+  // meantime stays pending (the parent's is passed on once the child's pid is known) until the
+  // script unblocks both in its first lines. Ignoring them instead lost a Ctrl-C during Python's
+  // start-up, and the command then finished; leaving them at their default turned it into a
+  // KeyboardInterrupt traceback. A script given with --script must unblock them itself, as
+  // trackbound_plot.py and trackbound_report.py do.
+  sigset_t held, unheld;
+  sigemptyset(&held);
+  sigaddset(&held, SIGINT);
+  sigaddset(&held, SIGTERM);
+  sigprocmask(SIG_BLOCK, &held, &unheld);
   struct sigaction forward {}, previous_int {}, previous_term {};
   forward.sa_handler = ForwardToScript;
   sigemptyset(&forward.sa_mask);
@@ -540,17 +553,6 @@ int RunScript(const char* command, const std::string& python, const std::string&
       sigaction(SIGTERM, t, nullptr);
     }
   } restore{&previous_int, &previous_term};
-  // Blocked from before the fork until the script has its own handlers: the child inherits the
-  // mask through exec, and a signal that comes in the meantime stays pending (the parent's is
-  // passed on once the child's pid is known) until the script unblocks both in its first lines.
-  // Ignoring them instead lost a Ctrl-C during Python's start-up, and the command then finished;
-  // leaving them at their default turned it into a KeyboardInterrupt traceback. A script given
-  // with --script must unblock them itself, as trackbound_plot.py and trackbound_report.py do.
-  sigset_t held, unheld;
-  sigemptyset(&held);
-  sigaddset(&held, SIGINT);
-  sigaddset(&held, SIGTERM);
-  sigprocmask(SIG_BLOCK, &held, &unheld);
   const pid_t pid = fork();
   if (pid == 0) {
     std::vector<std::string> argv = {python, script};
