@@ -70,9 +70,16 @@ double DecayRate(std::span<const double> t, std::span<const double> e, double t0
     env[i] = running;
   }
   double n = 0, st = 0, sy = 0, stt = 0, sty = 0;
+  // The envelope is a running maximum, so it holds one value over long stretches: its logarithm
+  // is taken once per stretch (the same bits as one per point).
+  double last_env = kNaN, last_log = kNaN;
   for (std::size_t i = 0; i < t.size(); ++i) {
     if (t[i] < t0 || !(env[i] > 0.0)) continue;
-    const double y = std::log(env[i]);
+    if (!(env[i] == last_env)) {
+      last_env = env[i];
+      last_log = std::log(last_env);
+    }
+    const double y = last_log;
     n += 1;
     st += t[i];
     sy += y;

@@ -185,6 +185,15 @@ void TrajectoryChecker::ErrorPiece(double t_b, const StateVector& e_b, const Dua
     };
   };
   const double floor_b = last_floor_;
+  // After the transient ‖e‖e^{σ1 t} is counted twice, with the same values: kEScaledAfter's sup
+  // is never above kEScaled's, so where its piece is passed over, kEScaled's is too (the same
+  // test with a sup at least as large), and neither needs its own test.
+  if (Active(kEScaledAfter, a.p.t) &&
+      PassedOver(kEScaledAfter, a.p.t, a.q[kEScaledAfter], b.p.t, b.q[kEScaledAfter])) {
+    Refine(kENormAfter, a.p.t, a.q[kENormAfter], b.p.t, b.q[kENormAfter], eval(kENormAfter));
+    last_floor_ = floor_b;
+    return;
+  }
   for (int q = 0; q < kErrorCount; ++q) {
     if (Active(q, a.p.t)) Refine(q, a.p.t, a.q[q], b.p.t, b.q[q], eval(q));
   }
@@ -214,9 +223,8 @@ void TrajectoryChecker::Step(const CheckPoint& b, const ErrorAt& at, const Check
 
 // Interior maximum of q on [ta, tb]: either dq/dt goes from + to −, or the cubic Hermite model
 // through (q, dq/dt) at both ends peaks inside above both ends (two sign changes in one piece).
-template <class Eval>
-void TrajectoryChecker::Refine(int q, double ta, Dual qa, double tb, Dual qb, const Eval& eval) {
-  if (!std::isfinite(qa.d) || !std::isfinite(qb.d)) return;
+bool TrajectoryChecker::PassedOver(int q, double ta, Dual qa, double tb, Dual qb) {
+  if (!std::isfinite(qa.d) || !std::isfinite(qb.d)) return true;
   // Hermite cubic on s ∈ [0, 1]: H(s) = h00 qa + h10 h qa' + h01 qb + h11 h qb'.
   const double h = tb - ta;
   const double m0 = h * qa.d, m1 = h * qb.d;
@@ -227,10 +235,16 @@ void TrajectoryChecker::Refine(int q, double ta, Dual qa, double tb, Dual qb, co
   const double delta = qb.v - qa.v;
   const double end_max = std::max(qa.v, qb.v);
   const double sup = SupOf(q).value;
-  if (end_max + 0.25 * std::max(std::abs(m0 - delta), std::abs(m1 - delta)) <=
-      sup + kSkipRelative * std::abs(sup)) {
-    return;
-  }
+  return end_max + 0.25 * std::max(std::abs(m0 - delta), std::abs(m1 - delta)) <=
+         sup + kSkipRelative * std::abs(sup);
+}
+
+template <class Eval>
+void TrajectoryChecker::Refine(int q, double ta, Dual qa, double tb, Dual qb, const Eval& eval) {
+  if (PassedOver(q, ta, qa, tb, qb)) return;
+  const double h = tb - ta;
+  const double m0 = h * qa.d, m1 = h * qb.d;
+  const double end_max = std::max(qa.v, qb.v);
   if (qa.d > 0.0 && qb.d < 0.0) {
     Bracket(ta, qa.d, tb, qb.d, eval);
     return;
