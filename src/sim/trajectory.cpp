@@ -187,14 +187,12 @@ void TrajectoryChecker::ErrorPiece(double t_b, const StateVector& e_b, const Dua
   const double floor_b = last_floor_;
   // After the transient ‖e‖e^{σ1 t} is counted twice, with the same values: kEScaledAfter's sup
   // is never above kEScaled's, so where its piece is passed over, kEScaled's is too (the same
-  // test with a sup at least as large), and neither needs its own test.
-  if (Active(kEScaledAfter, a.p.t) &&
-      PassedOver(kEScaledAfter, a.p.t, a.q[kEScaledAfter], b.p.t, b.q[kEScaledAfter])) {
-    Refine(kENormAfter, a.p.t, a.q[kENormAfter], b.p.t, b.q[kENormAfter], eval(kENormAfter));
-    last_floor_ = floor_b;
-    return;
-  }
-  for (int q = 0; q < kErrorCount; ++q) {
+  // test with a sup at least as large), and only kENormAfter is left to search.
+  static_assert(kEScaled < kENormAfter && kEScaledAfter < kENormAfter && kENormAfter + 1 == kErrorCount);
+  const bool scaled_passed_over =
+      Active(kEScaledAfter, a.p.t) &&
+      PassedOver(kEScaledAfter, a.p.t, a.q[kEScaledAfter], b.p.t, b.q[kEScaledAfter]);
+  for (int q = scaled_passed_over ? kENormAfter : 0; q < kErrorCount; ++q) {
     if (Active(q, a.p.t)) Refine(q, a.p.t, a.q[q], b.p.t, b.q[q], eval(q));
   }
   last_floor_ = floor_b;  // of b, not of the refinement points
