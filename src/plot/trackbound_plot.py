@@ -57,24 +57,10 @@ import signal
 import sys
 
 
-def end_at_once_on_signals():
-    """Until main() takes over (stop_on_signals), SIGINT and SIGTERM end the script at once with
-    one line: the imports take a second, and Python's own SIGINT would print a KeyboardInterrupt
-    traceback from inside them. Nothing has been written yet. Only when run as a script: a test
-    that imports this module keeps its own handlers."""
-    def handler(signum, frame):
-        name = signal.Signals(signum).name
-        os.write(2, f"trackbound_plot: interrupted ({name}) before it ended; nothing was written\n".encode())
-        os._exit(128 + signum)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-    # trackbound starts this script with both blocked, so that one sent during Python's start-up
-    # waits, pending, for the handler above instead of being lost: it is delivered here.
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
-
-
-if __name__ == "__main__":
-    end_at_once_on_signals()
+if __name__ == "__main__":  # only when run as a script: a test that imports this keeps its handlers
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # trackbound_signals beside it
+    from trackbound_signals import end_at_once_on_signals
+    end_at_once_on_signals("trackbound_plot")
 
 import argparse
 import contextlib

@@ -31,16 +31,11 @@ import signal
 import sys
 import tempfile
 
-if __name__ == "__main__":  # as trackbound_plot's end_at_once_on_signals, until main() takes over
-    def _early(signum, frame):
-        os.write(2, f"trackbound_report: interrupted ({signal.Signals(signum).name}) before it ended; "
-                    "nothing was written\n".encode())
-        os._exit(128 + signum)
-    for _sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(_sig, _early)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))  # held by trackbound
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # trackbound_signals, trackbound_plot
+if __name__ == "__main__":  # until main() takes over (trackbound_signals.py)
+    from trackbound_signals import end_at_once_on_signals
+    end_at_once_on_signals("trackbound_report")
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import trackbound_plot as tp  # noqa: E402  (beside this script)
 
 import matplotlib  # noqa: E402
