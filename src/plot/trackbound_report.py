@@ -27,7 +27,6 @@ import math
 import os
 import re
 import shlex
-import signal
 import sys
 import tempfile
 
