@@ -219,8 +219,8 @@ void TrajectoryChecker::Step(const CheckPoint& b, const ErrorAt& at, const Check
   Invariants(b);
 }
 
-// Interior maximum of q on [ta, tb]: either dq/dt goes from + to −, or the cubic Hermite model
-// through (q, dq/dt) at both ends peaks inside above both ends (two sign changes in one piece).
+// Whether the piece [ta, tb] of q needs no search: its cubic model cannot raise the sup of q, or
+// a derivative at an end is not finite (no model; the ends alone are counted).
 bool TrajectoryChecker::PassedOver(int q, double ta, Dual qa, double tb, Dual qb) {
   if (!std::isfinite(qa.d) || !std::isfinite(qb.d)) return true;
   // Hermite cubic on s ∈ [0, 1]: H(s) = h00 qa + h10 h qa' + h01 qb + h11 h qb'.
@@ -237,6 +237,8 @@ bool TrajectoryChecker::PassedOver(int q, double ta, Dual qa, double tb, Dual qb
          sup + kSkipRelative * std::abs(sup);
 }
 
+// Interior maximum of q on [ta, tb]: either dq/dt goes from + to −, or the cubic Hermite model
+// through (q, dq/dt) at both ends peaks inside above both ends (two sign changes in one piece).
 template <class Eval>
 void TrajectoryChecker::Refine(int q, double ta, Dual qa, double tb, Dual qb, const Eval& eval) {
   if (PassedOver(q, ta, qa, tb, qb)) return;

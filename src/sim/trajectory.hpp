@@ -151,7 +151,8 @@ class TrajectoryChecker {
   void Raise(int q, double t, double value);
   void CountError(const ErrorValues& x);
   void CountControl(const ControlValues& x);
-  // Whether the piece [ta, tb] of q is passed over: its cubic model cannot raise the sup of q.
+  // Whether the piece [ta, tb] of q is passed over: its cubic model cannot raise the sup of q (or
+  // an end's derivative is not finite, so there is no model).
   bool PassedOver(int q, double ta, Dual qa, double tb, Dual qb);
   // Interior maximum of q on [ta, tb] from its ends; `eval` evaluates (and counts) q at any t.
   template <class Eval>
