@@ -165,7 +165,10 @@ void PrintHuman(const ClosedLoop& loop, const TheoremBound& bound, const Simulat
   }
   std::printf("  resolution        floor of ||e|| at the end %.3g", c.error_floor_final);
   if (std::isfinite(c.certified.t_unresolved)) {
-    std::printf("; (34) within the floor from t = %.4g s", c.certified.t_unresolved);
+    // Unresolved: within the floor of the bound, or, on one integration, within the factor
+    // 1 + kSingleRunMargin below it (study/verdict.hpp).
+    std::printf("; (34) unresolved from t = %.4g s (within the floor of the bound, or within a factor %g below it on one integration: docs/theory.md section 9)",
+                c.certified.t_unresolved, 1.0 + kSingleRunMargin);
   }
   std::printf("\n");
   if (std::isfinite(s.t_switching)) {

@@ -58,7 +58,7 @@ const std::vector<Metric> kMetrics = {
      [](const SampleResult& r) { return r.checks.v_ratio; }, true},
     {"t_violation", "s", "first run: start of the first output window with a resolved violation of the certified (34) (NaN: none)",
      [](const SampleResult& r) { return r.checks.certified.t_violation; }, false},
-    {"t_unresolved", "s", "first run: start of the first output window where (34) is within the resolution floor (NaN: none)",
+    {"t_unresolved", "s", "first run: start of the first output window where (34) is within the resolution floor, or within a factor 2 (kSingleRunMargin) below the bound (NaN: none)",
      [](const SampleResult& r) { return TUnresolved(r.checks); }, false},
     {"error_floor_final", "x", "first run: resolution floor of ||e|| at its last step (docs/theory.md)",
      [](const SampleResult& r) { return r.checks.error_floor_final; }, true},

@@ -53,7 +53,8 @@ std::string ToString(Judgement j) {
 // floor (scaled by e^{σ1t}) at that point φ_k and the largest ‖e‖e^{σ1t} + floor U_k; with a
 // reference run, Δ_k is the larger |‖e‖ − ‖e_ref‖| at the window's two output times, scaled
 // likewise. Then the window violates if M_k − max(φ_k, Δ_k) > B(0), holds if
-// max(U_k, M_k + Δ_k) ≤ B(0), and is unresolved otherwise.
+// max(U_k, M_k + Δ_k) ≤ B(0) and, on a first run (no reference), (1 + kSingleRunMargin) M_k ≤
+// B(0), and is unresolved otherwise.
 Reading JudgeBound(const RunSummary& s, double sigma1, double bound0,
                    const std::vector<double>* reference, double t_from) {
   const TrajectoryRecord& tr = s.trajectory;
@@ -86,7 +87,8 @@ Reading JudgeBound(const RunSummary& s, double sigma1, double bound0,
     const double t_end = k + 1 < s.grid_t.size() ? s.grid_t[k + 1] : t_k;
     const double scaled_delta = delta * std::exp(sigma1 * t_end);
     const double lower = M - std::max(tr.window_max_floor[k], scaled_delta);
-    const double upper = std::max(tr.window_upper[k], M + scaled_delta);
+    double upper = std::max(tr.window_upper[k], M + scaled_delta);
+    if (reference == nullptr) upper = std::max(upper, (1.0 + kSingleRunMargin) * M);
     if (lower > r.bound0) {
       if (std::isnan(r.t_violation)) r.t_violation = t_k;
       r.judgement = Judgement::kViolates;

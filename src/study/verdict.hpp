@@ -50,10 +50,24 @@ struct Reading {
   double t_unresolved = kNaN;    // start of the first window that is neither
 };
 
+// A first run is one integration, and the floor bounds its error only where the flow is well
+// conditioned. Where the trajectory grazes a switching surface of the right-hand side (v̇ = 0 of
+// (2) lingering at zero after a reversal), which side it leaves on is decided by the
+// integration error, and the two branches differ by a fraction of ‖e‖ itself: sample 937 of
+// studies/example1_uncertain.toml, at the defaults, has its sup of ‖e‖e^{σ1t} after the transient
+// 50% above that of a run at rtol 1e−10, with either stiff implementation (docs/theory.md,
+// "Resolution floor"). So on a first run a window holds only if (1 + kSingleRunMargin) M_k ≤ B(0)
+// too: a hold within a factor 2 of the bound is left to a rerun, which is judged against its
+// difference to the first run. The factor is a stated rule, not a proven bound: the largest
+// ratio between a sup at the defaults and the reference's, over 1 000 samples of each of the four
+// uncertain and disturbed example studies, was that sample's 1.50.
+inline constexpr double kSingleRunMargin = 1.0;
+
 // (34) with constant B(0) = bound0 for one simulation. Window k of the output grid violates if
 // its largest ‖e‖ exceeds B by more than the floor (and, with a reference run, by more than the
-// difference between the two runs there), holds if its largest ‖e‖ plus that margin is ≤ B, and
-// is unresolved otherwise (docs/theory.md, "Resolution floor").
+// difference between the two runs there), holds if its largest ‖e‖ plus that margin is ≤ B (and,
+// without a reference run, if (1 + kSingleRunMargin) times it is), and is unresolved otherwise
+// (docs/theory.md, "Resolution floor").
 // With t_from > 0 only the windows that start at or after t_from count (the readings after the
 // transient).
 Reading JudgeBound(const RunSummary& s, double sigma1, double bound0,

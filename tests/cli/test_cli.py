@@ -381,6 +381,27 @@ class StudyTest(unittest.TestCase):
         self.assertEqual(j["status"], "reached_end")
         self.assertEqual(j["horizon"], 5.0)  # from the study's [simulation]
 
+    def test_a_hold_within_a_factor_2_of_the_bound_is_left_to_the_rerun(self):
+        # One sample of studies/example2_design_grid.toml (sigma2 = 0.2, l = 1): its first run
+        # holds at 0.80 of the bound, beyond the floor but within the factor
+        # 1 + kSingleRunMargin = 2 a single integration must keep (docs/theory.md section 9), so
+        # the rerun decides (row 7). Before the rule it held on the first run alone (row 1).
+        path = os.path.join(fresh_dir("near_bound"), "near_bound.toml")
+        with open(path, "w") as f:
+            f.write(NEAR_BOUND_STUDY)
+        p, j = simulate_json(path, "--no-output")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertTrue(0.5 < j["ratio_certified"] < 0.9, j["ratio_certified"])
+        self.assertEqual(j["first_class"], "inconclusive")
+        self.assertEqual(j["t_unresolved"], 0.0)  # the window of the sup at t = 0.02 s
+        self.assertEqual(j["rerun_class"], "holds")
+        self.assertEqual(j["class"], "holds")
+        self.assertEqual(j["decision"], 7)
+        p = run("simulate", path, "--no-output")
+        self.assertEqual(p.returncode, 0, p.stderr)
+        self.assertIn("decision table row 7: rerun holds", p.stdout)
+        self.assertIn("within a factor 2 below it on one integration", p.stdout)
+
     def test_bad_study_exits_2_and_writes_nothing(self):
         bad = os.path.join(WORK, "bad_study.toml")
         with open(self.quick) as f:
@@ -654,6 +675,52 @@ class ReliabilityTest(unittest.TestCase):
         self.assertEqual(p.returncode, 2)
         self.assertIn("nothing to resume", p.stderr)
 
+
+# A first run within a factor 2 of the bound (StudyTest): Example 2 at one sample of
+# studies/example2_design_grid.toml.
+NEAR_BOUND_STUDY = """
+[study]
+name = "near_bound"
+samples = 1
+seed = 1
+
+[plant]
+example = 2
+a = [-1.2948663613508467, 1.131383235084362, 0.5872396551772527]
+b = 1.0465679196760547
+
+[actuator]
+kind = "deadzone"
+m = 1.048017737860227
+b_r = 0.5160037189765229
+b_l = -0.540812264308813
+
+[controller]
+sigma1 = 0.01
+sigma2 = 0.2
+gamma = 4
+l = 1
+k = [-1, -1.1]
+Q = [[6, 3], [3, 6]]
+h_i = [1, 1, 1]
+h = 1
+theta_hat0 = 0.44257263983149275
+
+[initial]
+x0 = [-2.742212261551174, 3.5470625818229014]
+
+[reference]
+amplitude = 2.839746013140172
+omega = 0.9139201970502706
+
+[disturbance]
+kind = "none"
+
+[simulation]
+horizon = 20
+output_dt = 0.05
+transient = 1.0
+"""
 
 BAD_STUDIES = [
     # (replace this, with this, the message must contain these)

@@ -43,11 +43,26 @@ RunChecks Checks(RunClass cls, double t_violation_cert = kNaN, double t_violatio
 
 TEST_CASE("(34) is judged window by window against the floor", "[verdict]") {
   const double B = 1.0;
-  SECTION("a margin larger than the floor holds") {
-    const Reading r = JudgeBound(Windows({{0.5, 0.01, 0.51}, {0.8, 0.01, 0.81}}), 0.0, B);
+  SECTION("a margin larger than the floor and than the single run's margin holds") {
+    const Reading r = JudgeBound(Windows({{0.3, 0.01, 0.31}, {0.45, 0.01, 0.46}}), 0.0, B);
     CHECK(r.judgement == Judgement::kHolds);
-    CHECK(r.ratio == 0.8);
+    CHECK(r.ratio == 0.45);
     CHECK(std::isnan(r.t_violation));
+    CHECK(std::isnan(r.t_unresolved));
+  }
+  SECTION("one integration holds only with a factor 1 + kSingleRunMargin to spare; a rerun needs the floor and its difference") {
+    static_assert(kSingleRunMargin == 1.0, "the windows below are chosen for a factor 2");
+    const RunSummary s = Windows({{0.3, 0.01, 0.31}, {0.8, 0.01, 0.81}});
+    const Reading first = JudgeBound(s, 0.0, B);
+    CHECK(first.judgement == Judgement::kUnresolved);
+    CHECK(first.t_unresolved == 1.0);  // the window of 0.8, not the one of 0.3
+    CHECK(first.ratio == 0.8);
+    // The same windows as a rerun whose ‖e‖ agrees with the first run's at the output times.
+    const std::vector<double> same = s.grid_e_norm;
+    CHECK(JudgeBound(s, 0.0, B, &same).judgement == Judgement::kHolds);
+    // Exactly at the margin still holds (≤), just above it does not.
+    CHECK(JudgeBound(Windows({{0.5, 0.0, 0.5}}), 0.0, B).judgement == Judgement::kHolds);
+    CHECK(JudgeBound(Windows({{0.5000001, 0.0, 0.5000001}}), 0.0, B).judgement == Judgement::kUnresolved);
   }
   SECTION("above the bound by more than the floor violates, and says where") {
     const Reading r = JudgeBound(Windows({{0.5, 0.01, 0.51}, {1.05, 0.01, 1.06}}), 0.0, B);
@@ -67,11 +82,11 @@ TEST_CASE("(34) is judged window by window against the floor", "[verdict]") {
     CHECK(JudgeBound(s, 0.0, B, &reference).judgement == Judgement::kUnresolved);
   }
   SECTION("windows past the end of a run (nothing seen) are not judged") {
-    const Reading r = JudgeBound(Windows({{0.5, 0.01, 0.51}, {-kInf, 0.0, -kInf}}), 0.0, B);
+    const Reading r = JudgeBound(Windows({{0.4, 0.01, 0.41}, {-kInf, 0.0, -kInf}}), 0.0, B);
     CHECK(r.judgement == Judgement::kHolds);
   }
   SECTION("t_from leaves out the windows before it") {
-    const RunSummary s = Windows({{1.5, 0.01, 1.51}, {0.5, 0.01, 0.51}});
+    const RunSummary s = Windows({{1.5, 0.01, 1.51}, {0.4, 0.01, 0.41}});
     CHECK(JudgeBound(s, 0.0, B).judgement == Judgement::kViolates);
     CHECK(JudgeBound(s, 0.0, B, nullptr, 1.0).judgement == Judgement::kHolds);
   }
@@ -82,8 +97,9 @@ TEST_CASE("A run's own class follows its precedence", "[verdict]") {
   const double d0 = CertifiedD0(loop);
   const double B0 = MakeTheoremBound(loop, d0).ErrorBound(0.0);
   // σ1 of Example 2 is 0.01; windows of 1 s scaled by e^{σ1 t} are close to 1, and the
-  // constructed ratios are far from the bound, so the scaling does not matter here.
-  RunSummary s = Windows({{0.5 * B0, 1e-9, 0.5 * B0}, {0.4 * B0, 1e-9, 0.4 * B0}});
+  // constructed ratios are far from the bound (a factor 1 + kSingleRunMargin below it for both
+  // readings), so the scaling does not matter here.
+  RunSummary s = Windows({{0.2 * B0, 1e-9, 0.2 * B0}, {0.15 * B0, 1e-9, 0.15 * B0}});
   s.trajectory.d0 = {d0 * 0.5, 0.0};
   s.trajectory.theta_hat_min = 0.0;
   s.trajectory.theta_hat_max = 5.0;
@@ -107,6 +123,22 @@ TEST_CASE("A run's own class follows its precedence", "[verdict]") {
   SECTION("within the floor is inconclusive, not a pass") {
     s.trajectory.window_upper[1] = 1.01 * B0;
     CHECK(CheckRun(loop, s, d0, "").cls == RunClass::kInconclusive);
+  }
+  SECTION("a first run within a factor 1 + kSingleRunMargin of the bound is rerun; the rerun can hold") {
+    s.trajectory.window_max[1] = s.trajectory.window_upper[1] = 0.7 * B0;
+    s.trajectory.e_scaled.value = 0.7 * B0;
+    s.trajectory.d0 = {d0, 0.0};  // the empirical reading then has the certified bound
+    const RunChecks first = CheckRun(loop, s, d0, "");
+    CHECK(first.cls == RunClass::kInconclusive);
+    CHECK(first.certified.judgement == Judgement::kUnresolved);
+    CHECK(NeedsRerun(first.cls));
+    const std::vector<double> same = s.grid_e_norm;  // a rerun that agrees with it
+    const RunChecks rerun = CheckRun(loop, s, d0, "", &same);
+    CHECK(rerun.cls == RunClass::kHolds);
+    const Decision d = Decide(first, rerun, s.status.t_reached);
+    CHECK(d.cls == RunClass::kHolds);
+    CHECK(d.row == DecisionRow::kRerunHolds);
+    CHECK_FALSE(d.needs_third_run);
   }
   SECTION("a failed run with nothing against it is a numerical failure") {
     s.status.code = SimStatusCode::kStepSizeUnderflow;
