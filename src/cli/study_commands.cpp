@@ -438,6 +438,12 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
   j["stored_row"] = stored.computed ? "finished" : "not computed yet";
   j["identical"] = stored.computed ? nlohmann::json(differ.empty()) : nlohmann::json(nullptr);
   j["differing"] = differ;
+  // A row written by other code can differ because the code changed (a verdict rule, the
+  // integrator), not because the run is not reproducible: both revisions are said.
+  const std::string revision = io::GitRevision();
+  const bool other_code = !stored.git_revision.empty() && stored.git_revision != revision;
+  j["written_by_revision"] = stored.git_revision.empty() ? nlohmann::json(nullptr) : nlohmann::json(stored.git_revision);
+  j["replayed_by_revision"] = revision;
   j["class"] = ToString(r.cls);
   j["ratio_certified"] = std::isfinite(r.checks.certified.ratio) ? nlohmann::json(r.checks.certified.ratio) : nlohmann::json(nullptr);
   j["output"] = no_output ? nlohmann::json(nullptr) : nlohmann::json(output);
@@ -452,6 +458,11 @@ int RunReplayCommand(const std::string& file, long long sample, const std::strin
                 : differ.empty() ? "identical to the stored row, bit for bit"
                                  : "DIFFERS from the stored row");
     for (const std::string& d : differ) std::printf("  differs: %s\n", d.c_str());
+    if (!differ.empty() && other_code) {
+      std::printf("  the file was written by trackbound revision %s and this is revision %s: the\n"
+                  "  difference can come from a change of the code between them, not from the run\n",
+                  stored.git_revision.c_str(), revision.c_str());
+    }
     std::printf("  class %s, ratio_certified %.6g; %s%s\n", ToString(r.cls).c_str(), r.checks.certified.ratio,
                 no_output ? "no traces written (--no-output)" : "traces written to ", output.c_str());
   }

@@ -1057,6 +1057,7 @@ StoredSample ReadStoredSample(const std::string& path, std::uint64_t i) {
   }
   out.study_text = f.GetStringAttribute("study_text");
   out.study_name = f.GetStringAttribute("study_name");
+  if (f.HasAttribute("git_revision")) out.git_revision = f.GetStringAttribute("git_revision");
   StudySpec spec;
   try {
     spec = ParseStudy(out.study_text, out.study_name + " (stored in " + path + ")");

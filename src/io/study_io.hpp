@@ -53,6 +53,7 @@ struct StoredSample {
   std::string study_name;
   std::vector<std::pair<std::string, double>> values;
   bool computed = false;  // the row was finished (an interrupted study's later rows are not)
+  std::string git_revision;  // of the trackbound that wrote the file ("" if it did not say)
 };
 StoredSample ReadStoredSample(const std::string& path, std::uint64_t i);
 // The role of a /samples column (its `role` attribute): "parameter" (an uncertain quantity of the

@@ -375,6 +375,32 @@ class StudyTest(unittest.TestCase):
         self.assertEqual(p.returncode, 2)
         self.assertIn("sample", p.stderr)
 
+    def test_replay_of_a_file_from_other_code_says_both_revisions(self):
+        # A row written by another revision can differ because the code changed (a verdict rule,
+        # the integrator): replay says so, with both revisions, instead of only "DIFFERS".
+        where = fresh_dir("replay_other_code")
+        other = os.path.join(where, "other.h5")
+        shutil.copy(self.out1, other)
+        p = run("replay", other, "--sample", "3", "--no-output", "--json")
+        self.assertEqual(p.returncode, 0, p.stdout + p.stderr)
+        j = json.loads(p.stdout)
+        self.assertEqual(j["written_by_revision"], j["replayed_by_revision"])
+        with h5py.File(other, "r+") as f:
+            f.attrs["git_revision"] = "0123456789ab"
+            column = f["samples/e_norm_final"]
+            column[3] = column[3] * 2.0  # as if the code had computed it differently
+        p = run("replay", other, "--sample", "3", "--no-output", "--json")
+        self.assertEqual(p.returncode, 1, p.stdout + p.stderr)  # differs
+        j = json.loads(p.stdout)
+        self.assertEqual(j["differing"], ["e_norm_final"])
+        self.assertEqual(j["written_by_revision"], "0123456789ab")
+        self.assertNotEqual(j["replayed_by_revision"], "0123456789ab")
+        p = run("replay", other, "--sample", "3", "--no-output")
+        self.assertEqual(p.returncode, 1, p.stdout + p.stderr)  # differs
+        self.assertIn("DIFFERS from the stored row", p.stdout)
+        self.assertIn("written by trackbound revision 0123456789ab", p.stdout)
+        self.assertIn("a change of the code between them", p.stdout)
+
     def test_simulate_runs_the_nominal_point(self):
         p, j = simulate_json(self.quick, "--no-output")
         self.assertEqual(p.returncode, 0, p.stderr)
