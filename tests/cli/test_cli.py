@@ -702,52 +702,6 @@ class ReliabilityTest(unittest.TestCase):
         self.assertIn("nothing to resume", p.stderr)
 
 
-# A first run within a factor 2 of the bound (StudyTest): Example 2 at one sample of
-# studies/example2_design_grid.toml.
-NEAR_BOUND_STUDY = """
-[study]
-name = "near_bound"
-samples = 1
-seed = 1
-
-[plant]
-example = 2
-a = [-1.2948663613508467, 1.131383235084362, 0.5872396551772527]
-b = 1.0465679196760547
-
-[actuator]
-kind = "deadzone"
-m = 1.048017737860227
-b_r = 0.5160037189765229
-b_l = -0.540812264308813
-
-[controller]
-sigma1 = 0.01
-sigma2 = 0.2
-gamma = 4
-l = 1
-k = [-1, -1.1]
-Q = [[6, 3], [3, 6]]
-h_i = [1, 1, 1]
-h = 1
-theta_hat0 = 0.44257263983149275
-
-[initial]
-x0 = [-2.742212261551174, 3.5470625818229014]
-
-[reference]
-amplitude = 2.839746013140172
-omega = 0.9139201970502706
-
-[disturbance]
-kind = "none"
-
-[simulation]
-horizon = 20
-output_dt = 0.05
-transient = 1.0
-"""
-
 BAD_STUDIES = [
     # (replace this, with this, the message must contain these)
     ("samples = 40", "samples = = 40", ["syntax error", ":5"]),
@@ -806,6 +760,25 @@ kind = "none"
 horizon = 1
 transient = 0.5
 """
+
+# A first run within a factor 2 of the bound (StudyTest): GENERAL_STUDY at one sample of
+# studies/example2_design_grid.toml (sigma2 = 0.2, l = 1) over the paper's horizon.
+NEAR_BOUND_STUDY = GENERAL_STUDY
+for old, new in [("samples = 2", "samples = 1"),
+                 ("a = [-1, 1, 1]", "a = [-1.2948663613508467, 1.131383235084362, 0.5872396551772527]"),
+                 ("b = 1\n[actuator]", "b = 1.0465679196760547\n[actuator]"),
+                 ("m = 1\n", "m = 1.048017737860227\n"),
+                 ("b_r = 0.5", "b_r = 0.5160037189765229"),
+                 ("b_l = -0.6", "b_l = -0.540812264308813"),
+                 ("sigma2 = 0.1", "sigma2 = 0.2"),
+                 ("l = 100", "l = 1"),
+                 ("theta_hat0 = 0\n", "theta_hat0 = 0.44257263983149275\n"),
+                 ("x0 = [-2.5, 3.5]", "x0 = [-2.742212261551174, 3.5470625818229014]"),
+                 ("amplitude = 2.5", "amplitude = 2.839746013140172"),
+                 ("omega = 1\n[disturbance]", "omega = 0.9139201970502706\n[disturbance]"),
+                 ("horizon = 1\ntransient = 0.5", "horizon = 20\noutput_dt = 0.05\ntransient = 1.0")]:
+    assert NEAR_BOUND_STUDY.count(old) == 1, old
+    NEAR_BOUND_STUDY = NEAR_BOUND_STUDY.replace(old, new)
 
 MISSING_KEYS = [
     # (replace this, with this, the error must name "FILE:LINE: key: ...")
