@@ -91,6 +91,18 @@ double DecayRate(std::span<const double> t, std::span<const double> e, double t0
   return -(n * sty - st * sy) / den;
 }
 
+double StepSquareIntegral(double h, const Dual& a, const Dual& b) {
+  const double trapezoid = 0.5 * h * (a.v * a.v + b.v * b.v);
+  const double ma = h * a.d, mb = h * b.d;  // the slopes in units of the step
+  const double size = std::max(std::abs(a.v), std::abs(b.v));
+  if (!(std::abs(ma) <= kSlopeTrust * size && std::abs(mb) <= kSlopeTrust * size)) return trapezoid;
+  // h ∫₀¹ p(s)² ds with p = a.v H00 + ma H10 + b.v H01 + mb H11, the cubic Hermite basis on
+  // [0, 1]: its Gram matrix is [156 22 54 −13; 22 4 13 −3; 54 13 156 −22; −13 −3 −22 4] / 420.
+  const double q = 156.0 * (a.v * a.v + b.v * b.v) + 4.0 * (ma * ma + mb * mb) + 108.0 * a.v * b.v +
+                   44.0 * (a.v * ma - b.v * mb) + 26.0 * (a.v * -mb + ma * b.v) - 6.0 * ma * mb;
+  return std::max(h * q / 420.0, 0.0);  // ≥ 0 in exact arithmetic; the max guards the rounding
+}
+
 void RunSummary::DropGrids() {
   grid_e_norm = {};
   grid_t = {};
@@ -162,12 +174,8 @@ class SimulationObserver : public StepObserver {
     if (g < grid_.size() && grid_[g] == t_right) Output(g++, z, ToErrorPoint(pb));
     next_ = g;
     checker_.Step(pb, error_at, check_at);
-    // ∫ v² dt over the step: the trapezoid with its end-slope correction (exact for cubics),
-    // from v and dv/dt at both ends.
-    const double h = t_right - prev_t_step_;
-    const double slopes = prev_v_.v * prev_v_.d - pb.v.v * pb.v.d;
-    int_v2 += 0.5 * h * (prev_v_.v * prev_v_.v + pb.v.v * pb.v.v) +
-              (std::isfinite(slopes) ? h * h / 6.0 * slopes : 0.0);
+    // ∫ v² dt over the step, from v and dv/dt at both ends.
+    int_v2 += StepSquareIntegral(t_right - prev_t_step_, prev_v_, pb.v);
     prev_v_ = pb.v;
     prev_t_step_ = t_right;
   }

@@ -49,8 +49,8 @@ struct RunSummary {
   TrajectoryRecord trajectory;
   double itae = 0.0;            // ∫ t ‖e‖ dt (trapezoid on the output grid)
   double rms = 0.0;             // sqrt(∫ ‖e‖² dt / t) up to the last output time reached
-  // ∫ v² dt up to t_reached, control effort: over the accepted steps, the trapezoid with its
-  // end-slope correction h²/12 (f'(a) − f'(b)) (exact for cubics), from v and dv/dt at the ends.
+  // ∫ v² dt up to t_reached, control effort: over the accepted steps, StepSquareIntegral of v
+  // and dv/dt at each step's ends. Never negative.
   double v2_integral = 0.0;
   // Empirical decay rate of ‖e‖: minus the least-squares slope of log max_{τ≥t} ‖e(τ)‖ over
   // output times t ≥ transient (compare with σ1). NaN with fewer than 3 such points.
@@ -75,6 +75,16 @@ struct RunSummary {
   double u_abs_max() const { return trajectory.u_abs.value; }
   double d0_empirical() const { return trajectory.d0.value; }
 };
+
+// ∫ v² dt over one step of length h from v and dv/dt at its ends (a.v, a.d; b.v, b.d): the
+// integral of the square of the cubic Hermite interpolant of v, exact when v is a cubic and never
+// negative (its Gram matrix is positive definite). Where the end slopes do not describe the step,
+// h |dv/dt| > kSlopeTrust max(|v(a)|, |v(b)|) at either end (a boundary layer of (21) thinner
+// than the step, where dv/dt at a step's end measures how far the state is off the layer, not
+// how v moves), or a slope is not finite, it is the trapezoid of v² alone. A straight v through
+// zero has h |dv/dt| = 2 max |v|, so every step that resolves v keeps its slopes.
+inline constexpr double kSlopeTrust = 8.0;
+double StepSquareIntegral(double h, const Dual& a, const Dual& b);
 
 // Simulates the loop from its initial state. bound gives the B(t) written to the trace. If trace
 // is not null it receives every signal on the output grid. Never throws on numerical failure.

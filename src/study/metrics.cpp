@@ -89,7 +89,7 @@ const std::vector<Metric> kMetrics = {
      }, false},
     {"rms", "x", "RMS of ||e|| over the run (output grid)", [](const SampleResult& r) { return r.summary.rms; }, true},
     {"itae", "x s^2", "integral of t ||e(t)|| dt (output grid)", [](const SampleResult& r) { return r.summary.itae; }, true},
-    {"v2_integral", "v^2 s", "integral of v^2 dt, control effort (output grid)",
+    {"v2_integral", "v^2 s", "integral of v^2 dt, control effort (over the accepted steps, never negative)",
      [](const SampleResult& r) { return r.summary.v2_integral; }, false},
     {"v_abs_max", "v", "max over the trajectory of |v|", [](const SampleResult& r) { return r.summary.v_abs_max(); }, true},
     {"u_abs_max", "u", "max over the trajectory of |u|", [](const SampleResult& r) { return r.summary.u_abs_max(); }, true},

@@ -121,9 +121,9 @@ TEST_CASE("The sups do not depend on the output grid", "[examples]") {
 }
 
 TEST_CASE("The control effort over the steps agrees with a fine grid's trapezoid", "[examples]") {
-  // ∫ v² dt is taken over the accepted steps with the end-slope correction. A trace on a 1e-4 s
+  // ∫ v² dt is taken over the accepted steps (StepSquareIntegral). A trace on a 1e-4 s
   // grid gives the trapezoid rule's value to O(1e-8 |d²(v²)/dt²|), far below the tolerance:
-  // 1e-4 relative (measured 1.1e-6 on Example 1 and 4.6e-7 on Example 2; the 0.01 s output
+  // 1e-4 relative (measured 1.4e-6 on Example 1 and 4.7e-7 on Example 2; the 0.01 s output
   // grid's trapezoid, used before, is coarser than the steps of either example).
   const int example = GENERATE(1, 2);
   const ClosedLoop loop(ExampleByNumber(example));
@@ -229,4 +229,67 @@ TEST_CASE("A long run stays finite and says when (21) becomes a switching law", 
     CHECK(r.t_switching >= t_star - 1.0);
     CHECK(r.t_switching <= t_star + s.output_dt);
   }
+}
+
+TEST_CASE("One step's integral of v squared is exact for a cubic v and never negative", "[examples]") {
+  // v(t) = 1 + 2t − 3t² + 0.5t³ on [0.2, 0.5]: ∫ v² dt in closed form, the polynomial's square
+  // integrated term by term. Exact but for rounding: 1e-13 relative.
+  const auto v = [](double t) { return 1.0 + 2.0 * t - 3.0 * t * t + 0.5 * t * t * t; };
+  const auto dv = [](double t) { return 2.0 - 6.0 * t + 1.5 * t * t; };
+  const double c[4] = {1.0, 2.0, -3.0, 0.5};
+  double exact = 0.0;
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) {
+      const int p = i + j + 1;
+      exact += c[i] * c[j] * (std::pow(0.5, p) - std::pow(0.2, p)) / p;
+    }
+  }
+  CHECK(StepSquareIntegral(0.3, Dual(v(0.2), dv(0.2)), Dual(v(0.5), dv(0.5))) == Approx(exact).epsilon(1e-13));
+  // v through zero with its slope (a straight line, h |v̇| = 2 max |v|): h/3 of v(a)², the exact value.
+  CHECK(StepSquareIntegral(0.1, Dual(1.0, -20.0), Dual(-1.0, -20.0)) == Approx(0.1 / 3.0).epsilon(1e-14));
+  // Slopes far beyond what the step's values allow, and slopes that are not finite: the trapezoid.
+  CHECK(StepSquareIntegral(0.1, Dual(2.0, 1e9), Dual(1.0, -3e9)) == 0.5 * 0.1 * (4.0 + 1.0));
+  CHECK(StepSquareIntegral(0.1, Dual(2.0, kNaN), Dual(1.0, 0.0)) == 0.5 * 0.1 * (4.0 + 1.0));
+  // Never negative, whatever the ends. The trapezoid with its end-slope correction h²/6 (v v̇(a) −
+  // v v̇(b)), used before, gave 0.25 + 0.01/6 (2·(−160) − (−1)·160) = −0.0167 at slopes −160, 160.
+  for (double sa : {-160.0, -80.0, -1.0, 0.0, 1.0, 80.0, 160.0}) {
+    for (double sb : {-160.0, -80.0, -1.0, 0.0, 1.0, 80.0, 160.0}) {
+      INFO("slopes " << sa << ", " << sb);
+      CHECK(StepSquareIntegral(0.1, Dual(2.0, sa), Dual(-1.0, sb)) >= 0.0);
+    }
+  }
+}
+
+TEST_CASE("The control effort is not negative where the boundary layer is thinner than the steps",
+          "[examples]") {
+  // The corner of studies/example2_design_box.toml that its falsification finds (σ1 = 0.005,
+  // σ2 = 0.5, l = 10, γ = 16, b = m = 0.5, the largest initial error; the rest at the box's
+  // medians): ε(20 s) = 10 e^{−20} = 2e-8, and dv/dt at a step's end measures how far the state
+  // is off the layer. With CVODE at rtol 1e-6 the trapezoid with its end-slope correction gave
+  // ∫ v² dt = −8.0e12. Any ∫ v² dt lies in [0, T sup|v|²]; and the value agrees with the NDF at
+  // rtol 1e-8 (measured: 9 536 against 9 467, 0.7%; CVODE at 1e-8 9 574): within 5%.
+  ClosedLoopConfig c = Example2();
+  c.controller.sigma1 = 0.005;
+  c.controller.sigma2 = 0.5;
+  c.controller.l = 10.0;
+  c.controller.gamma = 16.0;
+  c.controller.theta_hat0 = 1.0;
+  c.plant.b = 0.5;
+  c.actuator.dead_zone.m = 0.5;
+  c.x0 << -3.75, 5.25;
+  const ClosedLoop loop(c);
+  const TheoremBound bound = MakeTheoremBound(loop, CertifiedD0(loop));
+  SimulationOptions s;
+  s.output_dt = 0.05;
+  s.integrator.method = Method::kCvode;
+  const RunSummary a = Simulate(loop, bound, s);
+  REQUIRE(a.status.ok());
+  CHECK(a.v2_integral >= 0.0);
+  CHECK(a.v2_integral <= 20.0 * a.trajectory.v_abs.value * a.trajectory.v_abs.value);
+  s.integrator.method = Method::kNdf;
+  s.integrator.rtol = 1e-8;
+  s.integrator.atol = 1e-11;
+  const RunSummary b = Simulate(loop, bound, s);
+  REQUIRE(b.status.ok());
+  CHECK(a.v2_integral == Approx(b.v2_integral).epsilon(0.05));
 }
