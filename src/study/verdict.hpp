@@ -58,9 +58,10 @@ struct Reading {
 // 50% above that of a run at rtol 1e−10, with either stiff implementation (docs/theory.md,
 // "Resolution floor"). So on a first run a window holds only if (1 + kSingleRunMargin) M_k ≤ B(0)
 // too: a hold within a factor 2 of the bound is left to a rerun, which is judged against its
-// difference to the first run. The factor is a stated rule, not a proven bound: the largest
-// ratio between a sup at the defaults and the reference's, over 1 000 samples of each of the four
-// uncertain and disturbed example studies, was that sample's 1.50.
+// difference to the first run. The factor is a stated rule, not a proven bound: over up to 1 000
+// samples of every shipped study Theorem 1 covers (bench_crosscheck, docs/performance.md), the
+// largest ratio between a sup of ‖e‖e^{σ1t} at the study's tolerances and the reference's was that
+// sample's 1.50, and the largest by which a run read it below the reference's 1.16.
 inline constexpr double kSingleRunMargin = 1.0;
 
 // (34) with constant B(0) = bound0 for one simulation. Window k of the output grid violates if
