@@ -25,7 +25,7 @@ trackbound_test(test_study trackbound_study
   study/test_runner.cpp study/test_sensitivity.cpp)
 trackbound_test(test_tune trackbound_tune tune/test_optimizer.cpp)
 trackbound_test(test_io trackbound_io io/test_h5.cpp io/test_study_file.cpp io/test_tune_file.cpp
-  io/test_falsify.cpp)
+  io/test_falsify.cpp io/test_shipped_accuracy.cpp)
 target_link_libraries(test_io PRIVATE HDF5::HDF5)
 target_sources(test_io PRIVATE io/test_decision_summary.cpp io/test_output_lock.cpp)
 
