@@ -156,10 +156,11 @@ int main(int argc, char** argv) {
     for (std::uint64_t i : indices) {
       std::vector<double> values;
       const ClosedLoopConfig config = SampleConfig(spec, design, i, &values);
-      const std::string assumptions = CheckAssumptions(config);
-      const ClosedLoop loop(config, /*enforce_assumptions=*/false);
-      const double d0 = CertifiedD0(loop, spec.simulation.horizon);
-      const TheoremBound bound = MakeTheoremBound(loop, d0);
+      const SampleLoop sample(config, spec.simulation.horizon);  // as the runner sets it up
+      const std::string& assumptions = sample.assumptions;
+      const ClosedLoop& loop = sample.loop;
+      const double d0 = sample.d0;
+      const TheoremBound& bound = sample.bound;
       std::vector<RunSummary> runs;
       bool ok = true;
       for (Differences& d : methods) {

@@ -223,6 +223,18 @@ std::string OutOfMemoryMessage(const std::string& where, const SimulationOptions
   return buf;
 }
 
+SampleLoop::SampleLoop(const ClosedLoopConfig& config, double horizon)
+    : assumptions(CheckAssumptions(config)),
+      loop(config, /*enforce_assumptions=*/false),
+      d0(CertifiedD0(loop, horizon)),
+      bound(MakeTheoremBound(loop, d0)) {
+  // Assumption 1 and the boundedness of d: an x_d or d written as an expression whose sup is not
+  // finite on [0, T] for this sample's constants leaves (34) without a bound.
+  if (!std::isfinite(d0)) {
+    assumptions += std::string(assumptions.empty() ? "" : "; ") + "sup |d| and sup |x_d^(n)| finite on [0, T]";
+  }
+}
+
 SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std::uint64_t index,
                      std::vector<double> values, Trace* trace, bool confirm, bool keep_grids) {
   const auto start = std::chrono::steady_clock::now();
@@ -230,15 +242,11 @@ SampleResult RunLoop(const StudySpec& spec, const ClosedLoopConfig& config, std:
   r.index = index;
   r.values = std::move(values);
   try {
-    std::string assumptions = CheckAssumptions(config);
-    const ClosedLoop loop(config, /*enforce_assumptions=*/false);
-    const double d0 = CertifiedD0(loop, spec.simulation.horizon);
-    // Assumption 1 and the boundedness of d: an x_d or d written as an expression whose sup is
-    // not finite on [0, T] for this sample's constants leaves (34) without a bound.
-    if (!std::isfinite(d0)) {
-      assumptions += std::string(assumptions.empty() ? "" : "; ") + "sup |d| and sup |x_d^(n)| finite on [0, T]";
-    }
-    const TheoremBound bound = MakeTheoremBound(loop, d0);
+    const SampleLoop sample(config, spec.simulation.horizon);
+    const std::string& assumptions = sample.assumptions;
+    const ClosedLoop& loop = sample.loop;
+    const double d0 = sample.d0;
+    const TheoremBound& bound = sample.bound;
     SimulationOptions options = spec.simulation;
     options.envelope_points = spec.envelope_points;
     r.summary = Simulate(loop, bound, options, trace);

@@ -53,6 +53,17 @@ class OutOfMemory : public std::runtime_error {
 // simulate or replay, not one of many threads).
 std::string OutOfMemoryMessage(const std::string& where, const SimulationOptions& options, bool traces = false);
 
+// One sample's loop as RunLoop simulates it: the assumptions its config does not meet (and, among
+// them, a certified d0 that is not finite on [0, horizon]), the loop, its certified d0 over the
+// horizon and bound (34) with it. Throws InvalidInput for an ill-posed config, as ClosedLoop does.
+struct SampleLoop {
+  SampleLoop(const ClosedLoopConfig& config, double horizon);
+  std::string assumptions;
+  ClosedLoop loop;
+  double d0;
+  TheoremBound bound;
+};
+
 // Simulates and checks one loop; with confirm, a run that does not hold is rerun (see
 // SampleResult); without, the first run's own class is the sample's. An ill-posed sample (e.g.
 // α ≤ 0 drawn) becomes kAssumptionNotMet, any other exception kNumericalFailure, with the reason

@@ -49,13 +49,9 @@ TEST_CASE("The first runs of shipped studies agree with CVODE at rtol 1e-10, ver
   for (std::uint64_t i = 0; i < c.runs; ++i) {
     INFO("sample " << i);
     std::vector<double> values;
-    const ClosedLoopConfig config = SampleConfig(spec, design, i, &values);
-    const std::string assumptions = CheckAssumptions(config);
-    const ClosedLoop loop(config, /*enforce_assumptions=*/false);
-    const double d0 = CertifiedD0(loop, spec.simulation.horizon);
-    const TheoremBound bound = MakeTheoremBound(loop, d0);
-    const RunSummary a = Simulate(loop, bound, spec.simulation);
-    const RunSummary b = Simulate(loop, bound, ref);
+    const SampleLoop s(SampleConfig(spec, design, i, &values), spec.simulation.horizon);
+    const RunSummary a = Simulate(s.loop, s.bound, spec.simulation);
+    const RunSummary b = Simulate(s.loop, s.bound, ref);
     REQUIRE(a.status.ok());
     REQUIRE(b.status.ok());
     CHECK(Rel(a.theta_hat_final, b.theta_hat_final) < c.theta_tolerance);
@@ -64,6 +60,6 @@ TEST_CASE("The first runs of shipped studies agree with CVODE at rtol 1e-10, ver
       CHECK(Rel(a.trajectory.e_scaled_after_transient.value, b.trajectory.e_scaled_after_transient.value) < 1e-4);
     }
     // Judged alone, as a study's first run is: the same class as the reference judged alone.
-    CHECK(CheckRun(loop, a, d0, assumptions).cls == CheckRun(loop, b, d0, assumptions).cls);
+    CHECK(CheckRun(s.loop, a, s.d0, s.assumptions).cls == CheckRun(s.loop, b, s.d0, s.assumptions).cls);
   }
 }
