@@ -100,8 +100,7 @@ int main(int argc, char** argv) {
       std::printf("study %s: not read: %s\n", path.c_str(), e.what());
       continue;
     }
-    const bool structured = spec.design == DesignKind::kGrid || spec.design == DesignKind::kCentered ||
-                            spec.design == DesignKind::kSaltelli || spec.design == DesignKind::kMorris;
+    const bool structured = IsStructured(spec.design);
     const std::uint64_t total = spec.samples;
     if (!structured) spec.samples = std::min(spec.samples, limit);
     const Design design = MakeDesign(spec);

@@ -22,6 +22,11 @@ std::string ToString(DesignKind k) {
   return "?";
 }
 
+bool IsStructured(DesignKind k) {
+  return k == DesignKind::kGrid || k == DesignKind::kCentered || k == DesignKind::kSaltelli ||
+         k == DesignKind::kMorris;
+}
+
 namespace {
 std::uint64_t StreamWord(std::uint64_t seed, std::uint64_t sample, std::uint32_t stream,
                          std::uint64_t k) {

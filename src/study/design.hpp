@@ -15,6 +15,9 @@ namespace trackbound {
 // centered_parameter_study), and the plans of global sensitivity analysis (study/sensitivity.hpp).
 enum class DesignKind { kMonteCarlo, kLatinHypercube, kSobol, kGrid, kCentered, kSaltelli, kMorris };
 std::string ToString(DesignKind k);  // "mc", "lhs", "sobol", "grid", "centered", "saltelli", "morris"
+// Whether the design's runs follow from its layout (grid, centered, saltelli, morris) rather than
+// from a sample count (mc, lhs, sobol).
+bool IsStructured(DesignKind k);
 
 class SaltelliPlan;
 class MorrisPlan;

@@ -30,9 +30,7 @@ std::string LibraryVersions() {
 }
 
 Design MakeDesign(const StudySpec& spec) {
-  const bool structured = spec.design == DesignKind::kGrid || spec.design == DesignKind::kCentered ||
-                          spec.design == DesignKind::kSaltelli || spec.design == DesignKind::kMorris;
-  if (!structured) return Design(spec.design, spec.dims(), spec.samples, spec.seed, spec.scramble);
+  if (!IsStructured(spec.design)) return Design(spec.design, spec.dims(), spec.samples, spec.seed, spec.scramble);
   DesignLayout layout = spec.layout;
   if (spec.design == DesignKind::kGrid && layout.grid_levels.size() != static_cast<std::size_t>(spec.dims())) {
     layout.grid_levels.assign(static_cast<std::size_t>(spec.dims()), 0);  // a spec built in code
